@@ -1,0 +1,1 @@
+//! ctmpc-geodesic (under construction).

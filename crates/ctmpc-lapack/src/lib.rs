@@ -1,0 +1,1 @@
+//! ctmpc-lapack (under construction).

@@ -1,0 +1,1 @@
+//! ctmpc-metric (under construction).

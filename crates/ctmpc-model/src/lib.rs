@@ -1,0 +1,1 @@
+//! ctmpc-model (under construction).

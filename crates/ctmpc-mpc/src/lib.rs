@@ -1,0 +1,1 @@
+//! ctmpc-mpc (under construction).

@@ -1,0 +1,1 @@
+//! ctmpc-sim (under construction).
