@@ -1,0 +1,182 @@
+//! Monomial bases `phi_j(x)` over a subset of the states, of bounded total degree.
+
+use serde::{Deserialize, Serialize};
+
+use crate::MetricError;
+
+/// The monomials of total degree `<= degree` in the states `vars` (indices into `x`),
+/// ordered by degree, then lexicographically. `phi_0 = 1` always.
+///
+/// Evaluation of values, gradients and Hessians works on the fly from the exponents and
+/// does not allocate.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Monomials {
+    n_states: usize,
+    vars: Vec<usize>,
+    degree: u32,
+    /// Exponents, one row of `vars.len()` per monomial.
+    exponents: Vec<Vec<u32>>,
+}
+
+impl Monomials {
+    /// The basis of all monomials of total degree `<= degree` in the states `vars` of an
+    /// `n_states`-dimensional state.
+    ///
+    /// # Errors
+    /// [`MetricError::InvalidSettings`] when a variable index is `>= n_states` or repeated.
+    pub fn new(n_states: usize, vars: &[usize], degree: u32) -> Result<Self, MetricError> {
+        let mut sorted = vars.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        if sorted.len() != vars.len() || sorted.iter().any(|&v| v >= n_states) {
+            return Err(MetricError::InvalidSettings(format!(
+                "basis variables {vars:?} must be distinct state indices below {n_states}"
+            )));
+        }
+        let mut exponents = Vec::new();
+        for total in 0..=degree {
+            let mut current = vec![0u32; sorted.len()];
+            push_compositions(total, 0, &mut current, &mut exponents);
+        }
+        Ok(Self {
+            n_states,
+            vars: sorted,
+            degree,
+            exponents,
+        })
+    }
+
+    /// Number of basis functions.
+    pub fn len(&self) -> usize {
+        self.exponents.len()
+    }
+
+    /// Whether the basis is empty (never: it always holds the constant).
+    pub fn is_empty(&self) -> bool {
+        self.exponents.is_empty()
+    }
+
+    /// The state dimension the basis is defined on.
+    pub fn n_states(&self) -> usize {
+        self.n_states
+    }
+
+    /// The states the basis depends on.
+    pub fn vars(&self) -> &[usize] {
+        &self.vars
+    }
+
+    /// The total degree.
+    pub fn degree(&self) -> u32 {
+        self.degree
+    }
+
+    /// The exponent rows (one per monomial, one entry per variable in [`Monomials::vars`]).
+    pub fn exponents(&self) -> &[Vec<u32>] {
+        &self.exponents
+    }
+
+    /// Whether the basis depends on state `i`.
+    pub fn depends_on(&self, i: usize) -> bool {
+        self.vars.contains(&i)
+    }
+
+    /// `phi_j(x)`. `x` must have `n_states` entries (the caller checks).
+    pub fn value(&self, j: usize, x: &[f64]) -> f64 {
+        let e = &self.exponents[j];
+        let mut v = 1.0;
+        for (a, &var) in self.vars.iter().enumerate() {
+            v *= powu(x[var], e[a]);
+        }
+        v
+    }
+
+    /// `d phi_j / d x_i` at `x`.
+    pub fn partial(&self, j: usize, i: usize, x: &[f64]) -> f64 {
+        let Some(ai) = self.vars.iter().position(|&v| v == i) else {
+            return 0.0;
+        };
+        let e = &self.exponents[j];
+        if e[ai] == 0 {
+            return 0.0;
+        }
+        let mut v = e[ai] as f64;
+        for (a, &var) in self.vars.iter().enumerate() {
+            let p = if a == ai { e[a] - 1 } else { e[a] };
+            v *= powu(x[var], p);
+        }
+        v
+    }
+
+    /// `d^2 phi_j / (d x_i d x_l)` at `x`.
+    pub fn second_partial(&self, j: usize, i: usize, l: usize, x: &[f64]) -> f64 {
+        let (Some(ai), Some(al)) = (
+            self.vars.iter().position(|&v| v == i),
+            self.vars.iter().position(|&v| v == l),
+        ) else {
+            return 0.0;
+        };
+        let e = &self.exponents[j];
+        let mut reduced: [u32; 2] = [0, 0];
+        let mut coef = 1.0;
+        if ai == al {
+            if e[ai] < 2 {
+                return 0.0;
+            }
+            coef *= (e[ai] * (e[ai] - 1)) as f64;
+            reduced[0] = 2;
+        } else {
+            if e[ai] == 0 || e[al] == 0 {
+                return 0.0;
+            }
+            coef *= (e[ai] * e[al]) as f64;
+            reduced = [1, 1];
+        }
+        let mut v = coef;
+        for (a, &var) in self.vars.iter().enumerate() {
+            let p = if ai == al {
+                if a == ai {
+                    e[a] - reduced[0]
+                } else {
+                    e[a]
+                }
+            } else if a == ai || a == al {
+                e[a] - 1
+            } else {
+                e[a]
+            };
+            v *= powu(x[var], p);
+        }
+        v
+    }
+}
+
+fn push_compositions(remaining: u32, pos: usize, current: &mut Vec<u32>, out: &mut Vec<Vec<u32>>) {
+    if current.is_empty() {
+        if remaining == 0 {
+            out.push(Vec::new());
+        }
+        return;
+    }
+    if pos == current.len() - 1 {
+        current[pos] = remaining;
+        out.push(current.clone());
+        return;
+    }
+    for e in (0..=remaining).rev() {
+        current[pos] = e;
+        push_compositions(remaining - e, pos + 1, current, out);
+    }
+    current[pos] = 0;
+}
+
+/// `x^p` for a small non-negative integer power.
+#[inline]
+fn powu(x: f64, p: u32) -> f64 {
+    match p {
+        0 => 1.0,
+        1 => x,
+        2 => x * x,
+        _ => x.powi(p as i32),
+    }
+}

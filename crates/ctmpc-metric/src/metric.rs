@@ -1,0 +1,114 @@
+//! The synthesised metric artifact: `W(x)`, `L(x)`, `beta`, bounds and the report.
+
+use ctmpc_model::BoxSet;
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::{ContractionMetric, MetricBounds, MetricError, PolyMatrix, RiemannianMetric};
+
+/// The format version written into every metric file.
+pub const METRIC_FORMAT_VERSION: u32 = 1;
+
+/// A polynomial discrete-time control contraction metric (Corollary cccontroller):
+/// `W(x) = sum_j W_j phi_j(x)`, `L(x) = sum_j L_j psi_j(x)`, `M = W^{-1}`,
+/// `K = L W^{-1}`, certified on `domain` with rate `beta`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metric<const N: usize, const M: usize> {
+    /// Format version ([`METRIC_FORMAT_VERSION`]).
+    pub version: u32,
+    /// The dual metric `W(x)`.
+    pub w: PolyMatrix<N, N>,
+    /// `L(x) = K(x) W(x)`.
+    pub l: PolyMatrix<M, N>,
+    /// Contraction rate `beta`.
+    pub beta: f64,
+    /// The box on which the metric is certified.
+    pub domain: BoxSet<N>,
+    /// Bounds `w_lo I <= W(x) <= w_hi I` on the domain.
+    pub w_lo: f64,
+    /// See `w_lo`.
+    pub w_hi: f64,
+    /// The L2 gain `alpha` of Cor. dd_synth, when that LMI was imposed.
+    pub alpha: Option<f64>,
+}
+
+impl<const N: usize, const M: usize> Metric<N, M> {
+    /// A metric from its parts.
+    ///
+    /// # Errors
+    /// [`MetricError::InvalidSettings`] for a basis of the wrong state dimension, `beta`
+    /// outside `(0, 1]` or bounds that are not `0 < w_lo <= w_hi`.
+    pub fn new(
+        w: PolyMatrix<N, N>,
+        l: PolyMatrix<M, N>,
+        beta: f64,
+        domain: BoxSet<N>,
+        w_lo: f64,
+        w_hi: f64,
+    ) -> Result<Self, MetricError> {
+        if w.basis().n_states() != N || l.basis().n_states() != N {
+            return Err(MetricError::InvalidSettings(format!(
+                "bases must be over {N} states"
+            )));
+        }
+        if !(beta > 0.0 && beta <= 1.0) {
+            return Err(MetricError::InvalidSettings(format!(
+                "beta = {beta} must lie in (0, 1]"
+            )));
+        }
+        if !(w_lo > 0.0 && w_lo <= w_hi && w_hi.is_finite()) {
+            return Err(MetricError::InvalidSettings(format!(
+                "bounds need 0 < w_lo <= w_hi, got w_lo = {w_lo}, w_hi = {w_hi}"
+            )));
+        }
+        Ok(Self {
+            version: METRIC_FORMAT_VERSION,
+            w,
+            l,
+            beta,
+            domain,
+            w_lo,
+            w_hi,
+            alpha: None,
+        })
+    }
+}
+
+impl<const N: usize, const M: usize> RiemannianMetric<N> for Metric<N, M> {
+    fn w(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        self.w.eval(x.as_slice())
+    }
+    fn dw(&self, x: &SVector<f64, N>, i: usize) -> SMatrix<f64, N, N> {
+        self.w.partial(i, x.as_slice())
+    }
+    fn d2w(&self, x: &SVector<f64, N>, i: usize, l: usize) -> SMatrix<f64, N, N> {
+        self.w.second_partial(i, l, x.as_slice())
+    }
+    fn domain(&self) -> BoxSet<N> {
+        self.domain
+    }
+    fn bounds(&self) -> MetricBounds {
+        MetricBounds {
+            m_lo: 1.0 / self.w_hi,
+            m_hi: 1.0 / self.w_lo,
+        }
+    }
+}
+
+impl<const N: usize, const M: usize> ContractionMetric<N, M> for Metric<N, M> {
+    fn beta(&self) -> f64 {
+        self.beta
+    }
+    fn gain(&self, x: &SVector<f64, N>) -> Result<SMatrix<f64, M, N>, MetricError> {
+        let w = self.w(x);
+        let l = self.l.eval(x.as_slice());
+        match w.cholesky() {
+            // K = L W^{-1}  <=>  K^T = W^{-1} L^T.
+            Some(ch) => Ok(ch.solve(&l.transpose()).transpose()),
+            None => Err(MetricError::NotPositiveDefinite {
+                point: x.iter().copied().collect(),
+                domain: format!("{:?}", self.domain),
+            }),
+        }
+    }
+}

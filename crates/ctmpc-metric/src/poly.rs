@@ -1,0 +1,95 @@
+//! Polynomial matrix functions `W(x) = sum_j W_j phi_j(x)` and `L(x) = sum_j L_j psi_j(x)`.
+
+use nalgebra::SMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::{MetricError, Monomials};
+
+/// A polynomial `R x C` matrix function `P(x) = sum_j P_j phi_j(x)` over a [`Monomials`]
+/// basis. Evaluation of the value and of first and second partial derivatives does not
+/// allocate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolyMatrix<const R: usize, const C: usize> {
+    basis: Monomials,
+    coeffs: Vec<SMatrix<f64, R, C>>,
+}
+
+impl<const R: usize, const C: usize> PolyMatrix<R, C> {
+    /// A polynomial matrix from its basis and one coefficient matrix per basis function.
+    ///
+    /// # Errors
+    /// [`MetricError::DimensionMismatch`] when the counts differ,
+    /// [`MetricError::InvalidSettings`] for non-finite coefficients.
+    pub fn new(basis: Monomials, coeffs: Vec<SMatrix<f64, R, C>>) -> Result<Self, MetricError> {
+        if coeffs.len() != basis.len() {
+            return Err(MetricError::DimensionMismatch {
+                what: "polynomial matrix coefficients",
+                expected: basis.len(),
+                got: coeffs.len(),
+            });
+        }
+        if coeffs.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+            return Err(MetricError::InvalidSettings(
+                "polynomial matrix coefficients must be finite".into(),
+            ));
+        }
+        Ok(Self { basis, coeffs })
+    }
+
+    /// The constant function `P(x) = value`.
+    ///
+    /// # Errors
+    /// As [`PolyMatrix::new`].
+    pub fn constant(n_states: usize, value: SMatrix<f64, R, C>) -> Result<Self, MetricError> {
+        Self::new(Monomials::new(n_states, &[], 0)?, vec![value])
+    }
+
+    /// The basis.
+    pub fn basis(&self) -> &Monomials {
+        &self.basis
+    }
+
+    /// The coefficient matrices, one per basis function.
+    pub fn coeffs(&self) -> &[SMatrix<f64, R, C>] {
+        &self.coeffs
+    }
+
+    /// `P(x)`; `x` has the basis' `n_states` entries.
+    pub fn eval(&self, x: &[f64]) -> SMatrix<f64, R, C> {
+        let mut out = SMatrix::zeros();
+        for (j, c) in self.coeffs.iter().enumerate() {
+            out += c * self.basis.value(j, x);
+        }
+        out
+    }
+
+    /// `d P / d x_i` at `x`.
+    pub fn partial(&self, i: usize, x: &[f64]) -> SMatrix<f64, R, C> {
+        let mut out = SMatrix::zeros();
+        if !self.basis.depends_on(i) {
+            return out;
+        }
+        for (j, c) in self.coeffs.iter().enumerate() {
+            let d = self.basis.partial(j, i, x);
+            if d != 0.0 {
+                out += c * d;
+            }
+        }
+        out
+    }
+
+    /// `d^2 P / (d x_i d x_l)` at `x`.
+    pub fn second_partial(&self, i: usize, l: usize, x: &[f64]) -> SMatrix<f64, R, C> {
+        let mut out = SMatrix::zeros();
+        if !(self.basis.depends_on(i) && self.basis.depends_on(l)) {
+            return out;
+        }
+        for (j, c) in self.coeffs.iter().enumerate() {
+            let d = self.basis.second_partial(j, i, l, x);
+            if d != 0.0 {
+                out += c * d;
+            }
+        }
+        out
+    }
+}
