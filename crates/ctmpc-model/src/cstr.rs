@@ -38,8 +38,10 @@ pub enum CstrDisturbance {
 /// `q = 100 L/min`, `V = 100 L`, `rho = 1000 g/L`, `C_p = 0.239 J/(g K)`,
 /// `dH = -5e4 J/mol`, `E/R = 8750 K`, `k0 = 7.2e10 1/min`, `UA = 5e4 J/(min K)`,
 /// `C_Af = 1 mol/L`, `T_f = 350 K`; its steady state `(C_A, T) = (0.5 mol/L, 350 K)` at
-/// `T_c = 300 K`. `tau = 0.05 min` keeps the Euler step well inside its stability region
-/// (the fastest linearised time constant is about 0.1 min at the steady state).
+/// `T_c = 300 K`. That steady state is open-loop unstable: the linearisation there has
+/// eigenvalues `+2.83` and `-0.45` 1/min, so the reactor needs feedback, which makes it a
+/// good test of the method. `tau = 0.05 min` resolves both time constants
+/// (`tau |lambda| < 0.15`), so explicit Euler is an accurate discretisation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Cstr {
