@@ -2,6 +2,10 @@
 
 use ctmpc_model::ModelError;
 
+/// The advice attached to a synthesis that is infeasible or cannot be certified.
+pub(crate) const RELAX_ADVICE: &str = "relax the problem: a smaller beta, a higher degree of W \
+or L, a smaller state box, or let W depend on more states (w_states)";
+
 /// What can go wrong in metric evaluation or synthesis.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -28,6 +32,80 @@ pub enum MetricError {
         /// Supplied length.
         got: usize,
     },
+    /// The plant returned a NaN or an infinity (in a Jacobian or the next state) at a
+    /// synthesis or verification point.
+    #[error("the plant's {what} is not finite at x = {point:?}, u = {input:?}, nu = {exogenous:?}; fix the model or shrink the state box")]
+    NonFinitePlant {
+        /// `"A"`, `"B_u"`, `"B_nu"` or `"next state"`.
+        what: &'static str,
+        /// The state.
+        point: Vec<f64>,
+        /// The input used at that point.
+        input: Vec<f64>,
+        /// The exogenous input used at that point.
+        exogenous: Vec<f64>,
+    },
+    /// A user-supplied synthesis point is not usable.
+    #[error("extra synthesis point {index} = {point:?} is invalid: {reason}")]
+    InvalidPoint {
+        /// Its index in `extra_points`.
+        index: usize,
+        /// The point as given.
+        point: Vec<f64>,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// The basis of `W` depends on a state that the input acts on, so `W(x_+)` would
+    /// depend on `u`.
+    #[error("W depends on state {state}, which the input acts on (row {state} of B_u is nonzero), so W(x+) depends on u; remove state {state} from w_states, or grid the input box explicitly with input_grid_per_dim >= 2")]
+    InputDrivenMetric {
+        /// The offending state index.
+        state: usize,
+    },
+    /// The SDP is (primal) infeasible: no polynomial `W, L` of the chosen degrees satisfies
+    /// the LMIs at the synthesis points.
+    #[error("metric synthesis is infeasible (clarabel status {status}, beta = {beta}, round {round}); {advice}")]
+    Infeasible {
+        /// clarabel's status.
+        status: String,
+        /// The contraction rate asked for.
+        beta: f64,
+        /// The cutting-plane round (0 = first solve).
+        round: usize,
+        /// What to relax.
+        advice: &'static str,
+    },
+    /// The solved metric fails verification on the fine grid (negative smallest eigenvalue
+    /// of the LMI, or an indefinite `W`) after all cutting-plane rounds.
+    #[error("metric not certified: smallest eigenvalue {margin:e} of the {what} at x = {point:?} after {rounds} rounds (last clarabel status {status}); {advice}, or allow more rounds (max_rounds)")]
+    NotCertified {
+        /// Which matrix failed (`"contraction LMI (tractable_con)"`, `"LMI_dd"`, `"W"`).
+        what: &'static str,
+        /// The most negative smallest eigenvalue found.
+        margin: f64,
+        /// Where.
+        point: Vec<f64>,
+        /// Rounds used.
+        rounds: usize,
+        /// clarabel's status in the last round.
+        status: String,
+        /// What to relax.
+        advice: &'static str,
+    },
+    /// clarabel rejected the problem data or its settings.
+    #[error("clarabel could not set up the SDP: {0}")]
+    Solver(String),
+    /// A metric file of another format version.
+    #[error("metric file has format version {found}, this build reads version {expected}; re-run the synthesis")]
+    FormatVersion {
+        /// The version in the file.
+        found: u32,
+        /// The version this build reads and writes.
+        expected: u32,
+    },
+    /// A metric file that is not valid JSON for a [`crate::Metric`].
+    #[error("metric file is not a valid metric: {0}")]
+    Json(#[from] serde_json::Error),
     /// An error from the plant layer.
     #[error(transparent)]
     Model(#[from] ModelError),

@@ -4,7 +4,9 @@ use ctmpc_model::BoxSet;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::{ContractionMetric, MetricBounds, MetricError, PolyMatrix, RiemannianMetric};
+use crate::{
+    ContractionMetric, MetricBounds, MetricError, PolyMatrix, RiemannianMetric, SynthesisReport,
+};
 
 /// The format version written into every metric file.
 pub const METRIC_FORMAT_VERSION: u32 = 1;
@@ -28,8 +30,12 @@ pub struct Metric<const N: usize, const M: usize> {
     pub w_lo: f64,
     /// See `w_lo`.
     pub w_hi: f64,
-    /// The L2 gain `alpha` of Cor. dd_synth, when that LMI was imposed.
+    /// The L2 gain `alpha` of Cor. dd_synth (eq. LMI_dd) certified for the gain
+    /// `K = L W^{-1}`, when known (see [`SynthesisReport::alpha`]).
     pub alpha: Option<f64>,
+    /// What the synthesis did and certified; `None` for a metric built by hand.
+    #[serde(default)]
+    pub report: Option<SynthesisReport>,
 }
 
 impl<const N: usize, const M: usize> Metric<N, M> {
@@ -70,7 +76,38 @@ impl<const N: usize, const M: usize> Metric<N, M> {
             w_lo,
             w_hi,
             alpha: None,
+            report: None,
         })
+    }
+
+    /// The metric as JSON (every `f64` written in its shortest round-trip form, so
+    /// [`Metric::from_json`] gives back the same bits).
+    ///
+    /// # Errors
+    /// [`MetricError::Json`] (only for non-finite numbers, which a validated metric has not).
+    pub fn to_json(&self) -> Result<String, MetricError> {
+        Ok(serde_json::to_string_pretty(self)?)
+    }
+
+    /// A metric from JSON written by [`Metric::to_json`], checked: format version, state
+    /// and input dimensions, coefficient counts, `beta` and bounds.
+    ///
+    /// # Errors
+    /// [`MetricError::Json`] for malformed JSON, [`MetricError::FormatVersion`] for another
+    /// format version, and the errors of [`Metric::new`] / [`PolyMatrix::new`].
+    pub fn from_json(json: &str) -> Result<Self, MetricError> {
+        let m: Self = serde_json::from_str(json)?;
+        if m.version != METRIC_FORMAT_VERSION {
+            return Err(MetricError::FormatVersion {
+                found: m.version,
+                expected: METRIC_FORMAT_VERSION,
+            });
+        }
+        // Re-validate the parts (a hand-edited file may be inconsistent).
+        let w = PolyMatrix::new(m.w.basis().clone(), m.w.coeffs().to_vec())?;
+        let l = PolyMatrix::new(m.l.basis().clone(), m.l.coeffs().to_vec())?;
+        Metric::new(w, l, m.beta, m.domain, m.w_lo, m.w_hi)?;
+        Ok(m)
     }
 }
 

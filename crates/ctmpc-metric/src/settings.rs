@@ -1,0 +1,241 @@
+//! Settings of the metric synthesis: basis, grid, objective, verification, solver.
+
+use serde::{Deserialize, Serialize};
+
+use crate::MetricError;
+
+/// What the SDP optimises.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Objective {
+    /// (a) The smallest condition-number bound: fix `w_lo` ([`SynthesisSettings::w_lo`],
+    /// 1 by default) and minimise `w_hi` subject to eq. tractable_con and
+    /// `w_lo I <= W(x) <= w_hi I`. This makes `sqrt(m_hi / m_lo) = sqrt(w_hi / w_lo)` in the
+    /// exponential bound of Cor. cccontroller small.
+    ConditionNumber,
+    /// (b) The L2 gain of Cor. dd_synth: minimise `alpha^2 + w_hi_weight * w_hi / w_lo`
+    /// subject to eq. LMI_dd (which contains eq. tractable_con as a principal block) and
+    /// `w_lo I <= W(x) <= w_hi I`. eq. LMI_dd is not scale invariant (its identity blocks fix
+    /// the scale of `W`), so `w_lo` must suit the problem: `1e-6` for Lotka-Volterra
+    /// (`1e-3` is infeasible there).
+    L2Gain {
+        /// Weight of `w_hi / w_lo` in the objective; a small positive value keeps `w_hi`
+        /// from drifting on the flat optimal face (`0` minimises `alpha^2` alone).
+        w_hi_weight: f64,
+    },
+}
+
+/// clarabel's settings that matter here (everything else keeps clarabel's default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverSettings {
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Time limit per solve in seconds (`0` = none).
+    pub time_limit_s: f64,
+    /// Absolute and relative duality-gap tolerance.
+    pub tol_gap: f64,
+    /// Primal/dual feasibility tolerance.
+    pub tol_feas: f64,
+    /// Print clarabel's iteration log.
+    pub verbose: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 200,
+            time_limit_s: 0.0,
+            tol_gap: 1e-8,
+            tol_feas: 1e-8,
+            verbose: false,
+        }
+    }
+}
+
+/// Settings of [`crate::synthesize`]. Plain data: `Default`, [`SynthesisSettings::validate`],
+/// serde. Dimension checks against the plant happen in [`crate::synthesize`].
+///
+/// The defaults are the condition-number objective with `W` of degree 2 over the states the
+/// input does not act on, `L` of degree 2 over all states, `beta = 0.1` and a 10-per-axis
+/// synthesis grid; [`SynthesisSettings::lotka_volterra`] is the tuned preset for the paper's
+/// example.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthesisSettings {
+    /// Contraction rate `beta` in `(0, 1)` of eq. tractable_con.
+    pub beta: f64,
+    /// What to optimise.
+    pub objective: Objective,
+    /// Total degree of the monomial basis `phi_j` of `W(x)`.
+    pub w_degree: u32,
+    /// The states `W` depends on. `None`: the states the input does not act on (zero rows
+    /// of `B_u` at every synthesis point), so that `W_+ = W(x_{k+1})` does not depend on
+    /// `u`. Naming an input-driven state requires [`SynthesisSettings::input_grid_per_dim`].
+    pub w_states: Option<Vec<usize>>,
+    /// Total degree of the monomial basis `psi_j` of `L(x)`.
+    pub l_degree: u32,
+    /// The states `L` depends on. `None`: all states.
+    pub l_states: Option<Vec<usize>>,
+    /// Points per axis of the tensor synthesis grid over the state box (`>= 2`).
+    pub grid_per_dim: usize,
+    /// Extra synthesis points (each of the plant's state dimension, inside the state box).
+    pub extra_points: Vec<Vec<f64>>,
+    /// Points per axis of a tensor grid over the input box at which the LMI is imposed for
+    /// every state point. `0`: a single input (the point of the input box nearest to 0),
+    /// which is exact when `W` does not depend on input-driven states and `B_u` is
+    /// constant. Must be `>= 2` (or `0`) and is required when `W` depends on an
+    /// input-driven state.
+    pub input_grid_per_dim: usize,
+    /// Fixed lower bound `w_lo` in `w_lo I <= W(x)`: it fixes the scale of `W`. `1` for the
+    /// condition-number objective; about `1e-6` for the L2-gain objective.
+    pub w_lo: f64,
+    /// Margin of the LMIs, relative to `w_lo`: the LMI is imposed as `>= margin * w_lo * I`
+    /// at every synthesis point (the strict inequality of eq. tractable_con).
+    pub margin: f64,
+    /// Refinement of the verification grid: `verify_refinement * (grid_per_dim - 1) + 1`
+    /// points per axis (`>= 4`).
+    pub verify_refinement: usize,
+    /// Number of seeded random verification points in the state box.
+    pub verify_random_points: usize,
+    /// Seed of the random verification points.
+    pub seed: u64,
+    /// Maximum number of cutting-plane re-solves after the first solve.
+    pub max_rounds: usize,
+    /// Maximum number of violating verification points added per round.
+    pub max_cuts_per_round: usize,
+    /// A verification point becomes a cut when the smallest eigenvalue of its LMI is below
+    /// `cut_fraction * margin * w_lo` (in `[0, 1]`): `0` cuts only violations, larger
+    /// values keep a safety margin between the verification points.
+    pub cut_fraction: f64,
+    /// clarabel's settings.
+    pub solver: SolverSettings,
+}
+
+impl Default for SynthesisSettings {
+    fn default() -> Self {
+        Self {
+            beta: 0.1,
+            objective: Objective::ConditionNumber,
+            w_degree: 2,
+            w_states: None,
+            l_degree: 2,
+            l_states: None,
+            grid_per_dim: 10,
+            extra_points: Vec::new(),
+            input_grid_per_dim: 0,
+            w_lo: 1.0,
+            margin: 1e-3,
+            verify_refinement: 4,
+            verify_random_points: 500,
+            seed: 1,
+            max_rounds: 8,
+            max_cuts_per_round: 64,
+            cut_fraction: 0.5,
+            solver: SolverSettings::default(),
+        }
+    }
+}
+
+impl SynthesisSettings {
+    /// The tuned preset for the paper's Lotka-Volterra example (`x in [0.1, 2]^2`,
+    /// `u in [-1, 1]`, `beta = 0.1`): `W(x_2)` of degree 4, `L(x)` of degree 2, a
+    /// 12 x 12 grid, condition-number objective. Use [`SynthesisSettings::with_l2_gain`]
+    /// for the L2-gain objective.
+    pub fn lotka_volterra() -> Self {
+        Self {
+            w_degree: 4,
+            l_degree: 2,
+            grid_per_dim: 12,
+            ..Self::default()
+        }
+    }
+
+    /// The same settings with the L2-gain objective of Cor. dd_synth, `w_lo = 1e-6` (the
+    /// scale eq. LMI_dd needs for Lotka-Volterra) and a small weight on `w_hi`.
+    pub fn with_l2_gain(self) -> Self {
+        Self {
+            objective: Objective::L2Gain { w_hi_weight: 1e-6 },
+            w_lo: 1e-6,
+            ..self
+        }
+    }
+
+    /// Check the settings that do not depend on the plant.
+    ///
+    /// # Errors
+    /// [`MetricError::InvalidSettings`] saying which field to change.
+    pub fn validate(&self) -> Result<(), MetricError> {
+        let bad = |msg: String| Err(MetricError::InvalidSettings(msg));
+        if !(self.beta > 0.0 && self.beta <= 1.0) {
+            return bad(format!("beta = {} must lie in (0, 1]", self.beta));
+        }
+        if self.w_degree > 8 || self.l_degree > 8 {
+            return bad(format!(
+                "w_degree = {} and l_degree = {} must be at most 8",
+                self.w_degree, self.l_degree
+            ));
+        }
+        if self.grid_per_dim < 2 {
+            return bad(format!(
+                "grid_per_dim = {} must be at least 2",
+                self.grid_per_dim
+            ));
+        }
+        if self.input_grid_per_dim == 1 {
+            return bad("input_grid_per_dim must be 0 (nominal input) or >= 2".into());
+        }
+        if !(self.w_lo.is_finite() && self.w_lo > 0.0) {
+            return bad(format!("w_lo = {} must be finite and positive", self.w_lo));
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0) {
+            return bad(format!(
+                "margin = {} must be finite and non-negative",
+                self.margin
+            ));
+        }
+        if self.verify_refinement < 4 {
+            return bad(format!(
+                "verify_refinement = {} must be at least 4 (the verification grid is at least 4x finer)",
+                self.verify_refinement
+            ));
+        }
+        if self.max_cuts_per_round == 0 {
+            return bad("max_cuts_per_round must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.cut_fraction) {
+            return bad(format!(
+                "cut_fraction = {} must lie in [0, 1]",
+                self.cut_fraction
+            ));
+        }
+        if let Objective::L2Gain { w_hi_weight } = self.objective {
+            if !(w_hi_weight.is_finite() && w_hi_weight >= 0.0) {
+                return bad(format!(
+                    "L2Gain w_hi_weight = {w_hi_weight} must be finite and non-negative"
+                ));
+            }
+        }
+        let s = &self.solver;
+        if s.max_iter == 0 {
+            return bad("solver.max_iter must be at least 1".into());
+        }
+        if !(s.time_limit_s.is_finite() && s.time_limit_s >= 0.0) {
+            return bad("solver.time_limit_s must be finite and >= 0 (0 = none)".into());
+        }
+        if !(s.tol_gap > 0.0 && s.tol_gap < 1.0 && s.tol_feas > 0.0 && s.tol_feas < 1.0) {
+            return bad("solver tolerances must lie in (0, 1)".into());
+        }
+        for (name, states) in [("w_states", &self.w_states), ("l_states", &self.l_states)] {
+            if let Some(v) = states {
+                let mut s = v.clone();
+                s.sort_unstable();
+                s.dedup();
+                if s.len() != v.len() {
+                    return bad(format!("{name} = {v:?} repeats a state"));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,421 @@
+//! The synthesis driver: grid, SDP, verification, cutting planes, artifact.
+
+use std::time::Instant;
+
+use ctmpc_model::{BoxSet, LotkaVolterra, Plant};
+use nalgebra::SVector;
+
+use crate::error::RELAX_ADVICE;
+use crate::grid::{random_points, tensor_grid, InputSet, Sample};
+use crate::report::{RoundReport, SynthesisReport};
+use crate::sdp::{assemble, solve, AssemblyData, Layout};
+use crate::verify::{alpha_at_scale_one, best_alpha, check_sample, SampleCheck};
+use crate::{Metric, MetricError, Monomials, Objective, SolveStatus, SynthesisSettings};
+
+/// A state box that is not empty and finite.
+fn check_box<const D: usize>(b: &BoxSet<D>, what: &str) -> Result<(), MetricError> {
+    for i in 0..D {
+        let (lo, hi) = (b.lo()[i], b.hi()[i]);
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(MetricError::InvalidSettings(format!(
+                "the plant's {what} has component {i} = [{lo}, {hi}]; it must be a finite, non-empty box (validate the plant's parameters)"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The states whose row of a matrix function is nonzero at some point.
+fn driven_states<const N: usize>(
+    points: &[SVector<f64, N>],
+    row_nonzero: impl Fn(&SVector<f64, N>, usize) -> bool,
+) -> Vec<bool> {
+    (0..N)
+        .map(|i| points.iter().any(|x| row_nonzero(x, i)))
+        .collect()
+}
+
+/// Synthesise a discrete-time control contraction metric `W(x) = M(x)^{-1}` and gain
+/// `L(x) = K(x) W(x)` for `plant` on its state box (Cor. cccontroller, eq. tractable_con;
+/// with [`Objective::L2Gain`] also Cor. dd_synth, eq. LMI_dd).
+///
+/// # Algorithm
+/// ```text
+/// points  <- tensor grid (grid_per_dim per axis) + extra_points
+/// samples <- (x, u, nu) for x in points, u in the input samples, nu in the exogenous
+///            samples (nominal, plus the corners of V when nu moves a state W depends on)
+/// repeat (at most 1 + max_rounds times):
+///     solve the SDP: LMI(x) >= eps I at every sample (eps = margin * w_lo),
+///                    w_lo I <= W(y) <= w_hi I at every state and next state y,
+///                    minimise w_hi  (or alpha^2 + w_hi_weight * w_hi / w_lo)
+///     check the smallest eigenvalues on the verification grid (verify_refinement times
+///     finer per axis) and at random points
+///     cuts <- verification points whose LMI eigenvalue < cut_fraction * eps (or whose W
+///             leaves [w_lo / 2, 2 w_hi]), at most max_cuts_per_round, spread out
+///     if no cuts: stop; else add the cuts to the points
+/// fail unless the certified margin >= 0 and W > 0 at every checked point
+/// ```
+///
+/// # Errors
+/// - [`MetricError::InvalidSettings`], [`MetricError::InvalidPoint`] for bad settings;
+/// - [`MetricError::InputDrivenMetric`] when `W` depends on a state the input acts on and
+///   the input box is not gridded;
+/// - [`MetricError::NonFinitePlant`] naming the point where the plant returns NaN;
+/// - [`MetricError::Infeasible`] when the SDP is infeasible (the message says what to relax);
+/// - [`MetricError::NotCertified`] when the verification margin stays negative;
+/// - [`MetricError::Solver`] when clarabel rejects the problem.
+///
+/// # Example
+/// ```no_run
+/// use ctmpc_metric::{synthesize, SynthesisSettings, RiemannianMetric};
+/// use ctmpc_model::LotkaVolterra;
+/// let metric = synthesize(&LotkaVolterra::default(), &SynthesisSettings::lotka_volterra())?;
+/// let report = metric.report.as_ref().unwrap();
+/// println!("w_hi/w_lo = {}, alpha = {:?}", report.condition_number, report.alpha);
+/// # Ok::<(), ctmpc_metric::MetricError>(())
+/// ```
+pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>(
+    plant: &Pl,
+    settings: &SynthesisSettings,
+) -> Result<Metric<N, M>, MetricError> {
+    let start = Instant::now();
+    settings.validate()?;
+    let x_box = plant.state_box();
+    let u_box = plant.input_box();
+    let v_box = plant.exogenous_box();
+    check_box(&x_box, "state box")?;
+    check_box(&u_box, "input box")?;
+    check_box(&v_box, "exogenous range")?;
+
+    // Synthesis points: the tensor grid and the user's points.
+    let mut points = tensor_grid(&x_box, settings.grid_per_dim)?;
+    for (index, p) in settings.extra_points.iter().enumerate() {
+        let bad = |reason| MetricError::InvalidPoint {
+            index,
+            point: p.clone(),
+            reason,
+        };
+        if p.len() != N {
+            return Err(bad("wrong length (must equal the plant's state dimension)"));
+        }
+        let x = SVector::<f64, N>::from_column_slice(p);
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(bad("not finite"));
+        }
+        if !x_box.contains(&x) {
+            return Err(bad("outside the plant's state box"));
+        }
+        points.push(x);
+    }
+
+    // Which states the input and the exogenous input act on.
+    let input_driven = driven_states(&points, |x, i| {
+        let b = plant.input_matrix(x);
+        (0..M).any(|j| b[(i, j)] != 0.0)
+    });
+    let exo_driven = driven_states(&points, |x, i| {
+        let b = plant.exogenous_matrix(x);
+        (0..P).any(|j| b[(i, j)] != 0.0)
+    });
+
+    // Bases.
+    let w_states: Vec<usize> = match &settings.w_states {
+        Some(v) => v.clone(),
+        None => (0..N).filter(|&i| !input_driven[i]).collect(),
+    };
+    let l_states: Vec<usize> = match &settings.l_states {
+        Some(v) => v.clone(),
+        None => (0..N).collect(),
+    };
+    let w_basis = Monomials::new(N, &w_states, settings.w_degree)?;
+    let l_basis = Monomials::new(N, &l_states, settings.l_degree)?;
+    if settings.input_grid_per_dim == 0 {
+        if let Some(&state) = w_basis.vars().iter().find(|&&i| input_driven[i]) {
+            return Err(MetricError::InputDrivenMetric { state });
+        }
+    }
+
+    // Inputs and exogenous inputs combined with every state point.
+    let inputs = if settings.input_grid_per_dim == 0 {
+        vec![u_box.project(&SVector::zeros())]
+    } else {
+        tensor_grid(&u_box, settings.input_grid_per_dim)?
+    };
+    let nominal = plant.nominal_exogenous();
+    if nominal.iter().any(|v| !v.is_finite()) {
+        return Err(MetricError::InvalidSettings(
+            "the plant's nominal exogenous input is not finite".into(),
+        ));
+    }
+    let mut exogenous = vec![nominal];
+    if w_basis.vars().iter().any(|&i| exo_driven[i]) {
+        exogenous.extend(v_box.corners());
+    }
+    let input_set = InputSet { inputs, exogenous };
+
+    let mut samples = Vec::new();
+    for x in &points {
+        input_set.samples(plant, *x, &mut samples)?;
+    }
+
+    // Verification points: the fine grid and random points.
+    let fine = settings.verify_refinement * (settings.grid_per_dim - 1) + 1;
+    let mut verify_points = tensor_grid(&x_box, fine)?;
+    verify_points.extend(random_points(
+        &x_box,
+        settings.verify_random_points,
+        settings.seed,
+    ));
+    let mut verify_samples = Vec::new();
+    for x in &verify_points {
+        input_set.samples(plant, *x, &mut verify_samples)?;
+    }
+    let per_point = input_set.inputs.len() * input_set.exogenous.len();
+
+    let l2 = matches!(settings.objective, Objective::L2Gain { .. });
+    let layout = Layout::new(N, M, P, w_basis, l_basis, l2);
+    let eps = settings.margin * settings.w_lo;
+    let data = AssemblyData {
+        beta: settings.beta,
+        eps,
+        w_lo: settings.w_lo,
+        w_hi_cost: match settings.objective {
+            Objective::ConditionNumber => 1.0,
+            Objective::L2Gain { w_hi_weight } => w_hi_weight / settings.w_lo,
+        },
+    };
+    let cut_level = settings.cut_fraction * eps;
+    // Normalised spacing of the verification grid, for spreading the cuts.
+    let spacing = 1.0 / (fine - 1).max(1) as f64;
+    let scale = SVector::<f64, N>::from_fn(|i, _| {
+        let w = x_box.hi()[i] - x_box.lo()[i];
+        if w > 0.0 {
+            1.0 / w
+        } else {
+            0.0
+        }
+    });
+
+    let mut rounds = Vec::new();
+    let mut round = 0;
+    let final_state = loop {
+        let prob = assemble(&layout, &samples, &data);
+        let out = solve(&prob, &settings.solver)?;
+        if out.status == SolveStatus::Infeasible {
+            return Err(MetricError::Infeasible {
+                status: out.clarabel_status,
+                beta: settings.beta,
+                round,
+                advice: RELAX_ADVICE,
+            });
+        }
+        if out.z.iter().any(|v| !v.is_finite()) {
+            return Err(MetricError::Solver(format!(
+                "clarabel returned a non-finite solution (status {}); tighten the solver settings or rescale w_lo",
+                out.clarabel_status
+            )));
+        }
+        let (w, l) = layout.decode::<N, M>(&out.z)?;
+        let w_hi_sdp = out.z.get(layout.w_hi).copied().unwrap_or(f64::NAN);
+        let gamma = layout.gamma.and_then(|g| out.z.get(g).copied());
+
+        // Verify at the verification samples and at the synthesis samples.
+        let checks: Vec<SampleCheck> = verify_samples
+            .iter()
+            .chain(samples.iter())
+            .map(|s| check_sample(&w, &l, settings.beta, gamma, s))
+            .collect();
+        let imposed = |c: &SampleCheck| c.l2.unwrap_or(c.contraction);
+        let verified_margin = checks.iter().map(imposed).fold(f64::INFINITY, |a, b| {
+            if b.is_nan() {
+                f64::NEG_INFINITY
+            } else {
+                a.min(b)
+            }
+        });
+
+        // Cuts among the verification points (one score per state point).
+        let mut candidates: Vec<(f64, usize)> = Vec::new();
+        for (pi, chunk) in checks[..verify_samples.len()]
+            .chunks(per_point.max(1))
+            .enumerate()
+        {
+            let mut score = f64::INFINITY;
+            for c in chunk {
+                let lmi = imposed(c).min(c.contraction);
+                let lmi = if lmi.is_nan() { f64::NEG_INFINITY } else { lmi };
+                if lmi < cut_level {
+                    score = score.min(lmi - cut_level);
+                }
+                let gross = !(c.w_min >= 0.5 * settings.w_lo && c.w_max <= 2.0 * w_hi_sdp);
+                if gross {
+                    score = f64::NEG_INFINITY;
+                }
+            }
+            if score < 0.0 {
+                candidates.push((score, pi));
+            }
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut chosen: Vec<SVector<f64, N>> = Vec::new();
+        if round < settings.max_rounds {
+            for &(_, pi) in &candidates {
+                if chosen.len() >= settings.max_cuts_per_round {
+                    break;
+                }
+                let Some(x) = verify_points.get(pi) else {
+                    continue;
+                };
+                let far = chosen.iter().all(|y| {
+                    let d = (x - y).component_mul(&scale);
+                    d.amax() > 1.5 * spacing
+                });
+                if far {
+                    chosen.push(*x);
+                }
+            }
+        }
+        rounds.push(RoundReport {
+            round,
+            state_points: points.len(),
+            samples: samples.len(),
+            cones: prob.blocks.len(),
+            variables: layout.n_vars,
+            status: out.status,
+            clarabel_status: out.clarabel_status.clone(),
+            iterations: out.iterations,
+            solve_time_s: out.solve_time_s,
+            wall_time_s: out.wall_time_s,
+            objective: out.objective,
+            verified_margin,
+            cuts_added: chosen.len(),
+        });
+        log::debug!(
+            "metric synthesis round {round}: {} samples, status {}, {} iterations, margin {verified_margin:e}, {} cuts",
+            samples.len(),
+            out.clarabel_status,
+            out.iterations,
+            chosen.len()
+        );
+        if chosen.is_empty() {
+            break (w, l, w_hi_sdp, gamma, checks, out);
+        }
+        for x in chosen {
+            points.push(x);
+            input_set.samples(plant, x, &mut samples)?;
+        }
+        round += 1;
+    };
+    let (w, l, w_hi_sdp, gamma, checks, out) = final_state;
+
+    // The certificate over all checked samples (verification + synthesis).
+    let all_samples: Vec<&Sample<N, M, P>> = verify_samples.iter().chain(samples.iter()).collect();
+    let mut margin = f64::INFINITY;
+    let mut worst_point = Vec::new();
+    let mut l2_margin: Option<f64> = None;
+    let mut l2_point = Vec::new();
+    let mut w_min = f64::INFINITY;
+    let mut w_min_point = Vec::new();
+    let mut w_max: f64 = 0.0;
+    for (c, s) in checks.iter().zip(&all_samples) {
+        let cm = if c.contraction.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            c.contraction
+        };
+        if cm < margin {
+            margin = cm;
+            worst_point = s.x.iter().copied().collect();
+        }
+        if let Some(v) = c.l2 {
+            let v = if v.is_nan() { f64::NEG_INFINITY } else { v };
+            if l2_margin.is_none_or(|m| v < m) {
+                l2_margin = Some(v);
+                l2_point = s.x.iter().copied().collect();
+            }
+        }
+        let wm = if c.w_min.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            c.w_min
+        };
+        if wm < w_min {
+            w_min = wm;
+            w_min_point = s.x.iter().copied().collect();
+        }
+        w_max = w_max.max(c.w_max);
+    }
+    let n_rounds = rounds.len() - 1;
+    let fail = |what, margin, point| MetricError::NotCertified {
+        what,
+        margin,
+        point,
+        rounds: n_rounds,
+        status: out.clarabel_status.clone(),
+        advice: RELAX_ADVICE,
+    };
+    if !(w_min > 0.0) {
+        return Err(fail("W", w_min, w_min_point));
+    }
+    if !(margin >= 0.0) {
+        return Err(fail("contraction LMI (tractable_con)", margin, worst_point));
+    }
+    let _ = l2_point;
+
+    let w_lo_cert = settings.w_lo.min(w_min);
+    let w_hi_cert = w_hi_sdp.max(w_max);
+    let owned: Vec<Sample<N, M, P>> = all_samples.iter().map(|s| **s).collect();
+    let (alpha, alpha_scale) = if l2 {
+        (alpha_at_scale_one(&w, &l, settings.beta, &owned), Some(1.0))
+    } else {
+        match best_alpha(&w, &l, settings.beta, &owned) {
+            Some((a, t)) => (Some(a), Some(t)),
+            None => (None, None),
+        }
+    };
+    let report = SynthesisReport {
+        plant: plant.name().to_string(),
+        objective: settings.objective,
+        beta: settings.beta,
+        w_states: layout.w_basis.vars().to_vec(),
+        w_degree: settings.w_degree,
+        l_states: layout.l_basis.vars().to_vec(),
+        l_degree: settings.l_degree,
+        imposed_margin: eps,
+        margin,
+        worst_point,
+        l2_margin,
+        w_lo: w_lo_cert,
+        w_hi: w_hi_cert,
+        condition_number: w_hi_cert / w_lo_cert,
+        w_hi_sdp,
+        alpha,
+        alpha_scale: if alpha.is_some() { alpha_scale } else { None },
+        alpha_sdp: gamma.map(|g| g.max(0.0).sqrt()),
+        rounds: n_rounds,
+        synthesis_points: points.len(),
+        verification_points: verify_points.len(),
+        solve_time_s: rounds.iter().map(|r| r.solve_time_s).sum(),
+        iterations: rounds.iter().map(|r| r.iterations).sum(),
+        round_reports: rounds,
+        total_time_s: start.elapsed().as_secs_f64(),
+        status: out.status,
+    };
+    let mut metric = Metric::new(w, l, settings.beta, x_box, w_lo_cert, w_hi_cert)?;
+    metric.alpha = alpha;
+    metric.report = Some(report);
+    Ok(metric)
+}
+
+/// The paper's Lotka-Volterra example in one call: [`LotkaVolterra::default`] with
+/// [`SynthesisSettings::lotka_volterra`] (condition-number objective, `beta = 0.1`,
+/// `W(x_2)` of degree 4, `L(x)` of degree 2, 12 x 12 grid).
+///
+/// # Errors
+/// As [`synthesize`].
+pub fn synthesize_lotka_volterra() -> Result<Metric<2, 1>, MetricError> {
+    synthesize(
+        &LotkaVolterra::default(),
+        &SynthesisSettings::lotka_volterra(),
+    )
+}
