@@ -1,0 +1,99 @@
+//! Solver settings.
+
+use serde::{Deserialize, Serialize};
+
+use crate::GeodesicError;
+
+/// Settings of the pseudospectral geodesic solver ([`crate::GeodesicSolver`]).
+///
+/// The default degree comes from the accuracy study in the crate documentation
+/// (section *Accuracy study*).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeodesicSettings {
+    /// Polynomial degree `D` of each coordinate of the path (`D >= 2`). The path has
+    /// `(D - 1) N` free values (its values at the interior Chebyshev-Gauss-Lobatto points).
+    pub degree: usize,
+    /// Number `K` of Clenshaw-Curtis quadrature nodes (Chebyshev-Gauss-Lobatto points of
+    /// `[0, 1]`) for the energy, `K >= D + 1`. With `K = D + 1` the quadrature nodes are the
+    /// interpolation nodes, so the box constraint holds exactly at every node where `M` is
+    /// evaluated.
+    pub nodes: usize,
+    /// Convergence tolerance on the infinity norm of the projected gradient of the discrete
+    /// energy with respect to the free node values, relative to `max(1, E)`.
+    pub tolerance: f64,
+    /// Cap on Newton iterations (each iteration evaluates the gradient once).
+    pub max_iterations: usize,
+    /// Cap on backtracking halvings in one line search.
+    pub max_line_search: usize,
+    /// Armijo sufficient-decrease constant in `(0, 1/2)`.
+    pub armijo: f64,
+}
+
+impl Default for GeodesicSettings {
+    fn default() -> Self {
+        Self {
+            degree: 8,
+            nodes: 9,
+            tolerance: 1e-10,
+            max_iterations: 50,
+            max_line_search: 30,
+            armijo: 1e-4,
+        }
+    }
+}
+
+impl GeodesicSettings {
+    /// Settings of degree `D` with the default `K = D + 1` quadrature nodes.
+    pub fn with_degree(degree: usize) -> Self {
+        Self {
+            degree,
+            nodes: degree + 1,
+            ..Self::default()
+        }
+    }
+
+    /// Check the settings.
+    ///
+    /// # Errors
+    /// [`GeodesicError::InvalidSettings`] naming the field: `degree < 2` or `> 64`,
+    /// `nodes < degree + 1` or `> 256`, a tolerance that is not finite and positive,
+    /// `max_iterations == 0`, or `armijo` outside `(0, 1/2)`.
+    pub fn validate(&self) -> Result<(), GeodesicError> {
+        let bad = |field, value: f64, reason| {
+            Err(GeodesicError::InvalidSettings {
+                field,
+                value,
+                reason,
+            })
+        };
+        if self.degree < 2 || self.degree > 64 {
+            return bad(
+                "degree",
+                self.degree as f64,
+                "the path degree D must lie in 2..=64",
+            );
+        }
+        if self.nodes < self.degree + 1 || self.nodes > 256 {
+            return bad(
+                "nodes",
+                self.nodes as f64,
+                "the quadrature needs degree + 1 <= K <= 256 nodes",
+            );
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return bad(
+                "tolerance",
+                self.tolerance,
+                "must be finite and positive (e.g. 1e-10)",
+            );
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", 0.0, "must be at least 1");
+        }
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return bad("armijo", self.armijo, "must lie in (0, 0.5), e.g. 1e-4");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,707 @@
+//! The pseudospectral geodesic solver: workspace, warm starts, projected Newton iterations
+//! (eqs. Riemannian distance and energy, geodesic).
+
+use ctmpc_metric::RiemannianMetric;
+use ctmpc_model::BoxSet;
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::linalg::{cholesky_into, cholesky_solve};
+use crate::nodes::{clenshaw_curtis_weights, lagrange_matrices, lobatto_points};
+use crate::{Endpoint, GeodesicError, GeodesicSettings};
+
+/// How to initialise the path of a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WarmStart {
+    /// The straight line `c(s) = x* + s (x - x*)`.
+    Cold,
+    /// The last path of this solver with its endpoints shifted affinely onto the new
+    /// endpoints (node `j` moves by `(1 - s_j) dx* + s_j dx`) and projected onto the
+    /// domain. Falls back to [`WarmStart::Cold`] when there is no previous path or the
+    /// shifted path leaves the region where `W` is positive definite.
+    Previous,
+}
+
+/// How a solve ended. Not converging is a status, not an error: the report then holds the
+/// best (lowest-energy) path found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum GeodesicStatus {
+    /// The projected gradient met the tolerance.
+    Converged,
+    /// The iteration cap was reached; the path is the best found.
+    MaxIterations,
+    /// The line search could not decrease the energy further (round-off level or a
+    /// degenerate metric); the path is the best found.
+    Stalled,
+}
+
+/// The outcome of one geodesic solve. `Copy`, no heap data.
+///
+/// The path itself stays in the solver: [`GeodesicSolver::path`] and
+/// [`GeodesicSolver::path_derivative`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GeodesicReport<const N: usize> {
+    /// How the solve ended.
+    pub status: GeodesicStatus,
+    /// The Riemannian distance `d(x, x*) = sqrt(E)` (eq. Riemannian distance and energy;
+    /// on a geodesic, parametrised at constant speed, length and `sqrt(E)` coincide).
+    pub distance: f64,
+    /// The (discrete) energy `E = sum_k w_k c_s(s_k)^T M(c(s_k)) c_s(s_k)`.
+    pub energy: f64,
+    /// Newton iterations (gradient evaluations) used; a straight line that is already a
+    /// geodesic counts 1.
+    pub iterations: usize,
+    /// Infinity norm of the projected gradient of `E` over the free node values at the
+    /// returned path.
+    pub gradient_norm: f64,
+    /// First variation `dE/dx`: the exact derivative of the discrete minimal energy with
+    /// respect to the endpoint `gamma(1) = x` (envelope theorem), the discrete form of
+    /// `2 M(x) gamma_s(1)`.
+    pub de_dx: SVector<f64, N>,
+    /// First variation `dE/dx*`, the discrete form of `-2 M(x*) gamma_s(0)`.
+    pub de_dx_star: SVector<f64, N>,
+    /// The start actually used (a requested warm start may fall back to cold).
+    pub start: WarmStart,
+    /// How many free node components ended on the boundary of the metric's domain.
+    pub active_bounds: usize,
+}
+
+impl<const N: usize> GeodesicReport<N> {
+    /// `d d / d x = (dE/dx) / (2 d)`; zero when `d = 0` (where `d` is not differentiable).
+    pub fn dd_dx(&self) -> SVector<f64, N> {
+        if self.distance > 0.0 {
+            self.de_dx / (2.0 * self.distance)
+        } else {
+            SVector::zeros()
+        }
+    }
+
+    /// `d d / d x* = (dE/dx*) / (2 d)`; zero when `d = 0`.
+    pub fn dd_dx_star(&self) -> SVector<f64, N> {
+        if self.distance > 0.0 {
+            self.de_dx_star / (2.0 * self.distance)
+        } else {
+            SVector::zeros()
+        }
+    }
+}
+
+/// Pseudospectral geodesic solver for an `N`-dimensional state (eq. geodesic).
+///
+/// Each coordinate of the path `c(s)`, `s in [0, 1]`, is a polynomial of degree `D`
+/// (a Chebyshev series), represented by its values `p_0, ..., p_D` at the `D + 1`
+/// Chebyshev-Gauss-Lobatto points; `p_0 = x*` and `p_D = x` are fixed, the `(D - 1) N`
+/// interior values are the unknowns. The energy is integrated by Clenshaw-Curtis
+/// quadrature on `K` Chebyshev-Gauss-Lobatto nodes and minimised by projected Newton
+/// (exact Hessian from `W`, `dW`, `d^2W`), the interior values kept inside the metric's
+/// domain.
+///
+/// # Workspace
+/// Allocated once in [`GeodesicSolver::new`], reused by every solve (a solve does not touch
+/// the heap except to build an error):
+/// - interpolation nodes (`D + 1`), quadrature nodes and weights (`K`);
+/// - the `K x (D + 1)` interpolation and differentiation matrices;
+/// - node values of the current and trial paths, the path and its `s`-derivative at the
+///   quadrature nodes, `M` and the per-node Hessian blocks (`K` small fixed-size matrices);
+/// - the `(D - 1) N` gradient, step and active-set vectors and the dense Hessian and its
+///   Cholesky factor;
+/// - the last path, for [`WarmStart::Previous`].
+#[derive(Debug, Clone)]
+pub struct GeodesicSolver<const N: usize> {
+    settings: GeodesicSettings,
+    degree: usize,
+    interp_s: Vec<f64>,
+    quad_s: Vec<f64>,
+    weights: Vec<f64>,
+    phi: DMatrix<f64>,
+    psi: DMatrix<f64>,
+    identity: bool,
+    nodes: Vec<SVector<f64, N>>,
+    trial: Vec<SVector<f64, N>>,
+    c: Vec<SVector<f64, N>>,
+    v: Vec<SVector<f64, N>>,
+    m: Vec<SMatrix<f64, N, N>>,
+    tc: Vec<SVector<f64, N>>,
+    tv: Vec<SVector<f64, N>>,
+    tm: Vec<SMatrix<f64, N, N>>,
+    vgrad: Vec<SVector<f64, N>>,
+    cgrad: Vec<SVector<f64, N>>,
+    blk_a: Vec<SMatrix<f64, N, N>>,
+    blk_b: Vec<SMatrix<f64, N, N>>,
+    blk_c: Vec<SMatrix<f64, N, N>>,
+    grad: DVector<f64>,
+    step: DVector<f64>,
+    active: Vec<bool>,
+    hess: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    has_previous: bool,
+}
+
+/// Why a path could not be evaluated: a node outside the domain or `W` not PD there.
+#[derive(Debug, Clone, Copy)]
+struct NodeFailure {
+    node: usize,
+}
+
+impl<const N: usize> GeodesicSolver<N> {
+    /// Build the workspace for the given settings.
+    ///
+    /// # Errors
+    /// [`GeodesicError::InvalidSettings`] from [`GeodesicSettings::validate`], or when
+    /// `N == 0`.
+    pub fn new(settings: GeodesicSettings) -> Result<Self, GeodesicError> {
+        settings.validate()?;
+        if N == 0 {
+            return Err(GeodesicError::InvalidSettings {
+                field: "N",
+                value: 0.0,
+                reason: "the state dimension must be at least 1",
+            });
+        }
+        let degree = settings.degree;
+        let k = settings.nodes;
+        let interp_s = lobatto_points(degree);
+        let quad_s = lobatto_points(k - 1);
+        let weights = clenshaw_curtis_weights(k - 1);
+        let (phi, psi) = lagrange_matrices(&interp_s, &quad_s);
+        let identity = k == degree + 1;
+        let nv = (degree - 1) * N;
+        Ok(Self {
+            settings,
+            degree,
+            interp_s,
+            quad_s,
+            weights,
+            phi,
+            psi,
+            identity,
+            nodes: vec![SVector::zeros(); degree + 1],
+            trial: vec![SVector::zeros(); degree + 1],
+            c: vec![SVector::zeros(); k],
+            v: vec![SVector::zeros(); k],
+            m: vec![SMatrix::zeros(); k],
+            tc: vec![SVector::zeros(); k],
+            tv: vec![SVector::zeros(); k],
+            tm: vec![SMatrix::zeros(); k],
+            vgrad: vec![SVector::zeros(); k],
+            cgrad: vec![SVector::zeros(); k],
+            blk_a: vec![SMatrix::zeros(); k],
+            blk_b: vec![SMatrix::zeros(); k],
+            blk_c: vec![SMatrix::zeros(); k],
+            grad: DVector::zeros(nv),
+            step: DVector::zeros(nv),
+            active: vec![false; nv],
+            hess: DMatrix::zeros(nv, nv),
+            chol: DMatrix::zeros(nv, nv),
+            has_previous: false,
+        })
+    }
+
+    /// The settings the workspace was built for.
+    pub fn settings(&self) -> &GeodesicSettings {
+        &self.settings
+    }
+
+    /// Forget the last path: the next [`WarmStart::Previous`] solve starts cold.
+    pub fn reset(&mut self) {
+        self.has_previous = false;
+    }
+
+    /// Whether a previous path is available for [`WarmStart::Previous`].
+    pub fn has_previous(&self) -> bool {
+        self.has_previous
+    }
+
+    /// The quadrature nodes `s_k` in `[0, 1]` (increasing; `s_0 = 0`, `s_{K-1} = 1`).
+    pub fn quadrature_nodes(&self) -> &[f64] {
+        &self.quad_s
+    }
+
+    /// The Clenshaw-Curtis weights `w_k` on `[0, 1]` (they sum to 1).
+    pub fn quadrature_weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// The interpolation nodes (Chebyshev-Gauss-Lobatto points of `[0, 1]`, `D + 1`).
+    pub fn interpolation_nodes(&self) -> &[f64] {
+        &self.interp_s
+    }
+
+    /// The path's values at the interpolation nodes (`p_0 = x*`, `p_D = x`) after the
+    /// last solve.
+    pub fn node_values(&self) -> &[SVector<f64, N>] {
+        &self.nodes
+    }
+
+    /// The path `gamma(s_k)` at the quadrature nodes after the last solve.
+    pub fn path(&self) -> &[SVector<f64, N>] {
+        &self.c
+    }
+
+    /// The derivative `gamma_s(s_k)` at the quadrature nodes after the last solve.
+    pub fn path_derivative(&self) -> &[SVector<f64, N>] {
+        &self.v
+    }
+
+    /// The path at an arbitrary `s in [0, 1]` (barycentric interpolation of the node
+    /// values of the last solve); `s` is clamped to `[0, 1]`.
+    pub fn path_at(&self, s: f64) -> SVector<f64, N> {
+        let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, 1.0) };
+        let n = self.degree;
+        let mut num = SVector::<f64, N>::zeros();
+        let mut den = 0.0;
+        for (j, &sj) in self.interp_s.iter().enumerate() {
+            let diff = s - sj;
+            if diff.abs() <= 1e-15 {
+                return self.nodes[j];
+            }
+            let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
+            let lam = if j == 0 || j == n { 0.5 * sign } else { sign };
+            let r = lam / diff;
+            num += self.nodes[j] * r;
+            den += r;
+        }
+        num / den
+    }
+
+    /// Compute the geodesic from `gamma(0) = x_star` to `gamma(1) = x` under `metric`
+    /// (eq. geodesic) and the Riemannian distance and energy (eq. Riemannian distance and
+    /// energy), keeping the path in `metric.domain()`.
+    ///
+    /// Algorithm (projected Newton, Bertsekas 1982):
+    /// ```text
+    /// p <- straight line or shifted previous path
+    /// repeat
+    ///     g, H <- gradient and exact Hessian of E(p) (dM = -M dW M, d2M likewise)
+    ///     stop if |p - P(p - g)|_inf <= tol max(1, E)        (P: projection on the box)
+    ///     A <- free values at a bound with g pointing outward
+    ///     solve (H_FF + tau I) d_F = g_F (tau = 0 unless H_FF is not PD), d_A = g_A / H_AA
+    ///     backtrack alpha = 1, 1/2, ... until E(P(p - alpha d)) satisfies Armijo and
+    ///     every quadrature node lies in the domain with W positive definite
+    /// ```
+    ///
+    /// # Errors
+    /// [`GeodesicError::NonFinite`] for a NaN or infinite endpoint,
+    /// [`GeodesicError::OutsideDomain`] for an endpoint outside `metric.domain()`,
+    /// [`GeodesicError::NotPositiveDefinite`] when `W` is not positive definite at a node
+    /// of the straight line (inside the domain, so the metric is invalid there).
+    pub fn solve<Mt: RiemannianMetric<N> + ?Sized>(
+        &mut self,
+        metric: &Mt,
+        x_star: &SVector<f64, N>,
+        x: &SVector<f64, N>,
+        start: WarmStart,
+    ) -> Result<GeodesicReport<N>, GeodesicError> {
+        check_finite("x_star", x_star)?;
+        check_finite("x", x)?;
+        let domain = metric.domain();
+        check_domain(&domain, Endpoint::Reference, x_star)?;
+        check_domain(&domain, Endpoint::State, x)?;
+        let d = self.degree;
+
+        // Initial path.
+        let mut used = WarmStart::Cold;
+        let mut energy = f64::NAN;
+        if start == WarmStart::Previous && self.has_previous {
+            let dx_star = x_star - self.nodes[0];
+            let dx = x - self.nodes[d];
+            for j in 0..=d {
+                let s = self.interp_s[j];
+                let p = self.nodes[j] + dx_star * (1.0 - s) + dx * s;
+                self.trial[j] = domain.project(&p);
+            }
+            self.trial[0] = *x_star;
+            self.trial[d] = *x;
+            if let Ok(e) = self.evaluate_trial(metric, &domain) {
+                self.accept_trial();
+                energy = e;
+                used = WarmStart::Previous;
+            }
+        }
+        self.has_previous = false;
+        if used == WarmStart::Cold {
+            for j in 0..=d {
+                let s = self.interp_s[j];
+                self.trial[j] = x_star + (x - x_star) * s;
+            }
+            self.trial[0] = *x_star;
+            self.trial[d] = *x;
+            match self.evaluate_trial(metric, &domain) {
+                Ok(e) => {
+                    self.accept_trial();
+                    energy = e;
+                }
+                Err(f) => {
+                    let node = f.node;
+                    return Err(GeodesicError::NotPositiveDefinite {
+                        node,
+                        s: self.quad_s.get(node).copied().unwrap_or(f64::NAN),
+                        point: self
+                            .tc
+                            .get(node)
+                            .map(|p| p.iter().copied().collect())
+                            .unwrap_or_default(),
+                    });
+                }
+            }
+        }
+
+        let tol = self.settings.tolerance;
+        let mut iterations = 0;
+        let status;
+        let mut pg_norm;
+        loop {
+            iterations += 1;
+            self.derivatives(metric);
+            pg_norm = self.projected_gradient_norm(&domain);
+            if pg_norm <= tol * energy.max(1.0) {
+                status = GeodesicStatus::Converged;
+                break;
+            }
+            if iterations >= self.settings.max_iterations {
+                status = GeodesicStatus::MaxIterations;
+                break;
+            }
+            match self.newton_step(metric, &domain, energy, pg_norm) {
+                Some(e) => energy = e,
+                None => {
+                    status = GeodesicStatus::Stalled;
+                    break;
+                }
+            }
+        }
+
+        let (de_dx_star, de_dx) = self.endpoint_gradients();
+        let active_bounds = self.count_active(&domain);
+        self.has_previous = true;
+        let energy = energy.max(0.0);
+        Ok(GeodesicReport {
+            status,
+            distance: energy.sqrt(),
+            energy,
+            iterations,
+            gradient_norm: pg_norm,
+            de_dx,
+            de_dx_star,
+            start: used,
+            active_bounds,
+        })
+    }
+
+    /// Evaluate the trial node values: path at the quadrature nodes, `M` there, energy.
+    fn evaluate_trial<Mt: RiemannianMetric<N> + ?Sized>(
+        &mut self,
+        metric: &Mt,
+        domain: &BoxSet<N>,
+    ) -> Result<f64, NodeFailure> {
+        let k = self.quad_s.len();
+        let dp1 = self.degree + 1;
+        for q in 0..k {
+            let mut cq = SVector::<f64, N>::zeros();
+            let mut vq = SVector::<f64, N>::zeros();
+            for j in 0..dp1 {
+                let ps = self.psi[(q, j)];
+                vq += self.trial[j] * ps;
+                if !self.identity {
+                    cq += self.trial[j] * self.phi[(q, j)];
+                }
+            }
+            if self.identity {
+                cq = self.trial[q];
+            }
+            self.tc[q] = cq;
+            self.tv[q] = vq;
+        }
+        let mut e = 0.0;
+        for q in 0..k {
+            let cq = self.tc[q];
+            if !domain.contains(&cq) {
+                return Err(NodeFailure { node: q });
+            }
+            let w = metric.w(&cq);
+            let Some(ch) = w.cholesky() else {
+                return Err(NodeFailure { node: q });
+            };
+            let mq = ch.inverse();
+            let vq = self.tv[q];
+            let eq = vq.dot(&(mq * vq));
+            if !eq.is_finite() {
+                return Err(NodeFailure { node: q });
+            }
+            self.tm[q] = mq;
+            e += self.weights[q] * eq;
+        }
+        Ok(e)
+    }
+
+    /// Make the trial path the current one (swaps buffers, no allocation).
+    fn accept_trial(&mut self) {
+        std::mem::swap(&mut self.nodes, &mut self.trial);
+        std::mem::swap(&mut self.c, &mut self.tc);
+        std::mem::swap(&mut self.v, &mut self.tv);
+        std::mem::swap(&mut self.m, &mut self.tm);
+    }
+
+    /// Gradient and exact Hessian of the discrete energy at the current path.
+    ///
+    /// Per node, with `y = M v`, `q_i = dW_i y`: `dE/dv = 2 w y`,
+    /// `dE/dc_i = -w y^T q_i`, and the Hessian blocks `E_vv = 2 w M`,
+    /// `E_vc = -2 w M Q`, `E_cc[i][l] = w (2 q_i^T M q_l - y^T d2W_il y)`.
+    fn derivatives<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
+        let k = self.quad_s.len();
+        for q in 0..k {
+            let cq = self.c[q];
+            let mq = self.m[q];
+            let y = mq * self.v[q];
+            let mut qm = SMatrix::<f64, N, N>::zeros();
+            for i in 0..N {
+                let qi = metric.dw(&cq, i) * y;
+                qm.set_column(i, &qi);
+            }
+            let mut g = SVector::<f64, N>::zeros();
+            for i in 0..N {
+                g[i] = -y.dot(&qm.column(i));
+            }
+            let mqm = mq * qm;
+            let mut s = qm.transpose() * mqm * 2.0;
+            for i in 0..N {
+                for l in i..N {
+                    let h = y.dot(&(metric.d2w(&cq, i, l) * y));
+                    s[(i, l)] -= h;
+                    if l != i {
+                        s[(l, i)] -= h;
+                    }
+                }
+            }
+            let w = self.weights[q];
+            self.vgrad[q] = y * (2.0 * w);
+            self.cgrad[q] = g * w;
+            self.blk_a[q] = mq * (2.0 * w);
+            self.blk_b[q] = mqm * (-2.0 * w);
+            self.blk_c[q] = s * w;
+        }
+        let d = self.degree;
+        // Gradient over interior nodes j = 1..D-1.
+        for j in 1..d {
+            let mut gj = SVector::<f64, N>::zeros();
+            for q in 0..k {
+                gj += self.vgrad[q] * self.psi[(q, j)];
+                if !self.identity {
+                    gj += self.cgrad[q] * self.phi[(q, j)];
+                }
+            }
+            if self.identity {
+                gj += self.cgrad[j];
+            }
+            for a in 0..N {
+                self.grad[(j - 1) * N + a] = gj[a];
+            }
+        }
+        // Hessian blocks (j, l), j <= l, interior.
+        for j in 1..d {
+            for l in j..d {
+                let mut h = SMatrix::<f64, N, N>::zeros();
+                for q in 0..k {
+                    let pj = self.psi[(q, j)];
+                    let pl = self.psi[(q, l)];
+                    h += self.blk_a[q] * (pj * pl);
+                    if !self.identity {
+                        let fj = self.phi[(q, j)];
+                        let fl = self.phi[(q, l)];
+                        h += self.blk_b[q] * (pj * fl);
+                        h += self.blk_b[q].transpose() * (fj * pl);
+                        h += self.blk_c[q] * (fj * fl);
+                    }
+                }
+                if self.identity {
+                    // Phi = I: q = l in the E_vc term, q = j in the E_cv term.
+                    h += self.blk_b[l] * self.psi[(l, j)];
+                    h += self.blk_b[j].transpose() * self.psi[(j, l)];
+                    if j == l {
+                        h += self.blk_c[j];
+                    }
+                }
+                let (r0, c0) = ((j - 1) * N, (l - 1) * N);
+                for a in 0..N {
+                    for b in 0..N {
+                        self.hess[(r0 + a, c0 + b)] = h[(a, b)];
+                        self.hess[(c0 + b, r0 + a)] = h[(a, b)];
+                    }
+                }
+            }
+        }
+    }
+
+    /// `dE/dp_0` and `dE/dp_D` at the current path (needs [`Self::derivatives`]).
+    fn endpoint_gradients(&self) -> (SVector<f64, N>, SVector<f64, N>) {
+        let k = self.quad_s.len();
+        let d = self.degree;
+        let mut g0 = SVector::<f64, N>::zeros();
+        let mut gd = SVector::<f64, N>::zeros();
+        for q in 0..k {
+            g0 += self.vgrad[q] * self.psi[(q, 0)] + self.cgrad[q] * self.phi[(q, 0)];
+            gd += self.vgrad[q] * self.psi[(q, d)] + self.cgrad[q] * self.phi[(q, d)];
+        }
+        (g0, gd)
+    }
+
+    fn projected_gradient_norm(&self, domain: &BoxSet<N>) -> f64 {
+        let mut norm: f64 = 0.0;
+        for j in 1..self.degree {
+            for a in 0..N {
+                let i = (j - 1) * N + a;
+                let z = self.nodes[j][a];
+                let g = self.grad[i];
+                let p = (z - g).clamp(domain.lo()[a], domain.hi()[a]);
+                norm = norm.max((z - p).abs());
+            }
+        }
+        norm
+    }
+
+    fn count_active(&self, domain: &BoxSet<N>) -> usize {
+        let mut n = 0;
+        for j in 1..self.degree {
+            for a in 0..N {
+                let z = self.nodes[j][a];
+                if z <= domain.lo()[a] || z >= domain.hi()[a] {
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    /// One projected Newton step with backtracking. Returns the new energy, or `None`
+    /// when no step decreases the energy.
+    fn newton_step<Mt: RiemannianMetric<N> + ?Sized>(
+        &mut self,
+        metric: &Mt,
+        domain: &BoxSet<N>,
+        energy: f64,
+        pg_norm: f64,
+    ) -> Option<f64> {
+        let d = self.degree;
+        let nv = (d - 1) * N;
+        // Active set (Bertsekas' epsilon-active bounds).
+        for j in 1..d {
+            for a in 0..N {
+                let i = (j - 1) * N + a;
+                let (lo, hi) = (domain.lo()[a], domain.hi()[a]);
+                let eps = pg_norm.min(1e-3 * (hi - lo));
+                let z = self.nodes[j][a];
+                let g = self.grad[i];
+                self.active[i] = (z <= lo + eps && g > 0.0) || (z >= hi - eps && g < 0.0);
+            }
+        }
+        // Reduced Hessian: decouple active variables.
+        let mut max_diag: f64 = 0.0;
+        for i in 0..nv {
+            max_diag = max_diag.max(self.hess[(i, i)].abs());
+        }
+        if !(max_diag > 0.0 && max_diag.is_finite()) {
+            max_diag = 1.0;
+        }
+        for i in 0..nv {
+            if self.active[i] {
+                let hii = self.hess[(i, i)];
+                for r in 0..nv {
+                    self.hess[(r, i)] = 0.0;
+                    self.hess[(i, r)] = 0.0;
+                }
+                self.hess[(i, i)] = if hii > 0.0 { hii } else { max_diag };
+            }
+        }
+        let mut shift = 0.0;
+        let mut factored = false;
+        for _ in 0..40 {
+            if cholesky_into(&self.hess, shift, &mut self.chol) {
+                factored = true;
+                break;
+            }
+            shift = if shift == 0.0 {
+                1e-10 * max_diag
+            } else {
+                shift * 10.0
+            };
+        }
+        if !factored {
+            return None;
+        }
+        self.step.copy_from(&self.grad);
+        cholesky_solve(&self.chol, &mut self.step);
+        let mut slope = 0.0;
+        for i in 0..nv {
+            if !self.active[i] {
+                slope += self.grad[i] * self.step[i];
+            }
+        }
+        let sigma = self.settings.armijo;
+        let mut alpha = 1.0;
+        for _ in 0..=self.settings.max_line_search {
+            self.trial[0] = self.nodes[0];
+            self.trial[d] = self.nodes[d];
+            let mut active_decrease = 0.0;
+            for j in 1..d {
+                let mut p = self.nodes[j];
+                for a in 0..N {
+                    let i = (j - 1) * N + a;
+                    let z = p[a];
+                    let zn = (z - alpha * self.step[i]).clamp(domain.lo()[a], domain.hi()[a]);
+                    if self.active[i] {
+                        active_decrease += self.grad[i] * (z - zn);
+                    }
+                    p[a] = zn;
+                }
+                self.trial[j] = p;
+            }
+            let predicted = alpha * slope + active_decrease;
+            if let Ok(e) = self.evaluate_trial(metric, domain) {
+                let roundoff = 1e-13 * energy.abs().max(1e-300);
+                if e <= energy - sigma * predicted
+                    || (predicted <= roundoff && e <= energy + roundoff)
+                {
+                    self.accept_trial();
+                    return Some(e);
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
+    }
+}
+
+pub(crate) fn check_finite<const N: usize>(
+    what: &'static str,
+    z: &SVector<f64, N>,
+) -> Result<(), GeodesicError> {
+    match z.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(GeodesicError::NonFinite {
+            what,
+            index,
+            value: z[index],
+        }),
+    }
+}
+
+fn check_domain<const N: usize>(
+    domain: &BoxSet<N>,
+    endpoint: Endpoint,
+    z: &SVector<f64, N>,
+) -> Result<(), GeodesicError> {
+    for i in 0..N {
+        let (lo, hi) = (domain.lo()[i], domain.hi()[i]);
+        if !(z[i] >= lo && z[i] <= hi) {
+            return Err(GeodesicError::OutsideDomain {
+                endpoint,
+                index: i,
+                value: z[i],
+                lo,
+                hi,
+            });
+        }
+    }
+    Ok(())
+}
