@@ -1,1 +1,45 @@
-//! ctmpc-sim (under construction).
+//! # ctmpc-sim: closed-loop experiments, scenarios, baselines, plots and the `ctmpc` command
+//!
+//! The top layer of ctmpc. It makes the paper's Section V reproducible: the discrete
+//! Lotka-Volterra model (eq. sim:sys) with the disturbance
+//! `nu_k = 0.1 sin(0.1 k) + 0.1 w_k` acting on the plant and measured exactly, a forecast
+//! that models it with `w = 0`, a reference orbit from `x*_0 = (0.99, 0.99)` under
+//! `u* = nu* = 0`, and the contraction-constrained MPC (eqs. EMPCini, cc_predH, EMPCu) with
+//! `N = 5`, `l = |u|^2`, `beta = 0.1`, compared with baselines.
+//!
+//! The closed loop ([`simulate`]) runs, for `k = 0..T`,
+//!
+//! ```text
+//! u_k     = controller(x_k, (nu_k, nu_hat_{k+1}, ..., nu_hat_{k+N-1}), (x*_k, ..., x*_{k+N}))
+//! x_{k+1} = f(x_k) + B_u u_k + B_nu nu_k                        (eq. sys_dist_nom)
+//! ```
+//!
+//! and records every step ([`Run`]): state, reference, input, disturbance, forecast, the
+//! Riemannian distance `d(x_k, x*_k)` (eq. Riemannian distance and energy), the
+//! controller's status, whether a fallback was used, and the step time. On each run it
+//! checks the theory ([`TheoryCheck`]): the exponential bound of Cor. cccontroller,
+//! `|x_k - x*_k| <= (1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|`, the Riemannian bound
+//! `d_k <= (1-beta)^{k/2} d_0` (eq. shrinking_Rdist), and the empirical L2 ratio
+//! `sum |x - x*| / sum |nu - nu_hat|` against `alpha` (Prop. dd_cc, eq. bounded dist
+//! response).
+//!
+//! Scenarios are TOML files ([`Scenario`]); any controller implements the small
+//! [`Controller`] trait; plots are drawn with plotters ([`plot`]).
+#![deny(missing_docs)]
+
+mod controller;
+mod distance;
+pub mod output;
+pub mod plot;
+mod error;
+mod runner;
+pub mod scenario;
+pub mod series;
+mod summary;
+
+pub use controller::{feedforward_input, Controller, ControllerFailure, Decision, OpenLoop, StepContext};
+pub use distance::{DistanceMeasure, Euclidean, StraightLineLength};
+pub use error::SimError;
+pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
+pub use scenario::{ControllerKind, Scenario, ScenarioPlant};
+pub use summary::{quantile, Summary, TheoryCheck};

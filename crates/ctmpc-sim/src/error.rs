@@ -1,0 +1,137 @@
+//! The error type of `ctmpc-sim`.
+
+use std::path::PathBuf;
+
+use ctmpc_model::ModelError;
+
+/// Everything that can go wrong when a scenario is read, a closed loop is run or its
+/// outputs are written. A controller that fails at a step is *not* an error of the run
+/// by itself: it is recorded in the step's record and ends the run with
+/// [`SimError::ControllerFailed`] only when the controller offers no fallback input.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A file could not be read or written.
+    #[error("cannot {action} `{path}`: {source}; check that the path exists and is accessible")]
+    Io {
+        /// `read`, `write` or `create directory`.
+        action: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A scenario file is not valid TOML, or a key is unknown, missing or has the wrong
+    /// type. `line` and `column` are 1-based and point at the offending key or value.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The scenario file (or `<string>` when parsed from memory).
+        path: String,
+        /// The line of the offending key or value.
+        line: usize,
+        /// The column.
+        column: usize,
+        /// What is wrong, as the TOML reader says it (names the key).
+        message: String,
+    },
+    /// A scenario value is well-formed but not admissible.
+    #[error("scenario: `{key}` {reason}")]
+    Invalid {
+        /// The key, as a dotted path (`controller.horizon`).
+        key: String,
+        /// What is wrong and what to change.
+        reason: String,
+    },
+    /// A vector in the scenario has the wrong number of components for the plant.
+    #[error("scenario: `{key}` has {got} components but the plant needs {expected}")]
+    Dimension {
+        /// The key, as a dotted path.
+        key: String,
+        /// The plant's dimension.
+        expected: usize,
+        /// The number of values given.
+        got: usize,
+    },
+    /// A recorded series (CSV) has a line that is not a number, or the wrong columns.
+    #[error("{path}:{line}: {reason}")]
+    Csv {
+        /// The CSV file.
+        path: PathBuf,
+        /// The 1-based line.
+        line: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A recorded series or a forecast is shorter than the run needs.
+    #[error("{what} holds {got} values but the run needs {needed} (T + N = steps + horizon); supply a longer series or reduce `steps` or `controller.horizon`")]
+    TooShort {
+        /// Which series.
+        what: String,
+        /// The number of values needed.
+        needed: usize,
+        /// The number available.
+        got: usize,
+    },
+    /// A controller failed at a step and had no fallback input; the run stopped there.
+    /// The steps before it are in the run's record.
+    #[error("controller `{controller}` failed at step {step}: {message}")]
+    ControllerFailed {
+        /// The controller's name.
+        controller: String,
+        /// The step index `k`.
+        step: usize,
+        /// The controller's message.
+        message: String,
+    },
+    /// A feature of the scenario that needs a lower layer which this build cannot serve.
+    #[error("{what} is not available: {reason}")]
+    Unavailable {
+        /// What was asked for.
+        what: String,
+        /// Why, and what to use instead.
+        reason: String,
+    },
+    /// A plot could not be drawn.
+    #[error("plot `{path}`: {message}")]
+    Plot {
+        /// The output file.
+        path: PathBuf,
+        /// The drawing backend's message.
+        message: String,
+    },
+    /// JSON (de)serialisation failed (a run or a metric file).
+    #[error("JSON `{path}`: {source}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The serde_json error (names line and column when reading).
+        #[source]
+        source: serde_json::Error,
+    },
+    /// An error from the plant layer (dynamics, boxes, references, disturbances).
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// An error from the metric layer.
+    #[error(transparent)]
+    Metric(#[from] ctmpc_metric::MetricError),
+}
+
+impl SimError {
+    /// An [`SimError::Invalid`] from a key and a reason.
+    pub(crate) fn invalid(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid {
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`SimError::Io`] from an action, a path and the OS error.
+    pub(crate) fn io(action: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            action,
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,102 @@
+//! Writing a run as CSV and JSON.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::{Run, SimError};
+
+/// The run as CSV text: one header line, one line per step.
+///
+/// Columns: `k`, `x1..xN`, `xref1..xrefN`, `u1..uM`, `uref1..urefM`, `nu1..nuP` (actual,
+/// measured), `nu_det1..` (deterministic part), `nu_pred1..` (one-step-ahead forecast),
+/// `distance`, `error_norm`, `status`, `fallback`, `iterations`, `step_time_s`,
+/// `state_in_box`, `input_in_box`, `note`.
+pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> String {
+    let mut s = String::from("k");
+    for (prefix, n) in [
+        ("x", N),
+        ("xref", N),
+        ("u", M),
+        ("uref", M),
+        ("nu", P),
+        ("nu_det", P),
+        ("nu_pred", P),
+    ] {
+        for i in 1..=n {
+            let _ = write!(s, ",{prefix}{i}");
+        }
+    }
+    s.push_str(",distance,error_norm,status,fallback,iterations,step_time_s,state_in_box,input_in_box,note\n");
+    for r in &run.steps {
+        let _ = write!(s, "{}", r.k);
+        let cols = r
+            .state
+            .iter()
+            .chain(r.reference.iter())
+            .chain(r.input.iter())
+            .chain(r.reference_input.iter())
+            .chain(r.disturbance.iter())
+            .chain(r.deterministic.iter())
+            .chain(r.predicted.iter());
+        for v in cols {
+            let _ = write!(s, ",{v:e}");
+        }
+        let note = r.note.as_deref().unwrap_or("").replace([',', '\n', '"'], " ");
+        let _ = writeln!(
+            s,
+            ",{:e},{:e},{},{},{},{:e},{},{},{}",
+            r.distance,
+            r.error_norm,
+            r.status,
+            r.fallback,
+            r.iterations,
+            r.step_time,
+            r.state_in_box,
+            r.input_in_box,
+            note
+        );
+    }
+    s
+}
+
+/// Write `text` to `path`, creating the folder.
+///
+/// # Errors
+/// [`SimError::Io`].
+pub fn write_text(path: &Path, text: &str) -> Result<(), SimError> {
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;
+        }
+    }
+    std::fs::write(path, text).map_err(|e| SimError::io("write", path, e))
+}
+
+/// Write `{dir}/{prefix}.csv` and/or `{dir}/{prefix}.json`; returns the files written.
+///
+/// # Errors
+/// [`SimError::Io`], [`SimError::Json`].
+pub fn write_run<const N: usize, const M: usize, const P: usize>(
+    run: &Run<N, M, P>,
+    dir: &Path,
+    prefix: &str,
+    csv: bool,
+    json: bool,
+) -> Result<Vec<PathBuf>, SimError> {
+    let mut out = Vec::new();
+    if csv {
+        let p = dir.join(format!("{prefix}.csv"));
+        write_text(&p, &run_csv(run))?;
+        out.push(p);
+    }
+    if json {
+        let p = dir.join(format!("{prefix}.json"));
+        let text = serde_json::to_string_pretty(run).map_err(|source| SimError::Json {
+            path: p.clone(),
+            source,
+        })?;
+        write_text(&p, &text)?;
+        out.push(p);
+    }
+    Ok(out)
+}

@@ -1,0 +1,507 @@
+//! Plots of a run (plotters; SVG and PNG).
+//!
+//! - `states`: each state against its reference over time (the paper's Fig. 2);
+//! - `input`: the applied input with the input box;
+//! - `disturbance`: the actual disturbance, its one-step-ahead forecast and its
+//!   deterministic part;
+//! - `distance`: `d(x_k, x*_k)` on a log scale with the bound `(1-beta)^{k/2} d_0`
+//!   (eq. shrinking_Rdist) and the Euclidean error;
+//! - `overview`: the four in one figure.
+//!
+//! PNG text is rendered with DejaVu Sans (Bitstream Vera licence, shipped in `assets/`),
+//! registered with plotters' `ab_glyph` backend, so no system font library is needed.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+use crate::{Run, SimError};
+
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// The font family name every plot uses.
+pub const FONT: &str = "sans-serif";
+
+/// Register the shipped font with plotters (once per process).
+pub fn register_fonts() {
+    REGISTER.call_once(|| {
+        // A bundled, known-good TTF: this cannot fail; if it did, text would be missing,
+        // never a panic.
+        let _ = register_font(FONT, FontStyle::Normal, DEJAVU_SANS);
+        let _ = register_font(FONT, FontStyle::Bold, DEJAVU_SANS);
+    });
+}
+
+/// What to draw and where.
+#[derive(Debug, Clone)]
+pub struct PlotOptions {
+    /// Output folder.
+    pub dir: PathBuf,
+    /// File name prefix (e.g. the scenario and controller).
+    pub prefix: String,
+    /// Write SVG files.
+    pub svg: bool,
+    /// Write PNG files.
+    pub png: bool,
+    /// The contraction rate for the distance bound (none: no bound drawn).
+    pub beta: Option<f64>,
+    /// Pixel size of a single plot.
+    pub size: (u32, u32),
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0x8c, 0x56, 0x4b),
+];
+
+fn colour(i: usize) -> RGBColor {
+    COLOURS[i % COLOURS.len()]
+}
+
+type PlotResult = Result<(), String>;
+
+fn err<E: std::fmt::Debug>(e: E) -> String {
+    format!("{e:?}")
+}
+
+/// `[lo, hi]` of finite values with a margin; `(-1, 1)` if none.
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+fn caption_style() -> TextStyle<'static> {
+    (FONT, 20).into_font().into()
+}
+
+fn label_style() -> TextStyle<'static> {
+    (FONT, 15).into_font().into()
+}
+
+fn legend_style() -> TextStyle<'static> {
+    (FONT, 14).into_font().into()
+}
+
+/// Each state against its reference, one panel per state (the paper's Fig. 2).
+pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<N, M, P>,
+) -> PlotResult {
+    let panels = area.split_evenly((N, 1));
+    let t = run.steps.len() as f64;
+    for (i, panel) in panels.iter().enumerate() {
+        let label = run
+            .state_labels
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| format!("x{}", i + 1));
+        let xs: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .map(|r| (r.k as f64, r.state[i]))
+            .chain(std::iter::once((t, run.final_state[i])))
+            .collect();
+        let rs: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .map(|r| (r.k as f64, r.reference[i]))
+            .chain(std::iter::once((t, run.final_reference[i])))
+            .collect();
+        let (lo, hi) = range(xs.iter().chain(&rs).map(|p| p.1));
+        let caption = if i == 0 {
+            format!("{}: states and references ({})", run.scenario, run.controller)
+        } else {
+            String::new()
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(caption, caption_style())
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("step k")
+            .y_desc(label.clone())
+            .label_style(label_style())
+            .axis_desc_style(label_style())
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let c = colour(i);
+        chart
+            .draw_series(LineSeries::new(xs, c.stroke_width(2)))
+            .map_err(err)?
+            .label(format!("{label}: plant x_k"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart
+            .draw_series(DashedLineSeries::new(rs, 6, 4, BLACK.stroke_width(1)))
+            .map_err(err)?
+            .label(format!("{label}: reference x*_k"))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(legend_style())
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// The applied input with its bounds.
+pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<N, M, P>,
+) -> PlotResult {
+    let t = run.steps.len() as f64;
+    let (lo, hi) = range(
+        run.steps
+            .iter()
+            .flat_map(|r| r.input.iter().copied().collect::<Vec<_>>())
+            .chain(run.input_lo.iter().copied())
+            .chain(run.input_hi.iter().copied()),
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("input u_k ({})", run.controller), caption_style())
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("u")
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for j in 0..M {
+        let c = colour(j);
+        let pts: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .map(|r| (r.k as f64, r.input[j]))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .map_err(err)?
+            .label(if M == 1 { "u_k".to_string() } else { format!("u_k[{j}]") })
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+        let fb: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .filter(|r| r.fallback)
+            .map(|r| (r.k as f64, r.input[j]))
+            .collect();
+        if !fb.is_empty() {
+            chart
+                .draw_series(fb.into_iter().map(|p| Cross::new(p, 4, RED.stroke_width(1))))
+                .map_err(err)?
+                .label("fallback step")
+                .legend(|(x, y)| Cross::new((x + 10, y), 4, RED.stroke_width(1)));
+        }
+    }
+    let bound = RGBColor(120, 120, 120);
+    for (j, (l, h)) in run.input_lo.iter().zip(run.input_hi.iter()).enumerate() {
+        for (v, first) in [(*l, true), (*h, false)] {
+            let s = chart
+                .draw_series(DashedLineSeries::new(
+                    [(0.0, v), (t, v)],
+                    8,
+                    4,
+                    bound.stroke_width(1),
+                ))
+                .map_err(err)?;
+            if j == 0 && first {
+                s.label("input bounds")
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], bound));
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The actual disturbance against its forecast.
+pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<N, M, P>,
+) -> PlotResult {
+    let t = run.steps.len() as f64;
+    let (lo, hi) = range(run.steps.iter().flat_map(|r| {
+        (0..P).flat_map(move |j| [r.disturbance[j], r.predicted[j], r.deterministic[j]])
+    }));
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase(),
+            caption_style(),
+        )
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("nu")
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    for j in 0..P {
+        let sfx = if P == 1 { String::new() } else { format!("[{j}]") };
+        let actual: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .map(|r| (r.k as f64, r.disturbance[j]))
+            .collect();
+        let pred: Vec<(f64, f64)> = run
+            .steps
+            .iter()
+            .map(|r| (r.k as f64, r.predicted[j]))
+            .collect();
+        let c = colour(j);
+        chart
+            .draw_series(LineSeries::new(actual, c.stroke_width(1)))
+            .map_err(err)?
+            .label(format!("actual nu_k{sfx} (measured)"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+        let fc = colour(j + 1);
+        chart
+            .draw_series(LineSeries::new(pred, fc.stroke_width(2)))
+            .map_err(err)?
+            .label(format!("forecast nu_hat_k{sfx} (made at k-1)"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], fc.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The Riemannian distance on a log scale with the bound `(1-beta)^{k/2} d_0`.
+pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<N, M, P>,
+    beta: Option<f64>,
+) -> PlotResult {
+    let d = run.distances();
+    let t = d.len().saturating_sub(1) as f64;
+    let d0 = d.first().copied().unwrap_or(0.0);
+    let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
+    if run.completed() {
+        errors.push((run.final_state - run.final_reference).norm());
+    }
+    let bound: Vec<(f64, f64)> = match beta {
+        Some(b) if d0 > 0.0 => (0..d.len())
+            .map(|k| (k as f64, (1.0 - b).sqrt().powi(k as i32) * d0))
+            .collect(),
+        _ => Vec::new(),
+    };
+    let positive = d
+        .iter()
+        .chain(errors.iter())
+        .copied()
+        .chain(bound.iter().map(|p| p.1))
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for v in positive {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (1e-12, 1.0);
+    }
+    // Floor: values at machine precision make the log axis unreadable.
+    let floor = (hi * 1e-12).max(1e-16);
+    lo = lo.max(floor) / 2.0;
+    hi *= 2.0;
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!("distance to the reference ({})", run.controller),
+            caption_style(),
+        )
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("distance (log scale)")
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    let clamp = |v: f64| v.max(lo);
+    let dc = colour(0);
+    chart
+        .draw_series(LineSeries::new(
+            d.iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(k, v)| (k as f64, clamp(*v))),
+            dc.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label(format!("Riemannian d(x_k, x*_k) [{}]", run.distance_measure))
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], dc.stroke_width(2)));
+    let ec = colour(2);
+    chart
+        .draw_series(LineSeries::new(
+            errors
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(k, v)| (k as f64, clamp(*v))),
+            ec.stroke_width(1),
+        ))
+        .map_err(err)?
+        .label("Euclidean |x_k - x*_k|")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], ec.stroke_width(1)));
+    if !bound.is_empty() {
+        let b = beta.unwrap_or(0.0);
+        chart
+            .draw_series(DashedLineSeries::new(
+                bound.into_iter().map(|(k, v)| (k, clamp(v))),
+                8,
+                4,
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(format!("bound (1-beta)^(k/2) d_0, beta = {b}"))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The four plots in one figure (states | distance / input | disturbance).
+pub fn draw_overview<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    run: &Run<N, M, P>,
+    beta: Option<f64>,
+) -> PlotResult {
+    let cells = area.split_evenly((2, 2));
+    draw_states(&cells[0], run)?;
+    draw_distance(&cells[1], run, beta)?;
+    draw_input(&cells[2], run)?;
+    draw_disturbance(&cells[3], run)
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    States,
+    Input,
+    Disturbance,
+    Distance,
+    Overview,
+}
+
+fn draw_on<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: DrawingArea<DB, Shift>,
+    which: Which,
+    run: &Run<N, M, P>,
+    beta: Option<f64>,
+) -> PlotResult {
+    area.fill(&WHITE).map_err(err)?;
+    match which {
+        Which::States => draw_states(&area, run)?,
+        Which::Input => draw_input(&area, run)?,
+        Which::Disturbance => draw_disturbance(&area, run)?,
+        Which::Distance => draw_distance(&area, run, beta)?,
+        Which::Overview => draw_overview(&area, run, beta)?,
+    }
+    area.present().map_err(err)
+}
+
+/// Write all plots of a run; returns the files written.
+///
+/// # Errors
+/// [`SimError::Io`] when the folder cannot be created, [`SimError::Plot`] when a backend
+/// fails.
+pub fn write_plots<const N: usize, const M: usize, const P: usize>(
+    run: &Run<N, M, P>,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, SimError> {
+    register_fonts();
+    std::fs::create_dir_all(&opts.dir).map_err(|e| SimError::io("create directory", &opts.dir, e))?;
+    let (w, h) = opts.size;
+    let jobs = [
+        ("states", Which::States, (w, h * N as u32 * 3 / 5 + h / 5)),
+        ("input", Which::Input, (w, h)),
+        ("disturbance", Which::Disturbance, (w, h)),
+        ("distance", Which::Distance, (w, h)),
+        ("overview", Which::Overview, (2 * w, 2 * h)),
+    ];
+    let mut written = Vec::new();
+    for (name, which, size) in jobs {
+        let stem = format!("{}_{name}", opts.prefix);
+        if opts.svg {
+            let path = opts.dir.join(format!("{stem}.svg"));
+            draw_on(SVGBackend::new(&path, size).into_drawing_area(), which, run, opts.beta)
+                .map_err(|message| plot_err(&path, message))?;
+            written.push(path);
+        }
+        if opts.png {
+            let path = opts.dir.join(format!("{stem}.png"));
+            draw_on(BitMapBackend::new(&path, size).into_drawing_area(), which, run, opts.beta)
+                .map_err(|message| plot_err(&path, message))?;
+            written.push(path);
+        }
+    }
+    Ok(written)
+}
+
+fn plot_err(path: &Path, message: String) -> SimError {
+    SimError::Plot {
+        path: path.to_path_buf(),
+        message,
+    }
+}

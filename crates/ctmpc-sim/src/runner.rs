@@ -1,0 +1,339 @@
+//! The closed loop: plant, actual disturbance, measurement, forecast, reference,
+//! controller, and a record of every step.
+//!
+//! ```text
+//! for k in 0..T:
+//!     forecast  <- (nu_k measured exactly, nu_hat_{k+1}, ..., nu_hat_{k+H-1})
+//!     u_k       <- controller.step(x_k, forecast, x*_k..x*_{k+H})   (timed)
+//!     d_k       <- d(x_k, x*_k)                                      (not timed)
+//!     record step k
+//!     x_{k+1}   <- f(x_k) + B_u u_k + B_nu nu_k                      (the actual nu_k)
+//! ```
+//!
+//! The record is allocated once before the loop (`T` steps and `T H` forecast values), so
+//! the loop itself does not touch the heap unless a controller reports a note.
+
+use std::borrow::Cow;
+use std::time::Instant;
+
+use ctmpc_model::{Forecast, ForecastModel, Plant, Realisation, Trajectory};
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::{Controller, DistanceMeasure, SimError, StepContext};
+
+/// Everything a closed-loop run needs besides the controller.
+#[derive(Debug, Clone, Copy)]
+pub struct RunSetup<'a, Pl: ?Sized, const N: usize, const M: usize, const P: usize> {
+    /// The scenario's name (for records).
+    pub scenario: &'a str,
+    /// The plant (the *true* system; controllers carry their own model).
+    pub plant: &'a Pl,
+    /// The plant's initial state `x_0`.
+    pub x0: SVector<f64, N>,
+    /// The number of steps `T`.
+    pub steps: usize,
+    /// The reference; it must hold at least `T + H + 1` states.
+    pub reference: &'a Trajectory<N, M, P>,
+    /// The disturbance; at least `T + H` values (`T` for a hold-last forecast).
+    pub realisation: &'a Realisation<P>,
+    /// How the forecast is formed from the realisation.
+    pub forecast_model: ForecastModel,
+}
+
+/// One step of the record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
+    /// The step index `k`.
+    pub k: usize,
+    /// The plant state `x_k`.
+    pub state: SVector<f64, N>,
+    /// The reference state `x*_k`.
+    pub reference: SVector<f64, N>,
+    /// The applied input `u_k`.
+    pub input: SVector<f64, M>,
+    /// The reference input `u*_k`.
+    pub reference_input: SVector<f64, M>,
+    /// The actual disturbance `nu_k` (measured exactly and given to the controller).
+    pub disturbance: SVector<f64, P>,
+    /// Its noise-free (deterministic) part.
+    pub deterministic: SVector<f64, P>,
+    /// The one-step-ahead forecast of `nu_k` made at step `k - 1` (`nu_k` itself at
+    /// `k = 0`): what the controller expected to act now.
+    pub predicted: SVector<f64, P>,
+    /// `d(x_k, x*_k)` by the run's distance measure (`NaN` if it failed).
+    pub distance: f64,
+    /// `|x_k - x*_k|`.
+    pub error_norm: f64,
+    /// Whether `x_k` lies in the plant's state box.
+    pub state_in_box: bool,
+    /// Whether `u_k` lies in the plant's input box.
+    pub input_in_box: bool,
+    /// The controller's status.
+    pub status: Cow<'static, str>,
+    /// Whether `u_k` was a fallback input.
+    pub fallback: bool,
+    /// Solver iterations.
+    pub iterations: usize,
+    /// Wall time of the controller's step, in seconds.
+    pub step_time: f64,
+    /// A note (why a fallback was taken, a distance failure, ...).
+    pub note: Option<String>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum Outcome {
+    /// All `T` steps ran.
+    Completed,
+    /// The run stopped at `step` (a controller failure without fallback, or a plant step
+    /// that was not finite). The steps before it are recorded.
+    Stopped {
+        /// The step at which it stopped.
+        step: usize,
+        /// Why.
+        message: String,
+    },
+}
+
+/// The record of a closed-loop run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Run<const N: usize, const M: usize, const P: usize> {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The controller's name.
+    pub controller: String,
+    /// The plant's name.
+    pub plant: String,
+    /// The distance measure's name.
+    pub distance_measure: String,
+    /// The forecast model.
+    pub forecast_model: ForecastModel,
+    /// The forecast length `H` the controller asked for.
+    pub horizon: usize,
+    /// The input box, lower corner.
+    pub input_lo: SVector<f64, M>,
+    /// The input box, upper corner.
+    pub input_hi: SVector<f64, M>,
+    /// State labels for plots.
+    pub state_labels: Vec<String>,
+    /// One record per step that ran.
+    pub steps: Vec<StepRecord<N, M, P>>,
+    /// The forecasts, `H` values per step, step after step (`forecasts[k H + i]` is
+    /// element `i` of the forecast at step `k`; element 0 is the measurement).
+    pub forecasts: Vec<SVector<f64, P>>,
+    /// The state after the last step, `x_T`.
+    pub final_state: SVector<f64, N>,
+    /// `x*_T`.
+    pub final_reference: SVector<f64, N>,
+    /// `d(x_T, x*_T)`.
+    pub final_distance: f64,
+    /// How the run ended.
+    pub outcome: Outcome,
+}
+
+impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
+    /// The forecast made at step `k` (`H` values), if that step ran.
+    pub fn forecast_at(&self, k: usize) -> Option<&[SVector<f64, P>]> {
+        self.forecasts
+            .get(k * self.horizon..(k + 1) * self.horizon)
+    }
+
+    /// The distances `d_0, ..., d_T` (the last one after the final step).
+    pub fn distances(&self) -> Vec<f64> {
+        let mut d: Vec<f64> = self.steps.iter().map(|s| s.distance).collect();
+        if self.outcome == Outcome::Completed {
+            d.push(self.final_distance);
+        }
+        d
+    }
+
+    /// Whether all `T` steps ran.
+    pub fn completed(&self) -> bool {
+        self.outcome == Outcome::Completed
+    }
+}
+
+/// Run the closed loop of `setup` with `controller`, recording `d(x_k, x*_k)` by
+/// `distance`. `progress` is ticked once per step.
+///
+/// A controller failure with a fallback input continues on that input (the step is
+/// recorded as a fallback step with the failure's message); one without a fallback ends
+/// the run with [`Outcome::Stopped`], as does a plant step that is not finite. Those are
+/// outcomes, not errors: the record up to that step is returned.
+///
+/// # Errors
+/// [`SimError::TooShort`] when the reference or the realisation does not cover
+/// `T + H` steps, [`SimError::Invalid`] for `T = 0` or a controller asking for `H = 0`,
+/// [`SimError::Model`] for a non-finite initial state.
+pub fn simulate<Pl, C, D, const N: usize, const M: usize, const P: usize>(
+    setup: &RunSetup<'_, Pl, N, M, P>,
+    controller: &mut C,
+    distance: &mut D,
+    progress: Option<&indicatif::ProgressBar>,
+) -> Result<Run<N, M, P>, SimError>
+where
+    Pl: Plant<N, M, P> + ?Sized,
+    C: Controller<N, M, P> + ?Sized,
+    D: DistanceMeasure<N> + ?Sized,
+{
+    let t = setup.steps;
+    let h = controller.horizon();
+    if t == 0 {
+        return Err(SimError::invalid("steps", "must be at least 1"));
+    }
+    if h == 0 {
+        return Err(SimError::invalid(
+            "controller horizon",
+            "must be at least 1 (the forecast holds the measurement)",
+        ));
+    }
+    ctmpc_model::check_finite("initial state", &setup.x0)?;
+    if setup.reference.states.len() < t + h + 1 {
+        return Err(SimError::TooShort {
+            what: "reference trajectory".into(),
+            needed: t + h + 1,
+            got: setup.reference.states.len(),
+        });
+    }
+    let needed = match setup.forecast_model {
+        ForecastModel::HoldLast => t,
+        _ => t + h - 1,
+    };
+    if setup.realisation.len() < needed {
+        return Err(SimError::TooShort {
+            what: "disturbance realisation".into(),
+            needed,
+            got: setup.realisation.len(),
+        });
+    }
+    controller.reset();
+    let plant = setup.plant;
+    let (xb, ub) = (plant.state_box(), plant.input_box());
+    let mut steps = Vec::with_capacity(t);
+    let mut forecasts = Vec::with_capacity(t * h);
+    let mut forecast = Forecast::<P>::with_capacity(h);
+    let mut x = setup.x0;
+    let mut outcome = Outcome::Completed;
+    let mut predicted = setup.realisation.actual[0];
+    for k in 0..t {
+        setup
+            .forecast_model
+            .forecast(k, h, setup.realisation, &mut forecast)?;
+        let xr = setup.reference.states[k];
+        let ctx = StepContext {
+            k,
+            state: &x,
+            forecast: &forecast,
+            reference_states: &setup.reference.states[k..=k + h],
+            reference_inputs: &setup.reference.inputs[k..k + h],
+            reference_exogenous: &setup.reference.exogenous[k..k + h],
+        };
+        let t0 = Instant::now();
+        let result = controller.step(&ctx);
+        let step_time = t0.elapsed().as_secs_f64();
+        let (u, status, fallback, iterations, mut note) = match result {
+            Ok(d) => (d.u, d.status, d.fallback, d.iterations, d.note),
+            Err(failure) => match failure.fallback {
+                Some(u) => (u, "failed_fallback", true, 0, Some(failure.message)),
+                None => {
+                    outcome = Outcome::Stopped {
+                        step: k,
+                        message: format!(
+                            "controller `{}` failed at step {k}: {}",
+                            controller.name(),
+                            failure.message
+                        ),
+                    };
+                    break;
+                }
+            },
+        };
+        let nu = setup.realisation.actual[k];
+        let d = match distance.distance(&x, &xr) {
+            Ok(d) => d,
+            Err(msg) => {
+                note = Some(match note {
+                    Some(n) => format!("{n}; distance: {msg}"),
+                    None => format!("distance: {msg}"),
+                });
+                f64::NAN
+            }
+        };
+        steps.push(StepRecord {
+            k,
+            state: x,
+            reference: xr,
+            input: u,
+            reference_input: setup.reference.inputs[k],
+            disturbance: nu,
+            deterministic: setup.realisation.deterministic[k],
+            predicted,
+            distance: d,
+            error_norm: (x - xr).norm(),
+            state_in_box: xb.contains(&x),
+            input_in_box: ub.contains(&u),
+            status: Cow::Borrowed(status),
+            fallback,
+            iterations,
+            step_time,
+            note,
+        });
+        forecasts.extend_from_slice(forecast.as_slice());
+        predicted = match forecast.as_slice().get(1) {
+            Some(v) => *v,
+            None => one_step_prediction(setup.forecast_model, k, setup.realisation),
+        };
+        progress.inspect(|p| p.inc(1));
+        match plant.step(&x, &u, &nu) {
+            Ok(next) => x = next,
+            Err(e) => {
+                outcome = Outcome::Stopped {
+                    step: k,
+                    message: format!("plant step {k} failed: {e}"),
+                };
+                break;
+            }
+        }
+    }
+    let final_reference = setup.reference.states[steps.len()];
+    let final_distance = if outcome == Outcome::Completed {
+        distance.distance(&x, &final_reference).unwrap_or(f64::NAN)
+    } else {
+        f64::NAN
+    };
+    Ok(Run {
+        scenario: setup.scenario.to_string(),
+        controller: controller.name().to_string(),
+        plant: plant.name().to_string(),
+        distance_measure: distance.name().to_string(),
+        forecast_model: setup.forecast_model,
+        horizon: h,
+        input_lo: *ub.lo(),
+        input_hi: *ub.hi(),
+        state_labels: plant.state_labels(),
+        steps,
+        forecasts,
+        final_state: x,
+        final_reference,
+        final_distance,
+        outcome,
+    })
+}
+
+/// The forecast model's prediction of `nu_{k+1}` made at step `k` (for `H = 1`, where the
+/// forecast holds only the measurement).
+fn one_step_prediction<const P: usize>(
+    model: ForecastModel,
+    k: usize,
+    realisation: &Realisation<P>,
+) -> SVector<f64, P> {
+    let fallback = realisation.actual[k];
+    match model {
+        ForecastModel::Deterministic => realisation.deterministic.get(k + 1).copied(),
+        ForecastModel::Perfect => realisation.actual.get(k + 1).copied(),
+        ForecastModel::HoldLast => Some(fallback),
+    }
+    .unwrap_or(fallback)
+}

@@ -1,0 +1,744 @@
+//! Scenario files: one TOML file describes one closed-loop experiment.
+//!
+//! ```toml
+//! name = "lotka_volterra"
+//! steps = 300                      # T
+//!
+//! [plant]
+//! kind = "lotka_volterra"          # or "cstr"
+//! [plant.lotka_volterra]           # optional: parameters (defaults are the paper's)
+//! growth_beta = 0.001
+//!
+//! [initial]
+//! state = [0.99, 0.99]             # x_0 of the plant
+//!
+//! [reference]
+//! start = [0.99, 0.99]             # x*_0
+//! input = [{ kind = "zero" }]      # u*_k, one signal per input
+//! exogenous = [{ kind = "zero" }]  # nu*_k, one signal per exogenous input
+//!
+//! [metric]
+//! beta = 0.1                       # contraction rate
+//! # file = "metric.json"           # a synthesised metric instead of synthesising
+//!
+//! [controller]
+//! kind = "ccmpc"                   # ccmpc | ccmpc_hold | empc | feedback_ff | open_loop
+//! horizon = 5                      # N
+//!
+//! [disturbance]
+//! seed = 1
+//! [[disturbance.channels]]
+//! noise_std = 0.1
+//! signal = { kind = "sine", amplitude = 0.1, frequency = 0.1 }
+//! # csv = { path = "nu.csv", column = 0 }   # a recorded series instead of `signal`
+//!
+//! [forecast]
+//! model = "deterministic"          # deterministic | perfect | hold_last
+//!
+//! [output]
+//! dir = "out"
+//! ```
+//!
+//! Every table denies unknown keys. Errors carry the file, line and column of the
+//! offending key ([`SimError::Parse`]); values that parse but cannot work are
+//! [`SimError::Invalid`] / [`SimError::Dimension`] naming the dotted key.
+
+use std::path::{Path, PathBuf};
+
+use ctmpc_model::{
+    BoxSet, Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Real, Realisation,
+    Signal, Trajectory,
+};
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::series::CsvSource;
+use crate::SimError;
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// A short name, used in file names and reports.
+    pub name: String,
+    /// A one-line description (optional).
+    #[serde(default)]
+    pub description: String,
+    /// The number of closed-loop steps `T`.
+    pub steps: usize,
+    /// The plant and its parameters.
+    pub plant: PlantSection,
+    /// The plant's initial state.
+    pub initial: InitialSection,
+    /// The reference trajectory.
+    pub reference: ReferenceSection,
+    /// The contraction metric: synthesis settings or a file.
+    #[serde(default)]
+    pub metric: MetricSection,
+    /// The controller.
+    pub controller: ControllerSection,
+    /// The actual exogenous input acting on the plant.
+    pub disturbance: DisturbanceSection,
+    /// How the controller's forecast is formed.
+    #[serde(default)]
+    pub forecast: ForecastSection,
+    /// What is written where.
+    #[serde(default)]
+    pub output: OutputSection,
+    /// The folder of the scenario file (relative paths in it are resolved from here).
+    /// Not read from the file.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// Which plant model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantKind {
+    /// The paper's Lotka-Volterra model ([`LotkaVolterra`]).
+    LotkaVolterra,
+    /// The non-isothermal CSTR ([`Cstr`]).
+    Cstr,
+}
+
+/// `[plant]`: the kind and, in a sub-table named after the kind, its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Which model.
+    pub kind: PlantKind,
+    /// Parameters when `kind = "lotka_volterra"` (defaults: the paper's).
+    #[serde(default)]
+    pub lotka_volterra: Option<LotkaVolterra>,
+    /// Parameters when `kind = "cstr"` (defaults: the textbook CSTR).
+    #[serde(default)]
+    pub cstr: Option<Cstr>,
+}
+
+/// `[initial]`: the plant's initial state `x_0`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSection {
+    /// `x_0`.
+    pub state: Vec<f64>,
+}
+
+/// `[reference]`: a feasible reference generated from `x*_0` under `u*_k`, `nu*_k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSection {
+    /// `x*_0`.
+    pub start: Vec<f64>,
+    /// `u*_k`, one signal per input (default: all zero, the paper's).
+    #[serde(default)]
+    pub input: Vec<Signal>,
+    /// `nu*_k`, one signal per exogenous input (default: all zero, the paper's).
+    #[serde(default)]
+    pub exogenous: Vec<Signal>,
+    /// Require the reference to stay in the plant's boxes (default `true`).
+    #[serde(default = "yes")]
+    pub require_box: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// `[metric]`: where the contraction metric comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricSection {
+    /// The contraction rate `beta` in `(0, 1]` (0.1 in the paper).
+    #[serde(default = "default_beta")]
+    pub beta: f64,
+    /// A metric JSON file (written by `ctmpc synthesize`); when given, no synthesis runs.
+    #[serde(default)]
+    pub file: Option<PathBuf>,
+    /// Impose the L2-gain LMI (eq. LMI_dd) and minimise `alpha` instead of the condition
+    /// number (default `false`).
+    #[serde(default)]
+    pub l2_gain: bool,
+    /// Further synthesis settings, passed to the metric layer's settings (see
+    /// `ctmpc-metric`); unknown keys there are errors too.
+    #[serde(default)]
+    pub synthesis: Option<toml::Table>,
+}
+
+fn default_beta() -> f64 {
+    0.1
+}
+
+impl Default for MetricSection {
+    fn default() -> Self {
+        Self {
+            beta: default_beta(),
+            file: None,
+            l2_gain: false,
+            synthesis: None,
+        }
+    }
+}
+
+/// Which controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The paper's contraction-constrained MPC with forecasts (eqs. EMPCini, cc_predH).
+    Ccmpc,
+    /// CCMPC with the forecast replaced by holding the measured `nu_k` over the horizon.
+    CcmpcHold,
+    /// Economic MPC without the contraction constraint.
+    Empc,
+    /// The contracting feedback (eq. pre ctl int) with feedforward compensation
+    /// `u* := u* - nu_k` (least squares in general).
+    FeedbackFf,
+    /// Open loop, `u = 0`.
+    OpenLoop,
+}
+
+impl ControllerKind {
+    /// All kinds, in the order of the comparison table.
+    pub const ALL: [ControllerKind; 5] = [
+        ControllerKind::OpenLoop,
+        ControllerKind::FeedbackFf,
+        ControllerKind::Ccmpc,
+        ControllerKind::CcmpcHold,
+        ControllerKind::Empc,
+    ];
+
+    /// The name used in files and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControllerKind::Ccmpc => "ccmpc",
+            ControllerKind::CcmpcHold => "ccmpc_hold",
+            ControllerKind::Empc => "empc",
+            ControllerKind::FeedbackFf => "feedback_ff",
+            ControllerKind::OpenLoop => "open_loop",
+        }
+    }
+
+    /// A human description for tables.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ControllerKind::Ccmpc => "CCMPC with forecasts (paper)",
+            ControllerKind::CcmpcHold => "CCMPC holding nu_k",
+            ControllerKind::Empc => "economic MPC, no contraction constraint",
+            ControllerKind::FeedbackFf => "contracting feedback + feedforward",
+            ControllerKind::OpenLoop => "open loop u = 0",
+        }
+    }
+
+    /// Whether the controller needs a contraction metric.
+    pub fn needs_metric(self) -> bool {
+        !matches!(self, ControllerKind::OpenLoop | ControllerKind::Empc)
+    }
+}
+
+/// `[controller]`: the controller and its settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// The prediction horizon `N` (5 in the paper).
+    #[serde(default = "default_horizon")]
+    pub horizon: usize,
+    /// The NLP's KKT tolerance (default `1e-6`).
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// The NLP's iteration cap per step (default: the MPC layer's).
+    #[serde(default)]
+    pub max_iterations: Option<usize>,
+    /// Weight `r` of the stage cost `l = r ||u||^2` (the paper's: 1).
+    #[serde(default = "default_weight")]
+    pub input_weight: f64,
+    /// Saturate the feedback controller's input to the input box (default `true`).
+    #[serde(default = "yes")]
+    pub saturate: bool,
+}
+
+fn default_horizon() -> usize {
+    5
+}
+fn default_tolerance() -> f64 {
+    1e-6
+}
+fn default_weight() -> f64 {
+    1.0
+}
+
+/// `[disturbance]`: the actual exogenous input `nu_k`, one channel per exogenous input.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceSection {
+    /// Seed of the Gaussian noise (ChaCha8).
+    #[serde(default)]
+    pub seed: u64,
+    /// One channel per exogenous input.
+    pub channels: Vec<ChannelSection>,
+}
+
+/// One channel: a deterministic `signal` or a recorded `csv` series, plus Gaussian noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelSection {
+    /// The deterministic part (a [`Signal`]); exactly one of `signal` and `csv`.
+    #[serde(default)]
+    pub signal: Option<Signal>,
+    /// A recorded series from a CSV file, as the deterministic part.
+    #[serde(default)]
+    pub csv: Option<CsvSource>,
+    /// Standard deviation of the additive Gaussian noise `w_k` (0.1 in the paper).
+    #[serde(default)]
+    pub noise_std: f64,
+}
+
+/// `[forecast]`: how the controller's forecast is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForecastSection {
+    /// The forecast model (default: the deterministic part, the paper's).
+    #[serde(default)]
+    pub model: ForecastModel,
+}
+
+/// `[output]`: what is written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// Output folder (default `out`; the command line's `--out` wins).
+    #[serde(default = "default_out")]
+    pub dir: PathBuf,
+    /// Write the run as CSV (default `true`).
+    #[serde(default = "yes")]
+    pub csv: bool,
+    /// Write the run as JSON (default `true`).
+    #[serde(default = "yes")]
+    pub json: bool,
+    /// Write SVG plots (default `true`).
+    #[serde(default = "yes")]
+    pub svg: bool,
+    /// Write PNG plots (default `true`).
+    #[serde(default = "yes")]
+    pub png: bool,
+}
+
+fn default_out() -> PathBuf {
+    PathBuf::from("out")
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self {
+            dir: default_out(),
+            csv: true,
+            json: true,
+            svg: true,
+            png: true,
+        }
+    }
+}
+
+/// 1-based line and column of a byte offset in `text`.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = text.get(..offset).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    (line, col)
+}
+
+/// Turn a TOML error into [`SimError::Parse`] with the line of the key. For errors found
+/// inside a buffered (tagged) table, the reader only knows the table's span; when the
+/// message names the key (`unknown field `x``), the key's own line within that span is
+/// found and reported instead.
+fn parse_error(text: &str, path: &str, err: &toml::de::Error) -> SimError {
+    let message = err.message().trim().replace('\n', "; ");
+    let (mut start, end) = err.span().map_or((0, 0), |s| (s.start, s.end));
+    if let Some(key) = message
+        .strip_prefix("unknown field `")
+        .and_then(|r| r.split('`').next())
+    {
+        if let Some(region) = text.get(start..end.min(text.len())) {
+            let mut offset = 0;
+            for l in region.split_inclusive('\n') {
+                if let Some(pos) = find_key(l, key) {
+                    start += offset + pos;
+                    break;
+                }
+                offset += l.len();
+            }
+        }
+    }
+    let (line, column) = line_col(text, start);
+    SimError::Parse {
+        path: path.to_string(),
+        line,
+        column,
+        message,
+    }
+}
+
+/// The byte position of `key` used as a key (`key = ...`, also inside an inline table) in
+/// one line, if any.
+fn find_key(line: &str, key: &str) -> Option<usize> {
+    if line.trim_start().starts_with('#') || key.is_empty() {
+        return None;
+    }
+    let mut from = 0;
+    while let Some(rel) = line.get(from..).and_then(|l| l.find(key)) {
+        let pos = from + rel;
+        let before_ok = line[..pos]
+            .chars()
+            .next_back()
+            .is_none_or(|c| c.is_whitespace() || c == '{' || c == ',' || c == '.');
+        let after_ok = line[pos + key.len()..].trim_start().starts_with('=');
+        if before_ok && after_ok {
+            return Some(pos);
+        }
+        from = pos + key.len();
+    }
+    None
+}
+
+impl Scenario {
+    /// Read and validate a scenario file; relative paths inside it are resolved from the
+    /// file's folder.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] for a missing file, [`SimError::Parse`] naming line and key for
+    /// malformed TOML, unknown keys or wrong types, and the errors of
+    /// [`Scenario::validate`].
+    pub fn load(path: &Path) -> Result<Self, SimError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::io("read", path, e))?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Self::parse(&text, &path.display().to_string(), &base)
+    }
+
+    /// Parse and validate a scenario from TOML text. `origin` names it in messages,
+    /// `base_dir` resolves relative paths.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`].
+    pub fn parse(text: &str, origin: &str, base_dir: &Path) -> Result<Self, SimError> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| parse_error(text, origin, &e))?;
+        s.base_dir = base_dir.to_path_buf();
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Check every value that parsed but may not work: positive `steps` and `horizon`,
+    /// `beta` in `(0, 1]`, dimensions of the states and of the signal lists, plant
+    /// parameters, exactly one of `signal`/`csv` per channel, finite noise levels.
+    /// Recorded series are read and checked for length in [`Scenario::realise`].
+    ///
+    /// # Errors
+    /// [`SimError::Invalid`] or [`SimError::Dimension`] naming the key,
+    /// [`SimError::Model`] for invalid plant parameters.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if self.steps == 0 {
+            return Err(SimError::invalid("steps", "must be at least 1"));
+        }
+        if self.name.trim().is_empty()
+            || self
+                .name
+                .chars()
+                .any(|c| !(c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+        {
+            return Err(SimError::invalid(
+                "name",
+                format!(
+                    "= {:?} must be non-empty and use only letters, digits, `_` and `-` (it names output files)",
+                    self.name
+                ),
+            ));
+        }
+        match (self.plant.kind, &self.plant.lotka_volterra, &self.plant.cstr) {
+            (PlantKind::LotkaVolterra, _, Some(_)) => {
+                return Err(SimError::invalid(
+                    "plant.cstr",
+                    "is given but `plant.kind = \"lotka_volterra\"`; remove it or change the kind",
+                ))
+            }
+            (PlantKind::Cstr, Some(_), _) => {
+                return Err(SimError::invalid(
+                    "plant.lotka_volterra",
+                    "is given but `plant.kind = \"cstr\"`; remove it or change the kind",
+                ))
+            }
+            _ => {}
+        }
+        let plant = self.plant()?;
+        let (n, m, p) = (2usize, 1usize, 1usize);
+        let _ = &plant;
+        dim("initial.state", n, self.initial.state.len())?;
+        dim("reference.start", n, self.reference.start.len())?;
+        if !self.reference.input.is_empty() {
+            dim("reference.input", m, self.reference.input.len())?;
+        }
+        if !self.reference.exogenous.is_empty() {
+            dim("reference.exogenous", p, self.reference.exogenous.len())?;
+        }
+        for (key, v) in [
+            ("initial.state", &self.initial.state),
+            ("reference.start", &self.reference.start),
+        ] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(SimError::invalid(
+                    format!("{key}[{i}]"),
+                    "must be a finite number",
+                ));
+            }
+        }
+        for (i, s) in self
+            .reference
+            .input
+            .iter()
+            .chain(&self.reference.exogenous)
+            .enumerate()
+        {
+            s.validate()
+                .map_err(|e| SimError::invalid(format!("reference signal {i}"), e.to_string()))?;
+        }
+        if !(self.metric.beta > 0.0 && self.metric.beta <= 1.0) {
+            return Err(SimError::invalid(
+                "metric.beta",
+                format!("= {} must lie in (0, 1] (the paper uses 0.1)", self.metric.beta),
+            ));
+        }
+        let c = &self.controller;
+        if c.horizon == 0 {
+            return Err(SimError::invalid("controller.horizon", "must be at least 1"));
+        }
+        if !(c.tolerance.is_finite() && c.tolerance > 0.0) {
+            return Err(SimError::invalid(
+                "controller.tolerance",
+                format!("= {} must be finite and positive", c.tolerance),
+            ));
+        }
+        if !(c.input_weight.is_finite() && c.input_weight > 0.0) {
+            return Err(SimError::invalid(
+                "controller.input_weight",
+                format!("= {} must be finite and positive", c.input_weight),
+            ));
+        }
+        if c.max_iterations == Some(0) {
+            return Err(SimError::invalid(
+                "controller.max_iterations",
+                "must be at least 1",
+            ));
+        }
+        dim("disturbance.channels", p, self.disturbance.channels.len())?;
+        for (i, ch) in self.disturbance.channels.iter().enumerate() {
+            let key = format!("disturbance.channels[{i}]");
+            match (&ch.signal, &ch.csv) {
+                (Some(s), None) => s
+                    .validate()
+                    .map_err(|e| SimError::invalid(format!("{key}.signal"), e.to_string()))?,
+                (None, Some(_)) => {}
+                (Some(_), Some(_)) => {
+                    return Err(SimError::invalid(
+                        key,
+                        "has both `signal` and `csv`; give exactly one",
+                    ))
+                }
+                (None, None) => {
+                    return Err(SimError::invalid(
+                        key,
+                        "has neither `signal` nor `csv`; give exactly one",
+                    ))
+                }
+            }
+            if !(ch.noise_std.is_finite() && ch.noise_std >= 0.0) {
+                return Err(SimError::invalid(
+                    format!("{key}.noise_std"),
+                    format!("= {} must be finite and non-negative", ch.noise_std),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The plant, with its parameters checked.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for invalid parameters.
+    pub fn plant(&self) -> Result<ScenarioPlant, SimError> {
+        Ok(match self.plant.kind {
+            PlantKind::LotkaVolterra => {
+                let p = self.plant.lotka_volterra.unwrap_or_default();
+                p.validate()?;
+                ScenarioPlant::LotkaVolterra(p)
+            }
+            PlantKind::Cstr => {
+                let p = self.plant.cstr.unwrap_or_default();
+                p.validate()?;
+                ScenarioPlant::Cstr(p)
+            }
+        })
+    }
+
+    /// The plant's initial state `x_0`.
+    ///
+    /// # Errors
+    /// [`SimError::Dimension`] for a wrong length.
+    pub fn initial_state(&self) -> Result<SVector<f64, 2>, SimError> {
+        vec2("initial.state", &self.initial.state)
+    }
+
+    /// The reference `x*_0, ..., x*_len` (`len` steps; the runner asks for `T + N`).
+    ///
+    /// # Errors
+    /// [`SimError::Dimension`], [`SimError::Model`] when the reference leaves the plant's
+    /// boxes (with `require_box`) or is not finite.
+    pub fn reference(&self, len: usize) -> Result<Trajectory<2, 1, 1>, SimError> {
+        let plant = self.plant()?;
+        let x0 = vec2("reference.start", &self.reference.start)?;
+        let input = self.reference.input.first().cloned().unwrap_or(Signal::Zero);
+        let exo = self
+            .reference
+            .exogenous
+            .first()
+            .cloned()
+            .unwrap_or(Signal::Zero);
+        // Signals are validated; a series that ends early reads as NaN and is reported by
+        // the reference generator as a non-finite input.
+        let value = |s: &Signal, k: usize| s.value(k).unwrap_or(f64::NAN);
+        let traj = Trajectory::generate(
+            &plant,
+            &x0,
+            len,
+            |k| SVector::<f64, 1>::new(value(&input, k)),
+            |k| SVector::<f64, 1>::new(value(&exo, k)),
+            self.reference.require_box,
+        )?;
+        Ok(traj)
+    }
+
+    /// The disturbance model with recorded series read from their CSV files.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] / [`SimError::Csv`] for a recorded series.
+    pub fn disturbance(&self) -> Result<Disturbance, SimError> {
+        let mut channels = Vec::with_capacity(self.disturbance.channels.len());
+        for (i, ch) in self.disturbance.channels.iter().enumerate() {
+            let signal = match (&ch.signal, &ch.csv) {
+                (Some(s), _) => s.clone(),
+                (None, Some(csv)) => Signal::Series {
+                    values: csv.read(&self.base_dir)?,
+                },
+                (None, None) => {
+                    return Err(SimError::invalid(
+                        format!("disturbance.channels[{i}]"),
+                        "has neither `signal` nor `csv`",
+                    ))
+                }
+            };
+            channels.push(Channel {
+                signal,
+                noise_std: ch.noise_std,
+            });
+        }
+        Ok(Disturbance {
+            channels,
+            seed: self.disturbance.seed,
+        })
+    }
+
+    /// Realise the disturbance for `len` steps (the runner asks for `T + N`, so that the
+    /// last forecast is covered), with the seed replaced by `seed` when given.
+    ///
+    /// # Errors
+    /// [`SimError::TooShort`] when a recorded series is shorter than `len`, and the
+    /// errors of [`Scenario::disturbance`].
+    pub fn realise(&self, len: usize, seed: Option<u64>) -> Result<Realisation<1>, SimError> {
+        let mut d = self.disturbance()?;
+        if let Some(seed) = seed {
+            d.seed = seed;
+        }
+        for (i, ch) in d.channels.iter().enumerate() {
+            if let Signal::Series { values } = &ch.signal {
+                if values.len() < len {
+                    return Err(SimError::TooShort {
+                        what: format!("recorded series of disturbance.channels[{i}]"),
+                        needed: len,
+                        got: values.len(),
+                    });
+                }
+            }
+        }
+        Ok(d.realise::<1>(len)?)
+    }
+}
+
+fn dim(key: &str, expected: usize, got: usize) -> Result<(), SimError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(SimError::Dimension {
+            key: key.to_string(),
+            expected,
+            got,
+        })
+    }
+}
+
+fn vec2(key: &str, v: &[f64]) -> Result<SVector<f64, 2>, SimError> {
+    match v {
+        [a, b] => Ok(SVector::<f64, 2>::new(*a, *b)),
+        _ => Err(SimError::Dimension {
+            key: key.to_string(),
+            expected: 2,
+            got: v.len(),
+        }),
+    }
+}
+
+/// The plants a scenario can name. Both are `Plant<2, 1, 1>`, so scenario-driven code is
+/// monomorphic; code for other plants uses the generic runner directly.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ScenarioPlant {
+    /// The paper's Lotka-Volterra model.
+    LotkaVolterra(LotkaVolterra),
+    /// The CSTR.
+    Cstr(Cstr),
+}
+
+macro_rules! delegate {
+    ($self:ident, $p:ident => $e:expr) => {
+        match $self {
+            ScenarioPlant::LotkaVolterra($p) => $e,
+            ScenarioPlant::Cstr($p) => $e,
+        }
+    };
+}
+
+impl Plant<2, 1, 1> for ScenarioPlant {
+    fn name(&self) -> &str {
+        delegate!(self, p => p.name())
+    }
+    fn drift<T: Real>(&self, x: &SVector<T, 2>) -> SVector<T, 2> {
+        delegate!(self, p => p.drift(x))
+    }
+    fn input_matrix<T: Real>(&self, x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        delegate!(self, p => p.input_matrix(x))
+    }
+    fn exogenous_matrix<T: Real>(&self, x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        delegate!(self, p => p.exogenous_matrix(x))
+    }
+    fn state_box(&self) -> BoxSet<2> {
+        delegate!(self, p => p.state_box())
+    }
+    fn input_box(&self) -> BoxSet<1> {
+        delegate!(self, p => p.input_box())
+    }
+    fn exogenous_box(&self) -> BoxSet<1> {
+        delegate!(self, p => p.exogenous_box())
+    }
+    fn nominal_exogenous(&self) -> SVector<f64, 1> {
+        delegate!(self, p => p.nominal_exogenous())
+    }
+    fn state_labels(&self) -> Vec<String> {
+        delegate!(self, p => p.state_labels())
+    }
+}

@@ -1,0 +1,222 @@
+//! What a run amounts to: the comparison-table columns and the checks of the theory.
+
+use ctmpc_metric::MetricBounds;
+use serde::{Deserialize, Serialize};
+
+use crate::Run;
+
+/// The comparison-table columns of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Steps that ran.
+    pub steps: usize,
+    /// Whether all steps ran.
+    pub completed: bool,
+    /// `sum_k |x_k - x*_k|` over the steps that ran.
+    pub tracking: f64,
+    /// `sum_k |u_k|^2`.
+    pub input_energy: f64,
+    /// `max_k max_j |u_{k,j}|`.
+    pub max_abs_input: f64,
+    /// Share of steps on the fallback, in `[0, 1]`.
+    pub fallback_share: f64,
+    /// Median controller step time, seconds.
+    pub median_step_time: f64,
+    /// 95th percentile controller step time, seconds.
+    pub p95_step_time: f64,
+    /// `|x_T - x*_T|` (the last recorded step's error if the run stopped early).
+    pub final_error: f64,
+    /// Whether every applied input was in the input box.
+    pub inputs_in_box: bool,
+    /// Whether every state was in the state box.
+    pub states_in_box: bool,
+}
+
+/// The `q`-quantile (`0 <= q <= 1`) of `values` by linear interpolation; `NaN` if empty.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    let frac = pos - lo as f64;
+    v[lo] * (1.0 - frac) + v[hi] * frac
+}
+
+impl Summary {
+    /// The columns of a run.
+    pub fn of<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> Self {
+        let s = &run.steps;
+        let times: Vec<f64> = s.iter().map(|r| r.step_time).collect();
+        let final_error = if run.completed() {
+            (run.final_state - run.final_reference).norm()
+        } else {
+            s.last().map_or(f64::NAN, |r| r.error_norm)
+        };
+        Self {
+            steps: s.len(),
+            completed: run.completed(),
+            tracking: s.iter().map(|r| r.error_norm).sum(),
+            input_energy: s.iter().map(|r| r.input.norm_squared()).sum(),
+            max_abs_input: s.iter().map(|r| r.input.amax()).fold(0.0, f64::max),
+            fallback_share: if s.is_empty() {
+                0.0
+            } else {
+                s.iter().filter(|r| r.fallback).count() as f64 / s.len() as f64
+            },
+            median_step_time: quantile(&times, 0.5),
+            p95_step_time: quantile(&times, 0.95),
+            final_error,
+            inputs_in_box: s.iter().all(|r| r.input_in_box),
+            states_in_box: s.iter().all(|r| r.state_in_box),
+        }
+    }
+}
+
+/// The checks of the theory on one run (Cor. cccontroller and Prop. dd_cc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TheoryCheck {
+    /// The contraction rate `beta`.
+    pub beta: f64,
+    /// `sqrt(m_hi / m_lo)`, the overshoot factor of the exponential bound.
+    pub overshoot: f64,
+    /// `max_k |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the steps
+    /// with a positive bound (the bound of Cor. cccontroller holds when this is `<= 1`).
+    /// `NaN` when `x_0 = x*_0`.
+    pub euclidean_bound_ratio: f64,
+    /// Steps where the Euclidean bound is violated (by more than `1e-9` relative).
+    pub euclidean_violations: usize,
+    /// `max_k d_k / ((1-beta)^{k/2} d_0)` (eq. shrinking_Rdist; `<= 1` when it holds).
+    pub distance_bound_ratio: f64,
+    /// Steps where the distance bound is violated (by more than `1e-6` relative plus
+    /// `1e-9` absolute, the geodesic solver's accuracy).
+    pub distance_violations: usize,
+    /// `sum_k |nu_k - nu_hat_k|` with `nu_hat_k` the one-step-ahead forecast.
+    pub forecast_error_sum: f64,
+    /// `sum_k |x_k - x*_k| / sum_k |nu_k - nu_hat_k|` (the empirical incremental L2 gain
+    /// of eq. bounded dist response); `NaN` when the forecasts were exact.
+    pub l2_ratio: f64,
+    /// The synthesised `alpha` (Cor. dd_synth), if the metric has one.
+    pub alpha: Option<f64>,
+}
+
+impl TheoryCheck {
+    /// Check a run against the metric's `beta` and bounds.
+    pub fn of<const N: usize, const M: usize, const P: usize>(
+        run: &Run<N, M, P>,
+        beta: f64,
+        bounds: MetricBounds,
+        alpha: Option<f64>,
+    ) -> Self {
+        let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
+        let rate = (1.0 - beta).max(0.0).sqrt();
+        let e0 = run.steps.first().map_or(0.0, |r| r.error_norm);
+        let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
+        if run.completed() {
+            errors.push((run.final_state - run.final_reference).norm());
+        }
+        let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
+        if e0 > 0.0 {
+            e_ratio = 0.0;
+            for (k, e) in errors.iter().enumerate() {
+                let bound = rate.powi(k as i32) * overshoot * e0;
+                if bound > 0.0 {
+                    e_ratio = f64::max(e_ratio, e / bound);
+                }
+                if *e > bound * (1.0 + 1e-9) + 1e-12 {
+                    e_viol += 1;
+                }
+            }
+        }
+        let d = run.distances();
+        let d0 = d.first().copied().unwrap_or(0.0);
+        let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
+        if d0 > 0.0 {
+            d_ratio = 0.0;
+            for (k, dk) in d.iter().enumerate() {
+                let bound = rate.powi(k as i32) * d0;
+                if bound > 0.0 {
+                    d_ratio = f64::max(d_ratio, dk / bound);
+                }
+                if *dk > bound * (1.0 + 1e-6) + 1e-9 {
+                    d_viol += 1;
+                }
+            }
+        }
+        let fe: f64 = run
+            .steps
+            .iter()
+            .map(|r| (r.disturbance - r.predicted).norm())
+            .sum();
+        let tracking: f64 = run.steps.iter().map(|r| r.error_norm).sum();
+        Self {
+            beta,
+            overshoot,
+            euclidean_bound_ratio: e_ratio,
+            euclidean_violations: e_viol,
+            distance_bound_ratio: d_ratio,
+            distance_violations: d_viol,
+            forecast_error_sum: fe,
+            l2_ratio: if fe > 0.0 { tracking / fe } else { f64::NAN },
+            alpha,
+        }
+    }
+
+    /// A few lines for a terminal report.
+    pub fn report(&self) -> String {
+        let mut s = String::new();
+        s.push_str(&format!(
+            "exponential bound |x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0| \
+             (beta = {}, sqrt(m_hi/m_lo) = {:.3}): ",
+            self.beta, self.overshoot
+        ));
+        if self.euclidean_bound_ratio.is_nan() {
+            s.push_str("x_0 = x*_0, bound is 0 (exact start)\n");
+        } else {
+            s.push_str(&format!(
+                "max ratio {:.3}, {} violation(s)\n",
+                self.euclidean_bound_ratio, self.euclidean_violations
+            ));
+        }
+        s.push_str("Riemannian bound d_k <= (1-beta)^(k/2) d_0: ");
+        if self.distance_bound_ratio.is_nan() {
+            s.push_str("d_0 = 0\n");
+        } else {
+            s.push_str(&format!(
+                "max ratio {:.3}, {} violation(s)\n",
+                self.distance_bound_ratio, self.distance_violations
+            ));
+        }
+        s.push_str(&format!(
+            "L2 ratio sum|x - x*| / sum|nu - nu_hat| = {} (sum|nu - nu_hat| = {:.4}); alpha = {}\n",
+            if self.l2_ratio.is_nan() {
+                "n/a (exact forecasts)".to_string()
+            } else {
+                format!("{:.4}", self.l2_ratio)
+            },
+            self.forecast_error_sum,
+            self.alpha
+                .map_or("not synthesised (set metric.l2_gain = true)".to_string(), |a| {
+                    format!("{a:.4}")
+                }),
+        ));
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    #[test]
+    fn quantiles_interpolate() {
+        let v = [3.0, 1.0, 2.0, 4.0, 5.0];
+        assert_eq!(quantile(&v, 0.5), 3.0);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&v, 1.0), 5.0);
+        assert!((quantile(&v, 0.95) - 4.8).abs() < 1e-12);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+}

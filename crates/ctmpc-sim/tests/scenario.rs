@@ -1,0 +1,323 @@
+//! Scenario parsing: the shipped files load, and every error path names what is wrong.
+
+use std::path::{Path, PathBuf};
+
+use ctmpc_model::{ForecastModel, Signal};
+use ctmpc_sim::{ControllerKind, Scenario, SimError};
+
+fn scenarios_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios")
+}
+
+fn paper_text() -> String {
+    std::fs::read_to_string(scenarios_dir().join("lotka_volterra.toml")).unwrap()
+}
+
+fn parse(text: &str) -> Result<Scenario, SimError> {
+    Scenario::parse(text, "test.toml", Path::new("."))
+}
+
+/// The 1-based line of the first line of `text` containing `needle`.
+fn line_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.contains(needle)).unwrap() + 1
+}
+
+#[test]
+fn shipped_scenarios_are_the_papers_case() {
+    for (file, x0) in [
+        ("lotka_volterra.toml", [0.99, 0.99]),
+        ("lotka_volterra_offset.toml", [1.4, 0.6]),
+    ] {
+        let s = Scenario::load(&scenarios_dir().join(file)).unwrap();
+        assert_eq!(s.steps, 300);
+        assert_eq!(s.metric.beta, 0.1);
+        assert_eq!(s.controller.kind, ControllerKind::Ccmpc);
+        assert_eq!(s.controller.horizon, 5);
+        assert_eq!(s.controller.input_weight, 1.0);
+        assert_eq!(s.reference.start, vec![0.99, 0.99]);
+        assert_eq!(s.initial.state, x0.to_vec());
+        assert_eq!(s.forecast.model, ForecastModel::Deterministic);
+        let ch = &s.disturbance.channels[0];
+        assert_eq!(ch.noise_std, 0.1);
+        assert_eq!(
+            ch.signal,
+            Some(Signal::Sine {
+                amplitude: 0.1,
+                frequency: 0.1,
+                phase: 0.0,
+                offset: 0.0
+            })
+        );
+        // The realisation is the paper's: deterministic part 0.1 sin(0.1 k).
+        let r = s.realise(305, None).unwrap();
+        for k in [0, 7, 123, 304] {
+            let det = 0.1 * (0.1 * k as f64).sin();
+            assert!((r.deterministic[k][0] - det).abs() < 1e-15);
+        }
+        // And the reference is the paper's orbit (u* = nu* = 0) from (0.99, 0.99).
+        let reference = s.reference(305).unwrap();
+        assert_eq!(reference.states.len(), 306);
+        assert!(reference.inputs.iter().all(|u| u[0] == 0.0));
+    }
+}
+
+#[test]
+fn unknown_key_names_key_and_line() {
+    let text = paper_text().replace("horizon = 5", "horizon = 5\nhorizn = 6");
+    let err = parse(&text).unwrap_err();
+    let msg = err.to_string();
+    match &err {
+        SimError::Parse { line, message, .. } => {
+            assert_eq!(*line, line_of(&text, "horizn"), "{msg}");
+            assert!(message.contains("horizn"), "{msg}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    assert!(msg.starts_with("test.toml:"), "{msg}");
+}
+
+#[test]
+fn unknown_key_in_a_tagged_table_names_its_own_line() {
+    // `signal` is an internally tagged enum: the reader only knows the table's span;
+    // the key's own line is recovered.
+    let text = paper_text().replace(
+        "signal = { kind = \"sine\", amplitude = 0.1, frequency = 0.1 }",
+        "[disturbance.channels.signal]\nkind = \"sine\"\namplitude = 0.1\nfrequency = 0.1\namplitud = 3.0",
+    );
+    let err = parse(&text).unwrap_err();
+    match &err {
+        SimError::Parse { line, message, .. } => {
+            assert_eq!(*line, line_of(&text, "amplitud ="), "{err}");
+            assert!(message.contains("amplitud"), "{err}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn unknown_plant_parameter_names_key_and_line() {
+    let text = paper_text().replace("tau = 0.1", "tau = 0.1\ntaw = 0.2");
+    let err = parse(&text).unwrap_err();
+    match &err {
+        SimError::Parse { line, message, .. } => {
+            assert_eq!(*line, line_of(&text, "taw"), "{err}");
+            assert!(message.contains("taw"), "{err}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn wrong_type_names_line() {
+    let text = paper_text().replace("steps = 300", "steps = \"many\"");
+    let err = parse(&text).unwrap_err();
+    match &err {
+        SimError::Parse { line, column, message, .. } => {
+            assert_eq!(*line, line_of(&text, "steps ="), "{err}");
+            assert_eq!(*column, 9, "{err}");
+            assert!(message.contains("invalid type"), "{err}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    let text = paper_text().replace("u_max = 1.0", "u_max = true");
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Parse { line, .. } if *line == line_of(&text, "u_max")),
+        "{err}"
+    );
+}
+
+#[test]
+fn unknown_variant_names_line() {
+    let text = paper_text().replace("kind = \"ccmpc\"", "kind = \"lqr\"");
+    let err = parse(&text).unwrap_err();
+    match &err {
+        SimError::Parse { line, message, .. } => {
+            assert_eq!(*line, line_of(&text, "\"lqr\""), "{err}");
+            assert!(message.contains("lqr") && message.contains("ccmpc_hold"), "{err}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn missing_key_is_named() {
+    let text = paper_text().replace("steps = 300\n", "");
+    let err = parse(&text).unwrap_err();
+    assert!(err.to_string().contains("missing field `steps`"), "{err}");
+}
+
+#[test]
+fn malformed_toml_names_line() {
+    let text = paper_text().replace("horizon = 5", "horizon = = 5");
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Parse { line, .. } if *line == line_of(&text, "horizon = =")),
+        "{err}"
+    );
+}
+
+#[test]
+fn missing_file() {
+    let err = Scenario::load(Path::new("/nonexistent/scenario.toml")).unwrap_err();
+    assert!(matches!(err, SimError::Io { action: "read", .. }), "{err}");
+    assert!(err.to_string().contains("/nonexistent/scenario.toml"));
+}
+
+#[test]
+fn bad_dimensions() {
+    let text = paper_text().replace("state = [0.99, 0.99]", "state = [0.99, 0.99, 1.0]");
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Dimension { key, expected: 2, got: 3 } if key == "initial.state"),
+        "{err}"
+    );
+    let text = paper_text().replace("start = [0.99, 0.99]", "start = [0.99]");
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Dimension { key, expected: 2, got: 1 } if key == "reference.start"),
+        "{err}"
+    );
+    let text = paper_text().replace(
+        "input = [{ kind = \"zero\" }]",
+        "input = [{ kind = \"zero\" }, { kind = \"zero\" }]",
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Dimension { key, .. } if key == "reference.input"),
+        "{err}"
+    );
+    let text = format!(
+        "{}\n[[disturbance.channels]]\nsignal = {{ kind = \"zero\" }}\n",
+        paper_text().replace("[forecast]\nmodel = \"deterministic\"\n", "")
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Dimension { key, expected: 1, got: 2 } if key == "disturbance.channels"),
+        "{err}"
+    );
+}
+
+#[test]
+fn invalid_values_name_the_key() {
+    let cases = [
+        ("steps = 300", "steps = 0", "steps"),
+        ("horizon = 5", "horizon = 0", "controller.horizon"),
+        ("tolerance = 1e-6", "tolerance = -1.0", "controller.tolerance"),
+        ("[metric]\nbeta = 0.1", "[metric]\nbeta = 1.5", "metric.beta"),
+        ("noise_std = 0.1", "noise_std = -0.1", "disturbance.channels[0].noise_std"),
+        ("name = \"lotka_volterra\"", "name = \"bad name/..\"", "name"),
+    ];
+    for (from, to, key) in cases {
+        let text = paper_text().replace(from, to);
+        assert_ne!(text, paper_text(), "{from}");
+        let err = parse(&text).unwrap_err();
+        assert!(
+            matches!(&err, SimError::Invalid { key: k, .. } if k == key),
+            "{to}: {err}"
+        );
+    }
+    // Invalid plant parameters come from the model layer.
+    let text = paper_text().replace("tau = 0.1", "tau = -0.1");
+    assert!(matches!(parse(&text).unwrap_err(), SimError::Model(_)));
+    // Parameters for the other plant kind.
+    let text = paper_text().replace("[plant.lotka_volterra]", "[plant.cstr]");
+    assert!(parse(&text).is_err());
+    let text = format!("{}\n[plant.cstr]\n", paper_text());
+    let err = parse(&text).unwrap_err();
+    assert!(matches!(&err, SimError::Invalid { key, .. } if key == "plant.cstr"), "{err}");
+}
+
+#[test]
+fn channel_needs_exactly_one_source() {
+    let text = paper_text().replace(
+        "signal = { kind = \"sine\", amplitude = 0.1, frequency = 0.1 }",
+        "",
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(err.to_string().contains("neither"), "{err}");
+    let text = paper_text().replace(
+        "signal = { kind = \"sine\", amplitude = 0.1, frequency = 0.1 }",
+        "signal = { kind = \"zero\" }\ncsv = { path = \"nu.csv\" }",
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(err.to_string().contains("both"), "{err}");
+}
+
+fn csv_scenario(dir: &Path, csv: &str, steps: usize) -> Result<Scenario, SimError> {
+    std::fs::write(dir.join("nu.csv"), csv).unwrap();
+    let text = paper_text()
+        .replace("steps = 300", &format!("steps = {steps}"))
+        .replace(
+            "signal = { kind = \"sine\", amplitude = 0.1, frequency = 0.1 }",
+            "csv = { path = \"nu.csv\", name = \"nu\" }",
+        )
+        .replace("noise_std = 0.1", "noise_std = 0.0");
+    Scenario::parse(&text, "csv.toml", dir)
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ctmpc-sim-test-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn recorded_series_from_csv() {
+    let dir = temp_dir("csv-ok");
+    let mut csv = String::from("k,nu\n");
+    for k in 0..20 {
+        csv.push_str(&format!("{k},{}\n", 0.01 * k as f64));
+    }
+    let s = csv_scenario(&dir, &csv, 10).unwrap();
+    let r = s.realise(15, None).unwrap();
+    assert_eq!(r.actual[12][0], 0.12);
+    assert_eq!(r.actual[3], r.deterministic[3]);
+}
+
+#[test]
+fn malformed_csv_line_is_named() {
+    let dir = temp_dir("csv-bad");
+    let s = csv_scenario(&dir, "k,nu\n0,0.1\n1,zero\n2,0.3\n", 1).unwrap();
+    let err = s.realise(2, None).unwrap_err();
+    match &err {
+        SimError::Csv { line, reason, path } => {
+            assert_eq!(*line, 3, "{err}");
+            assert!(reason.contains("zero"), "{err}");
+            assert!(path.ends_with("nu.csv"));
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn missing_csv_file() {
+    let dir = temp_dir("csv-missing");
+    let s = csv_scenario(&dir, "nu\n0.1\n", 1).unwrap();
+    std::fs::remove_file(dir.join("nu.csv")).unwrap();
+    let err = s.realise(1, None).unwrap_err();
+    assert!(matches!(err, SimError::Io { .. }), "{err}");
+}
+
+#[test]
+fn series_too_short_for_the_forecast() {
+    let dir = temp_dir("csv-short");
+    // T = 10 and N = 5 need T + N = 15 values; give 12.
+    let csv: String = std::iter::once("nu\n".to_string())
+        .chain((0..12).map(|k| format!("{}\n", 0.01 * k as f64)))
+        .collect();
+    let s = csv_scenario(&dir, &csv, 10).unwrap();
+    let err = s.realise(15, None).unwrap_err();
+    match &err {
+        SimError::TooShort { needed, got, .. } => assert_eq!((*needed, *got), (15, 12)),
+        other => panic!("unexpected {other:?}"),
+    }
+    assert!(err.to_string().contains("controller.horizon"), "{err}");
+}
+
+#[test]
+fn reference_leaving_the_box_is_an_error() {
+    let text = paper_text().replace("start = [0.99, 0.99]", "start = [1.99, 0.11]");
+    let s = parse(&text).unwrap();
+    assert!(matches!(s.reference(300).unwrap_err(), SimError::Model(_)));
+}
