@@ -1,0 +1,102 @@
+//! The error type of `ctmpc-mpc`.
+
+use ctmpc_geodesic::GeodesicError;
+use ctmpc_metric::MetricError;
+use ctmpc_model::ModelError;
+
+/// Faults of the MPC layer: bad input from the caller, or a failure of a lower layer that
+/// the controller cannot turn into a status. Not converging, an infeasible horizon problem
+/// or a used-up budget are *not* errors: they are [`crate::Status`] values in the
+/// [`crate::StepReport`], with the fallback input applied.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MpcError {
+    /// The settings cannot work.
+    #[error("invalid MPC setting `{name}` = {value}: {reason}")]
+    InvalidSettings {
+        /// The setting's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is required of it.
+        reason: &'static str,
+    },
+    /// The forecast or the reference window is shorter than the horizon needs.
+    #[error("{what} holds {got} values but the horizon N = {horizon} needs {needed}; supply a longer one or shorten the horizon")]
+    TooShort {
+        /// Which sequence (`forecast` or `reference window`).
+        what: &'static str,
+        /// The horizon `N`.
+        horizon: usize,
+        /// The number of values needed.
+        needed: usize,
+        /// The number supplied.
+        got: usize,
+    },
+    /// A NaN or an infinity in the caller's data.
+    #[error("{what} (element {index}, component {component}) is {value}, not a finite number; check the caller's data")]
+    NonFinite {
+        /// What was being read.
+        what: &'static str,
+        /// The index in the sequence (0 for a single vector).
+        index: usize,
+        /// The component.
+        component: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// A state lies outside the box on which the metric is certified, where the Riemannian
+    /// distance is not defined.
+    #[error("{what} (element {index}) component {component} = {value} is outside the metric's certified domain [{lo}, {hi}]; keep states inside the domain or use a metric certified on a larger box")]
+    OutsideMetricDomain {
+        /// Which state (`measured state` or `reference state`).
+        what: &'static str,
+        /// The index in the sequence (0 for the measured state).
+        index: usize,
+        /// The offending component.
+        component: usize,
+        /// Its value.
+        value: f64,
+        /// Lower bound of the domain in that component.
+        lo: f64,
+        /// Upper bound of the domain in that component.
+        hi: f64,
+    },
+    /// A matrix that must be invertible or positive definite is not (for example
+    /// `B_u^T B_u` in the least-squares feedforward of a plant whose input matrix is
+    /// rank deficient).
+    #[error("{what} is singular or not positive definite; check the plant's input matrix or the cost's Hessian")]
+    Singular {
+        /// Which matrix.
+        what: &'static str,
+    },
+    /// An error from the geodesic layer (geodesic solve or contracting feedback).
+    #[error(transparent)]
+    Geodesic(#[from] GeodesicError),
+    /// An error from the metric layer.
+    #[error(transparent)]
+    Metric(#[from] MetricError),
+    /// An error from the plant layer.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// Check that every component of `z` is finite.
+///
+/// # Errors
+/// [`MpcError::NonFinite`] naming the first offending component.
+pub(crate) fn check_finite<const D: usize>(
+    what: &'static str,
+    index: usize,
+    z: &nalgebra::SVector<f64, D>,
+) -> Result<(), MpcError> {
+    match z.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(component) => Err(MpcError::NonFinite {
+            what,
+            index,
+            component,
+            value: z[component],
+        }),
+    }
+}

@@ -1,0 +1,77 @@
+//! What one control step reports.
+
+use serde::{Deserialize, Serialize};
+
+/// The outcome of the horizon problem at one step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// The SQP converged: KKT residual below the tolerance.
+    Solved,
+    /// `E_0` at or below the floor: the state is on the reference and the closed-form
+    /// feasible input was applied.
+    OnReference,
+    /// The iteration cap was reached.
+    MaxIterations,
+    /// The time budget ran out.
+    TimeBudget,
+    /// The line search could not decrease the merit function (typically an infeasible
+    /// horizon problem).
+    LineSearchFailed,
+    /// A QP subproblem could not be solved (infeasible linearisation or numerical
+    /// failure).
+    QpFailed,
+    /// A geodesic solve failed at the iterate (e.g. a predicted state left the metric's
+    /// domain).
+    OracleFailed,
+    /// The controller has no horizon problem (the contracting feedback baseline).
+    NoProblem,
+}
+
+/// Which input was applied, and so why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Applied {
+    /// `u_hat_0` of the converged NLP (eq. EMPCu).
+    Optimal,
+    /// The closed-form feasible input on the reference (least-squares feedforward).
+    ClosedForm,
+    /// The contracting feedback with feedforward (Cor. cccontroller), because the NLP
+    /// did not converge; the reason is the [`Status`].
+    Fallback,
+    /// The contracting feedback is the controller itself (baseline).
+    Feedback,
+}
+
+/// The report of one control step. Plain data (no allocation); the per-stage verified
+/// constraint values are available from the controller
+/// ([`crate::CcMpc::verified_constraints`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepReport {
+    /// The step index `k` the caller passed.
+    pub k: usize,
+    /// The outcome of the horizon problem.
+    pub status: Status,
+    /// Which input was applied.
+    pub applied: Applied,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// Total interior-point iterations over all QP subproblems.
+    pub qp_iterations: usize,
+    /// Final KKT residual (NaN when no NLP was solved).
+    pub kkt_residual: f64,
+    /// Horizon cost at the final iterate.
+    pub cost: f64,
+    /// The initial Riemannian distance `d_0 = d(x_k, x*_k)`.
+    pub d0: f64,
+    /// `max_i [ d(x_hat_{i+1}, x*_{i+1}) - (1-beta)^{(i+1)/2} d_0 ]` over the horizon
+    /// (eq. cc_predH in distance form) at the input sequence whose first element was
+    /// applied, from fresh cold-started geodesic solves; `<= 0` means every contraction
+    /// constraint holds. NaN when verification is off.
+    pub max_contraction_residual: f64,
+    /// Whether the initial guess was the shifted previous solution (else the
+    /// contracting-feedback rollout).
+    pub warm_started: bool,
+    /// Wall-clock time of the step in seconds, every geodesic solve included.
+    pub solve_time: f64,
+}
