@@ -39,19 +39,9 @@ fn tri_structure(u: Uplo) -> BlockStructure {
 /// # Safety
 /// Reference `?gemm` contract.
 pub(crate) unsafe fn gemm<T: Real>(
-    transa: *const c_char,
-    transb: *const c_char,
-    m: *const c_int,
-    n: *const c_int,
-    k: *const c_int,
-    alpha: *const T,
-    a: *const T,
-    lda: *const c_int,
-    b: *const T,
-    ldb: *const c_int,
-    beta: *const T,
-    c: *mut T,
-    ldc: *const c_int,
+    transa: *const c_char, transb: *const c_char, m: *const c_int, n: *const c_int,
+    k: *const c_int, alpha: *const T, a: *const T, lda: *const c_int, b: *const T,
+    ldb: *const c_int, beta: *const T, c: *mut T, ldc: *const c_int,
 ) -> Result<(), i32> {
     let ta = unsafe { trans(transa, 1) }?;
     let tb = unsafe { trans(transb, 2) }?;
@@ -89,16 +79,8 @@ pub(crate) unsafe fn gemm<T: Real>(
 /// # Safety
 /// Reference `?syrk` contract.
 pub(crate) unsafe fn syrk<T: Real>(
-    uplo_: *const c_char,
-    trans_: *const c_char,
-    n: *const c_int,
-    k: *const c_int,
-    alpha: *const T,
-    a: *const T,
-    lda: *const c_int,
-    beta: *const T,
-    c: *mut T,
-    ldc: *const c_int,
+    uplo_: *const c_char, trans_: *const c_char, n: *const c_int, k: *const c_int, alpha: *const T,
+    a: *const T, lda: *const c_int, beta: *const T, c: *mut T, ldc: *const c_int,
 ) -> Result<(), i32> {
     let up = unsafe { uplo(uplo_, 1) }?;
     let t = unsafe { trans(trans_, 2) }?;
@@ -144,17 +126,8 @@ pub(crate) unsafe fn syrk<T: Real>(
 /// # Safety
 /// Reference `?syr2k` contract.
 pub(crate) unsafe fn syr2k<T: Real>(
-    uplo_: *const c_char,
-    trans_: *const c_char,
-    n: *const c_int,
-    k: *const c_int,
-    alpha: *const T,
-    a: *const T,
-    lda: *const c_int,
-    b: *const T,
-    ldb: *const c_int,
-    beta: *const T,
-    c: *mut T,
+    uplo_: *const c_char, trans_: *const c_char, n: *const c_int, k: *const c_int, alpha: *const T,
+    a: *const T, lda: *const c_int, b: *const T, ldb: *const c_int, beta: *const T, c: *mut T,
     ldc: *const c_int,
 ) -> Result<(), i32> {
     let up = unsafe { uplo(uplo_, 1) }?;
@@ -205,16 +178,8 @@ pub(crate) unsafe fn syr2k<T: Real>(
 /// # Safety
 /// Reference `?gemv` contract.
 pub(crate) unsafe fn gemv<T: Real>(
-    trans_: *const c_char,
-    m: *const c_int,
-    n: *const c_int,
-    alpha: *const T,
-    a: *const T,
-    lda: *const c_int,
-    x: *const T,
-    incx: *const c_int,
-    beta: *const T,
-    y: *mut T,
+    trans_: *const c_char, m: *const c_int, n: *const c_int, alpha: *const T, a: *const T,
+    lda: *const c_int, x: *const T, incx: *const c_int, beta: *const T, y: *mut T,
     incy: *const c_int,
 ) -> Result<(), i32> {
     let t = unsafe { trans(trans_, 1) }?;
@@ -259,16 +224,8 @@ pub(crate) unsafe fn gemv<T: Real>(
 /// # Safety
 /// Reference `?symv` contract.
 pub(crate) unsafe fn symv<T: Real>(
-    uplo_: *const c_char,
-    n: *const c_int,
-    alpha: *const T,
-    a: *const T,
-    lda: *const c_int,
-    x: *const T,
-    incx: *const c_int,
-    beta: *const T,
-    y: *mut T,
-    incy: *const c_int,
+    uplo_: *const c_char, n: *const c_int, alpha: *const T, a: *const T, lda: *const c_int,
+    x: *const T, incx: *const c_int, beta: *const T, y: *mut T, incy: *const c_int,
 ) -> Result<(), i32> {
     let up = unsafe { uplo(uplo_, 1) }?;
     let n = unsafe { dim(n, 2) }?;

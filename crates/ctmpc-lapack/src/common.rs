@@ -67,9 +67,7 @@ pub(crate) fn blas_guard(routine: &'static str, body: impl FnOnce() -> Result<()
 /// # Safety
 /// `info` must be null or valid for a write of one `c_int`.
 pub(crate) unsafe fn lapack_guard(
-    routine: &'static str,
-    info: *mut c_int,
-    body: impl FnOnce() -> Result<c_int, i32>,
+    routine: &'static str, info: *mut c_int, body: impl FnOnce() -> Result<c_int, i32>,
 ) {
     let code = match catch_unwind(AssertUnwindSafe(body)) {
         Ok(Ok(v)) => v,
@@ -185,10 +183,7 @@ pub(crate) unsafe fn lead(p: *const c_int, rows: usize, index: i32) -> Result<us
 /// # Safety
 /// For a non-empty view, `ptr` must be valid for reads of the `ld`-strided matrix for `'a`.
 pub(crate) unsafe fn view<'a, T>(
-    ptr: *const T,
-    nrows: usize,
-    ncols: usize,
-    ld: usize,
+    ptr: *const T, nrows: usize, ncols: usize, ld: usize,
 ) -> MatRef<'a, T> {
     let ptr = if nrows == 0 || ncols == 0 || ptr.is_null() {
         NonNull::<T>::dangling().as_ptr() as *const T
@@ -205,10 +200,7 @@ pub(crate) unsafe fn view<'a, T>(
 /// For a non-empty view, `ptr` must be valid for reads and writes of the `ld`-strided matrix
 /// for `'a`, and nothing else may access those elements meanwhile.
 pub(crate) unsafe fn view_mut<'a, T>(
-    ptr: *mut T,
-    nrows: usize,
-    ncols: usize,
-    ld: usize,
+    ptr: *mut T, nrows: usize, ncols: usize, ld: usize,
 ) -> MatMut<'a, T> {
     let ptr = if nrows == 0 || ncols == 0 || ptr.is_null() {
         NonNull::<T>::dangling().as_ptr()

@@ -54,10 +54,7 @@ fn lower_copy<T: Real>(a: MatRef<'_, T>, up: Uplo) -> Mat<T> {
 /// # Safety
 /// Reference `?potrf` contract.
 pub(crate) unsafe fn potrf<T: Real>(
-    uplo_: *const c_char,
-    n: *const c_int,
-    a: *mut T,
-    lda: *const c_int,
+    uplo_: *const c_char, n: *const c_int, a: *mut T, lda: *const c_int,
 ) -> Result<c_int, i32> {
     let up = unsafe { uplo(uplo_, 1) }?;
     let n = unsafe { dim(n, 2) }?;
@@ -108,13 +105,8 @@ pub(crate) unsafe fn potrf<T: Real>(
 /// # Safety
 /// Reference `?potrs` contract.
 pub(crate) unsafe fn potrs<T: Real>(
-    uplo_: *const c_char,
-    n: *const c_int,
-    nrhs: *const c_int,
-    a: *const T,
-    lda: *const c_int,
-    b: *mut T,
-    ldb: *const c_int,
+    uplo_: *const c_char, n: *const c_int, nrhs: *const c_int, a: *const T, lda: *const c_int,
+    b: *mut T, ldb: *const c_int,
 ) -> Result<c_int, i32> {
     let up = unsafe { uplo(uplo_, 1) }?;
     let n = unsafe { dim(n, 2) }?;
@@ -142,12 +134,7 @@ pub(crate) unsafe fn potrs<T: Real>(
 /// # Safety
 /// Reference `?gesv` contract.
 pub(crate) unsafe fn gesv<T: Real>(
-    n: *const c_int,
-    nrhs: *const c_int,
-    a: *mut T,
-    lda: *const c_int,
-    ipiv: *mut c_int,
-    b: *mut T,
+    n: *const c_int, nrhs: *const c_int, a: *mut T, lda: *const c_int, ipiv: *mut c_int, b: *mut T,
     ldb: *const c_int,
 ) -> Result<c_int, i32> {
     let n = unsafe { dim(n, 1) }?;
@@ -226,25 +213,10 @@ enum Range<T> {
 /// # Safety
 /// Reference `?syevr` contract.
 pub(crate) unsafe fn syevr<T: Real>(
-    jobz: *const c_char,
-    range: *const c_char,
-    uplo_: *const c_char,
-    n: *const c_int,
-    a: *mut T,
-    lda: *const c_int,
-    vl: *const T,
-    vu: *const T,
-    il: *const c_int,
-    iu: *const c_int,
-    m: *mut c_int,
-    w: *mut T,
-    z: *mut T,
-    ldz: *const c_int,
-    isuppz: *mut c_int,
-    work: *mut T,
-    lwork: *const c_int,
-    iwork: *mut c_int,
-    liwork: *const c_int,
+    jobz: *const c_char, range: *const c_char, uplo_: *const c_char, n: *const c_int, a: *mut T,
+    lda: *const c_int, vl: *const T, vu: *const T, il: *const c_int, iu: *const c_int,
+    m: *mut c_int, w: *mut T, z: *mut T, ldz: *const c_int, isuppz: *mut c_int, work: *mut T,
+    lwork: *const c_int, iwork: *mut c_int, liwork: *const c_int,
 ) -> Result<c_int, i32> {
     let wantz = match unsafe { flag(jobz, 1) }? {
         b'V' => true,
@@ -412,16 +384,8 @@ unsafe fn job(p: *const c_char, index: i32) -> Result<Job, i32> {
 /// # Safety
 /// Reference `?gesvd` contract for the array arguments.
 unsafe fn svd_core<T: Real>(
-    ju: Job,
-    jv: Job,
-    (m, n): (usize, usize),
-    a: *mut T,
-    lda: usize,
-    sv: *mut T,
-    u: *mut T,
-    ldu: usize,
-    vt: *mut T,
-    ldvt: usize,
+    ju: Job, jv: Job, (m, n): (usize, usize), a: *mut T, lda: usize, sv: *mut T, u: *mut T,
+    ldu: usize, vt: *mut T, ldvt: usize,
 ) -> Result<c_int, i32> {
     let mn = m.min(n);
     if mn == 0 {
@@ -526,17 +490,8 @@ fn sat(x: u128) -> usize {
 /// # Safety
 /// Reference `?gesdd` contract.
 pub(crate) unsafe fn gesdd<T: Real>(
-    jobz: *const c_char,
-    m: *const c_int,
-    n: *const c_int,
-    a: *mut T,
-    lda: *const c_int,
-    s: *mut T,
-    u: *mut T,
-    ldu: *const c_int,
-    vt: *mut T,
-    ldvt: *const c_int,
-    work: *mut T,
+    jobz: *const c_char, m: *const c_int, n: *const c_int, a: *mut T, lda: *const c_int, s: *mut T,
+    u: *mut T, ldu: *const c_int, vt: *mut T, ldvt: *const c_int, work: *mut T,
     lwork: *const c_int,
 ) -> Result<c_int, i32> {
     let jz = unsafe { job(jobz, 1) }?;
@@ -613,19 +568,9 @@ pub(crate) unsafe fn gesdd<T: Real>(
 /// # Safety
 /// Reference `?gesvd` contract.
 pub(crate) unsafe fn gesvd<T: Real>(
-    jobu: *const c_char,
-    jobvt: *const c_char,
-    m: *const c_int,
-    n: *const c_int,
-    a: *mut T,
-    lda: *const c_int,
-    s: *mut T,
-    u: *mut T,
-    ldu: *const c_int,
-    vt: *mut T,
-    ldvt: *const c_int,
-    work: *mut T,
-    lwork: *const c_int,
+    jobu: *const c_char, jobvt: *const c_char, m: *const c_int, n: *const c_int, a: *mut T,
+    lda: *const c_int, s: *mut T, u: *mut T, ldu: *const c_int, vt: *mut T, ldvt: *const c_int,
+    work: *mut T, lwork: *const c_int,
 ) -> Result<c_int, i32> {
     let ju = unsafe { job(jobu, 1) }?;
     let jv = unsafe { job(jobvt, 2) }?;

@@ -88,8 +88,12 @@
 //! Off by default. When on, this crate exports **nothing** and instead links the system
 //! OpenBLAS through `openblas-src` (features `system`), which then provides all the symbols
 //! above. It needs `libopenblas` (with LAPACK) installed where the final binary is linked,
-//! e.g. Debian's `libopenblas-dev`; it is not exercised by CI. Without features, building this
-//! crate needs no system library.
+//! e.g. Debian's `libopenblas-dev`; `pkg-config` is consulted when present, otherwise
+//! `-lopenblas` is passed to the linker. `openblas-src` is pulled in with its `rustls` feature
+//! only because its build helper (`openblas-build` 0.10.16) refuses to compile without a TLS
+//! backend; with `system` nothing is downloaded or compiled from source. The feature is not
+//! exercised by CI (`cargo check --features system-openblas` passes; linking needs the
+//! library). Without features, building this crate needs no system library.
 
 #![cfg_attr(feature = "system-openblas", allow(unused_extern_crates))]
 
