@@ -8,9 +8,9 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use faer::{MatMut, MatRef};
 
-/// `info` value returned by a LAPACK routine when an internal panic was caught (a bug in this
-/// crate or an allocation failure). No reference LAPACK routine has a 1000th argument, so the
-/// value cannot be confused with a bad-argument report.
+/// `info` value returned by a LAPACK routine when an internal panic was caught (a failed
+/// assertion inside faer or this crate, a capacity overflow). No reference LAPACK routine has a
+/// 1000th argument, so the value cannot be confused with a bad-argument report.
 pub const INFO_INTERNAL_ERROR: c_int = -1000;
 
 /// What went wrong in the last routine that failed on the calling thread.
@@ -302,5 +302,43 @@ pub(crate) fn scale<T: Real>(mut c: MatMut<'_, T>, tri: Option<Uplo>, beta: T) {
             let x = &mut c[(i, j)];
             *x = if beta == T::ZERO { T::ZERO } else { beta * *x };
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn panics_are_caught_and_reported() {
+        let _ = take_last_error();
+        blas_guard("xtest_", || panic!("deliberate"));
+        assert_eq!(
+            take_last_error(),
+            Some(FfiError::Internal { routine: "xtest_" })
+        );
+        let mut info = 0;
+        // SAFETY: `info` is a valid local.
+        unsafe { lapack_guard("ytest_", &mut info, || panic!("deliberate")) };
+        assert_eq!(info, INFO_INTERNAL_ERROR);
+        unsafe { lapack_guard("ytest_", &mut info, || Err(3)) };
+        assert_eq!(info, -3);
+        assert_eq!(
+            take_last_error(),
+            Some(FfiError::BadArgument {
+                routine: "ytest_",
+                index: 3
+            })
+        );
+        unsafe { lapack_guard("ytest_", &mut info, || Ok(2)) };
+        assert_eq!(info, 2);
+        assert_eq!(take_last_error(), None);
+    }
+
+    #[test]
+    fn f32_workspace_sizes_round_up() {
+        let n = (1usize << 24) + 1; // not representable in f32
+        assert!(f32::from_count(n) as f64 >= n as f64);
+        assert_eq!(f64::from_count(n), n as f64);
     }
 }

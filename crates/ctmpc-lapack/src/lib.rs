@@ -60,9 +60,12 @@
 //! * Bad arguments do not call `XERBLA` (which prints and stops the program): BLAS routines
 //!   return with outputs untouched, LAPACK routines set `info`; both record the error for
 //!   [`take_last_error`].
-//! * Panics (a bug, or an allocation failure inside faer) are caught at the boundary: BLAS
-//!   routines record [`FfiError::Internal`], LAPACK routines return
-//!   [`INFO_INTERNAL_ERROR`]. With `panic = "abort"` this cannot be caught.
+//! * Panics (a failed assertion inside faer or this crate, a capacity overflow) are caught at
+//!   the boundary: BLAS routines record [`FfiError::Internal`], LAPACK routines return
+//!   [`INFO_INTERNAL_ERROR`]. With `panic = "abort"` they cannot be caught, and running out
+//!   of memory aborts (Rust's allocation-failure handler) in either case.
+//! * `syevr` with `range = 'V'`/`'I'` computes the full decomposition and then selects, so
+//!   it costs as much as `range = 'A'` (LAPACK uses bisection and inverse iteration).
 //! * `work`/`iwork` are used only for the workspace-query protocol: the routines allocate
 //!   their own scratch (faer `MemBuffer`s and small matrices), never relying on the caller's
 //!   arrays being larger than the documented minimum. Reported sizes are the reference
