@@ -106,10 +106,8 @@ pub trait Controller<const N: usize, const M: usize, const P: usize>: Send {
     ///
     /// # Errors
     /// A [`ControllerFailure`], with a fallback input when the controller has one.
-    fn step(
-        &mut self,
-        ctx: &StepContext<'_, N, M, P>,
-    ) -> Result<Decision<M>, ControllerFailure<M>>;
+    fn step(&mut self, ctx: &StepContext<'_, N, M, P>)
+        -> Result<Decision<M>, ControllerFailure<M>>;
 }
 
 impl<const N: usize, const M: usize, const P: usize, C: Controller<N, M, P> + ?Sized>

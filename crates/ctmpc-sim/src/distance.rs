@@ -6,6 +6,7 @@
 //! metric and for checks: the Euclidean norm, and the metric length of the straight line,
 //! which is an upper bound of `d` and equals it for a constant metric.
 
+use ctmpc_geodesic::{GeodesicError, GeodesicSettings, GeodesicSolver, WarmStart};
 use ctmpc_metric::RiemannianMetric;
 use nalgebra::SVector;
 
@@ -91,6 +92,47 @@ impl<const N: usize, Mt: RiemannianMetric<N>> DistanceMeasure<N> for StraightLin
             len += w * (dx.dot(&(m * dx))).max(0.0).sqrt();
         }
         Ok(len)
+    }
+}
+
+/// The Riemannian distance `d(x, x*) = sqrt(E(gamma))` of the geodesic (eqs. Riemannian
+/// distance and energy, geodesic), by the pseudospectral solver of `ctmpc-geodesic` with
+/// its own workspace (independent of any controller's), started cold (from the straight
+/// line) at every call: a warm start keeps the previous path's interior to the solver's
+/// absolute tolerance, which floors tiny distances near `1e-10`.
+#[derive(Debug, Clone)]
+pub struct GeodesicDistance<Mt, const N: usize> {
+    metric: Mt,
+    solver: GeodesicSolver<N>,
+}
+
+impl<Mt: RiemannianMetric<N>, const N: usize> GeodesicDistance<Mt, N> {
+    /// The measure for a metric, with the geodesic solver's settings.
+    ///
+    /// # Errors
+    /// [`GeodesicError::InvalidSettings`].
+    pub fn new(metric: Mt, settings: GeodesicSettings) -> Result<Self, GeodesicError> {
+        Ok(Self {
+            metric,
+            solver: GeodesicSolver::new(settings)?,
+        })
+    }
+
+    /// The metric.
+    pub fn metric(&self) -> &Mt {
+        &self.metric
+    }
+}
+
+impl<Mt: RiemannianMetric<N>, const N: usize> DistanceMeasure<N> for GeodesicDistance<Mt, N> {
+    fn name(&self) -> &str {
+        "geodesic"
+    }
+    fn distance(&mut self, x: &SVector<f64, N>, x_ref: &SVector<f64, N>) -> Result<f64, String> {
+        self.solver
+            .solve(&self.metric, x_ref, x, WarmStart::Cold)
+            .map(|r| r.distance)
+            .map_err(|e| e.to_string())
     }
 }
 

@@ -27,19 +27,27 @@
 //! [`Controller`] trait; plots are drawn with plotters ([`plot`]).
 #![deny(missing_docs)]
 
+pub mod app;
+pub mod compare;
 mod controller;
 mod distance;
+mod error;
+pub mod experiment;
+mod feedback;
 pub mod output;
 pub mod plot;
-mod error;
 mod runner;
 pub mod scenario;
 pub mod series;
 mod summary;
 
-pub use controller::{feedforward_input, Controller, ControllerFailure, Decision, OpenLoop, StepContext};
-pub use distance::{DistanceMeasure, Euclidean, StraightLineLength};
+pub use controller::{
+    feedforward_input, Controller, ControllerFailure, Decision, OpenLoop, StepContext,
+};
+pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
+pub use experiment::{obtain_metric, MetricOrigin, Prepared, RunResult, ScenarioMetric};
+pub use feedback::FeedbackFf;
 pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, Scenario, ScenarioPlant};
 pub use summary::{quantile, Summary, TheoryCheck};

@@ -41,7 +41,11 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
         for v in cols {
             let _ = write!(s, ",{v:e}");
         }
-        let note = r.note.as_deref().unwrap_or("").replace([',', '\n', '"'], " ");
+        let note = r
+            .note
+            .as_deref()
+            .unwrap_or("")
+            .replace([',', '\n', '"'], " ");
         let _ = writeln!(
             s,
             ",{:e},{:e},{},{},{},{:e},{},{},{}",

@@ -72,8 +72,9 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-/// `[lo, hi]` of finite values with a margin; `(-1, 1)` if none.
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+/// `[lo, hi]` of finite values with a margin and `headroom` times the data span added on
+/// top (room for a legend); `(-1, 1)` if there is no finite value.
+fn range_with_headroom(values: impl Iterator<Item = f64>, headroom: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -83,7 +84,19 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         return (-1.0, 1.0);
     }
     let pad = ((hi - lo) * 0.08).max(1e-3 * hi.abs().max(1.0));
-    (lo - pad, hi + pad)
+    (lo - pad, hi + pad + (hi - lo) * headroom)
+}
+
+/// A tick label with 3 significant decimals at most and no `-0`.
+fn tidy(v: f64) -> String {
+    let v = if v.abs() < 1e-12 { 0.0 } else { v };
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
 }
 
 fn caption_style() -> TextStyle<'static> {
@@ -123,9 +136,12 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .map(|r| (r.k as f64, r.reference[i]))
             .chain(std::iter::once((t, run.final_reference[i])))
             .collect();
-        let (lo, hi) = range(xs.iter().chain(&rs).map(|p| p.1));
+        let (lo, hi) = range_with_headroom(xs.iter().chain(&rs).map(|p| p.1), 0.8);
         let caption = if i == 0 {
-            format!("{}: states and references ({})", run.scenario, run.controller)
+            format!(
+                "{}: states and references ({})",
+                run.scenario, run.controller
+            )
         } else {
             String::new()
         };
@@ -140,9 +156,12 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .configure_mesh()
             .x_desc("step k")
             .y_desc(label.clone())
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| tidy(*v))
+            .y_labels(6)
             .label_style(label_style())
             .axis_desc_style(label_style())
-            .light_line_style(RGBColor(235, 235, 235))
+            .light_line_style(RGBColor(245, 245, 245))
             .draw()
             .map_err(err)?;
         let c = colour(i);
@@ -174,12 +193,13 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     run: &Run<N, M, P>,
 ) -> PlotResult {
     let t = run.steps.len() as f64;
-    let (lo, hi) = range(
+    let (lo, hi) = range_with_headroom(
         run.steps
             .iter()
             .flat_map(|r| r.input.iter().copied().collect::<Vec<_>>())
             .chain(run.input_lo.iter().copied())
             .chain(run.input_hi.iter().copied()),
+        0.2,
     );
     let mut chart = ChartBuilder::on(area)
         .caption(format!("input u_k ({})", run.controller), caption_style())
@@ -192,22 +212,25 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         .configure_mesh()
         .x_desc("step k")
         .y_desc("u")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| tidy(*v))
+        .y_labels(8)
         .label_style(label_style())
         .axis_desc_style(label_style())
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(245, 245, 245))
         .draw()
         .map_err(err)?;
     for j in 0..M {
         let c = colour(j);
-        let pts: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.input[j]))
-            .collect();
+        let pts: Vec<(f64, f64)> = run.steps.iter().map(|r| (r.k as f64, r.input[j])).collect();
         chart
             .draw_series(LineSeries::new(pts, c.stroke_width(2)))
             .map_err(err)?
-            .label(if M == 1 { "u_k".to_string() } else { format!("u_k[{j}]") })
+            .label(if M == 1 {
+                "u_k".to_string()
+            } else {
+                format!("u_k[{j}]")
+            })
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
         let fb: Vec<(f64, f64)> = run
             .steps
@@ -217,7 +240,10 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
             .collect();
         if !fb.is_empty() {
             chart
-                .draw_series(fb.into_iter().map(|p| Cross::new(p, 4, RED.stroke_width(1))))
+                .draw_series(
+                    fb.into_iter()
+                        .map(|p| Cross::new(p, 4, RED.stroke_width(1))),
+                )
                 .map_err(err)?
                 .label("fallback step")
                 .legend(|(x, y)| Cross::new((x + 10, y), 4, RED.stroke_width(1)));
@@ -257,9 +283,12 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
     run: &Run<N, M, P>,
 ) -> PlotResult {
     let t = run.steps.len() as f64;
-    let (lo, hi) = range(run.steps.iter().flat_map(|r| {
-        (0..P).flat_map(move |j| [r.disturbance[j], r.predicted[j], r.deterministic[j]])
-    }));
+    let (lo, hi) = range_with_headroom(
+        run.steps.iter().flat_map(|r| {
+            (0..P).flat_map(move |j| [r.disturbance[j], r.predicted[j], r.deterministic[j]])
+        }),
+        0.3,
+    );
     let mut chart = ChartBuilder::on(area)
         .caption(
             format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase(),
@@ -274,13 +303,20 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
         .configure_mesh()
         .x_desc("step k")
         .y_desc("nu")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| tidy(*v))
+        .y_labels(8)
         .label_style(label_style())
         .axis_desc_style(label_style())
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(245, 245, 245))
         .draw()
         .map_err(err)?;
     for j in 0..P {
-        let sfx = if P == 1 { String::new() } else { format!("[{j}]") };
+        let sfx = if P == 1 {
+            String::new()
+        } else {
+            format!("[{j}]")
+        };
         let actual: Vec<(f64, f64)> = run
             .steps
             .iter()
@@ -351,7 +387,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     // Floor: values at machine precision make the log axis unreadable.
     let floor = (hi * 1e-12).max(1e-16);
     lo = lo.max(floor) / 2.0;
-    hi *= 2.0;
+    hi *= 2.0 * (hi / lo).powf(0.12);
     let mut chart = ChartBuilder::on(area)
         .caption(
             format!("distance to the reference ({})", run.controller),
@@ -366,10 +402,11 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         .configure_mesh()
         .x_desc("step k")
         .y_desc("distance (log scale)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style(label_style())
         .axis_desc_style(label_style())
-        .light_line_style(RGBColor(235, 235, 235))
+        .light_line_style(RGBColor(245, 245, 245))
         .draw()
         .map_err(err)?;
     let clamp = |v: f64| v.max(lo);
@@ -383,7 +420,10 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
             dc.stroke_width(2),
         ))
         .map_err(err)?
-        .label(format!("Riemannian d(x_k, x*_k) [{}]", run.distance_measure))
+        .label(format!(
+            "Riemannian d(x_k, x*_k) [{}]",
+            run.distance_measure
+        ))
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], dc.stroke_width(2)));
     let ec = colour(2);
     chart
@@ -471,7 +511,8 @@ pub fn write_plots<const N: usize, const M: usize, const P: usize>(
     opts: &PlotOptions,
 ) -> Result<Vec<PathBuf>, SimError> {
     register_fonts();
-    std::fs::create_dir_all(&opts.dir).map_err(|e| SimError::io("create directory", &opts.dir, e))?;
+    std::fs::create_dir_all(&opts.dir)
+        .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let (w, h) = opts.size;
     let jobs = [
         ("states", Which::States, (w, h * N as u32 * 3 / 5 + h / 5)),
@@ -485,14 +526,24 @@ pub fn write_plots<const N: usize, const M: usize, const P: usize>(
         let stem = format!("{}_{name}", opts.prefix);
         if opts.svg {
             let path = opts.dir.join(format!("{stem}.svg"));
-            draw_on(SVGBackend::new(&path, size).into_drawing_area(), which, run, opts.beta)
-                .map_err(|message| plot_err(&path, message))?;
+            draw_on(
+                SVGBackend::new(&path, size).into_drawing_area(),
+                which,
+                run,
+                opts.beta,
+            )
+            .map_err(|message| plot_err(&path, message))?;
             written.push(path);
         }
         if opts.png {
             let path = opts.dir.join(format!("{stem}.png"));
-            draw_on(BitMapBackend::new(&path, size).into_drawing_area(), which, run, opts.beta)
-                .map_err(|message| plot_err(&path, message))?;
+            draw_on(
+                BitMapBackend::new(&path, size).into_drawing_area(),
+                which,
+                run,
+                opts.beta,
+            )
+            .map_err(|message| plot_err(&path, message))?;
             written.push(path);
         }
     }

@@ -136,8 +136,7 @@ pub struct Run<const N: usize, const M: usize, const P: usize> {
 impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
     /// The forecast made at step `k` (`H` values), if that step ran.
     pub fn forecast_at(&self, k: usize) -> Option<&[SVector<f64, P>]> {
-        self.forecasts
-            .get(k * self.horizon..(k + 1) * self.horizon)
+        self.forecasts.get(k * self.horizon..(k + 1) * self.horizon)
     }
 
     /// The distances `d_0, ..., d_T` (the last one after the final step).

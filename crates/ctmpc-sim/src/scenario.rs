@@ -45,6 +45,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
     BoxSet, Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Real, Realisation,
     Signal, Trajectory,
@@ -148,20 +149,23 @@ fn yes() -> bool {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MetricSection {
-    /// The contraction rate `beta` in `(0, 1]` (0.1 in the paper).
+    /// The contraction rate `beta` in `(0, 1]` (0.1 in the paper). It overrides `beta` of
+    /// the synthesis settings (set it here only).
     #[serde(default = "default_beta")]
     pub beta: f64,
     /// A metric JSON file (written by `ctmpc synthesize`); when given, no synthesis runs.
+    /// A relative path is taken relative to the scenario file's folder.
     #[serde(default)]
     pub file: Option<PathBuf>,
-    /// Impose the L2-gain LMI (eq. LMI_dd) and minimise `alpha` instead of the condition
-    /// number (default `false`).
+    /// Use the L2-gain objective of Cor. dd_synth (eq. LMI_dd, minimise `alpha`) instead
+    /// of the condition number `w_hi / w_lo` (default `false`).
     #[serde(default)]
     pub l2_gain: bool,
-    /// Further synthesis settings, passed to the metric layer's settings (see
-    /// `ctmpc-metric`); unknown keys there are errors too.
+    /// Synthesis settings of the metric layer (`ctmpc_metric::SynthesisSettings`; every
+    /// key optional, unknown keys are errors). Default: the tuned Lotka-Volterra preset
+    /// for that plant, the metric layer's defaults otherwise.
     #[serde(default)]
-    pub synthesis: Option<toml::Table>,
+    pub synthesis: Option<SynthesisSettings>,
 }
 
 fn default_beta() -> f64 {
@@ -176,6 +180,23 @@ impl Default for MetricSection {
             l2_gain: false,
             synthesis: None,
         }
+    }
+}
+
+impl MetricSection {
+    /// The synthesis settings for a plant kind: `synthesis` or the preset, with `beta`
+    /// and the objective from this section.
+    pub fn settings(&self, kind: PlantKind) -> SynthesisSettings {
+        let mut s = match (&self.synthesis, kind) {
+            (Some(s), _) => s.clone(),
+            (None, PlantKind::LotkaVolterra) => SynthesisSettings::lotka_volterra(),
+            (None, PlantKind::Cstr) => SynthesisSettings::default(),
+        };
+        s.beta = self.beta;
+        if self.l2_gain && !matches!(s.objective, Objective::L2Gain { .. }) {
+            s = s.with_l2_gain();
+        }
+        s
     }
 }
 
@@ -453,7 +474,11 @@ impl Scenario {
                 ),
             ));
         }
-        match (self.plant.kind, &self.plant.lotka_volterra, &self.plant.cstr) {
+        match (
+            self.plant.kind,
+            &self.plant.lotka_volterra,
+            &self.plant.cstr,
+        ) {
             (PlantKind::LotkaVolterra, _, Some(_)) => {
                 return Err(SimError::invalid(
                     "plant.cstr",
@@ -503,12 +528,33 @@ impl Scenario {
         if !(self.metric.beta > 0.0 && self.metric.beta <= 1.0) {
             return Err(SimError::invalid(
                 "metric.beta",
-                format!("= {} must lie in (0, 1] (the paper uses 0.1)", self.metric.beta),
+                format!(
+                    "= {} must lie in (0, 1] (the paper uses 0.1)",
+                    self.metric.beta
+                ),
             ));
         }
+        if let Some(syn) = &self.metric.synthesis {
+            if syn.beta != self.metric.beta && syn.beta != default_beta() {
+                return Err(SimError::invalid(
+                    "metric.synthesis.beta",
+                    format!(
+                        "= {} conflicts with metric.beta = {}; set beta once, in [metric]",
+                        syn.beta, self.metric.beta
+                    ),
+                ));
+            }
+        }
+        self.metric
+            .settings(self.plant.kind)
+            .validate()
+            .map_err(|e| SimError::invalid("metric.synthesis", e.to_string()))?;
         let c = &self.controller;
         if c.horizon == 0 {
-            return Err(SimError::invalid("controller.horizon", "must be at least 1"));
+            return Err(SimError::invalid(
+                "controller.horizon",
+                "must be at least 1",
+            ));
         }
         if !(c.tolerance.is_finite() && c.tolerance > 0.0) {
             return Err(SimError::invalid(
@@ -594,7 +640,12 @@ impl Scenario {
     pub fn reference(&self, len: usize) -> Result<Trajectory<2, 1, 1>, SimError> {
         let plant = self.plant()?;
         let x0 = vec2("reference.start", &self.reference.start)?;
-        let input = self.reference.input.first().cloned().unwrap_or(Signal::Zero);
+        let input = self
+            .reference
+            .input
+            .first()
+            .cloned()
+            .unwrap_or(Signal::Zero);
         let exo = self
             .reference
             .exogenous

@@ -86,7 +86,10 @@ pub fn parse_series(text: &str, path: &Path, source: &CsvSource) -> Result<Vec<f
                 column = f.iter().position(|h| h == name).ok_or_else(|| {
                     csv_err(
                         line_no,
-                        format!("header has no column named `{name}` (columns: {})", f.join(", ")),
+                        format!(
+                            "header has no column named `{name}` (columns: {})",
+                            f.join(", ")
+                        ),
                     )
                 })?;
             }
@@ -136,8 +139,12 @@ mod tests {
 
     #[test]
     fn one_value_per_line_with_comments() {
-        let v = parse_series("# nu\n0.1\n\n-2e-1\n 3 \n", Path::new("x.csv"), &src(0, false, None))
-            .unwrap();
+        let v = parse_series(
+            "# nu\n0.1\n\n-2e-1\n 3 \n",
+            Path::new("x.csv"),
+            &src(0, false, None),
+        )
+        .unwrap();
         assert_eq!(v, vec![0.1, -0.2, 3.0]);
     }
 
@@ -152,8 +159,8 @@ mod tests {
 
     #[test]
     fn malformed_line_is_named() {
-        let err = parse_series("0.1\n0.2\nabc\n", Path::new("nu.csv"), &src(0, false, None))
-            .unwrap_err();
+        let err =
+            parse_series("0.1\n0.2\nabc\n", Path::new("nu.csv"), &src(0, false, None)).unwrap_err();
         match &err {
             SimError::Csv { line, reason, .. } => {
                 assert_eq!(*line, 3);
@@ -172,8 +179,8 @@ mod tests {
         assert!(matches!(e, SimError::Csv { line: 2, .. }), "{e}");
         let e = parse_series("# only\n", Path::new("a.csv"), &src(0, false, None)).unwrap_err();
         assert!(e.to_string().contains("no values"), "{e}");
-        let e = parse_series("a,b\n1,2\n", Path::new("a.csv"), &src(0, false, Some("nu")))
-            .unwrap_err();
+        let e =
+            parse_series("a,b\n1,2\n", Path::new("a.csv"), &src(0, false, Some("nu"))).unwrap_err();
         assert!(matches!(e, SimError::Csv { line: 1, .. }), "{e}");
     }
 }

@@ -82,13 +82,14 @@ pub struct TheoryCheck {
     pub beta: f64,
     /// `sqrt(m_hi / m_lo)`, the overshoot factor of the exponential bound.
     pub overshoot: f64,
-    /// `max_k |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the steps
-    /// with a positive bound (the bound of Cor. cccontroller holds when this is `<= 1`).
+    /// `max_{k >= 1} |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the
+    /// steps with a positive bound (the bound of Cor. cccontroller holds when this is `<= 1`).
     /// `NaN` when `x_0 = x*_0`.
     pub euclidean_bound_ratio: f64,
     /// Steps where the Euclidean bound is violated (by more than `1e-9` relative).
     pub euclidean_violations: usize,
-    /// `max_k d_k / ((1-beta)^{k/2} d_0)` (eq. shrinking_Rdist; `<= 1` when it holds).
+    /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` (eq. shrinking_Rdist; `<= 1` when it
+    /// holds).
     pub distance_bound_ratio: f64,
     /// Steps where the distance bound is violated (by more than `1e-6` relative plus
     /// `1e-9` absolute, the geodesic solver's accuracy).
@@ -120,7 +121,7 @@ impl TheoryCheck {
         let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
         if e0 > 0.0 {
             e_ratio = 0.0;
-            for (k, e) in errors.iter().enumerate() {
+            for (k, e) in errors.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * overshoot * e0;
                 if bound > 0.0 {
                     e_ratio = f64::max(e_ratio, e / bound);
@@ -135,7 +136,7 @@ impl TheoryCheck {
         let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
         if d0 > 0.0 {
             d_ratio = 0.0;
-            for (k, dk) in d.iter().enumerate() {
+            for (k, dk) in d.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * d0;
                 if bound > 0.0 {
                     d_ratio = f64::max(d_ratio, dk / bound);
@@ -197,10 +198,10 @@ impl TheoryCheck {
                 format!("{:.4}", self.l2_ratio)
             },
             self.forecast_error_sum,
-            self.alpha
-                .map_or("not synthesised (set metric.l2_gain = true)".to_string(), |a| {
-                    format!("{a:.4}")
-                }),
+            self.alpha.map_or(
+                "not synthesised (set metric.l2_gain = true)".to_string(),
+                |a| { format!("{a:.4}") }
+            ),
         ));
         s
     }

@@ -112,7 +112,12 @@ fn wrong_type_names_line() {
     let text = paper_text().replace("steps = 300", "steps = \"many\"");
     let err = parse(&text).unwrap_err();
     match &err {
-        SimError::Parse { line, column, message, .. } => {
+        SimError::Parse {
+            line,
+            column,
+            message,
+            ..
+        } => {
             assert_eq!(*line, line_of(&text, "steps ="), "{err}");
             assert_eq!(*column, 9, "{err}");
             assert!(message.contains("invalid type"), "{err}");
@@ -134,7 +139,10 @@ fn unknown_variant_names_line() {
     match &err {
         SimError::Parse { line, message, .. } => {
             assert_eq!(*line, line_of(&text, "\"lqr\""), "{err}");
-            assert!(message.contains("lqr") && message.contains("ccmpc_hold"), "{err}");
+            assert!(
+                message.contains("lqr") && message.contains("ccmpc_hold"),
+                "{err}"
+            );
         }
         other => panic!("unexpected {other:?}"),
     }
@@ -203,10 +211,26 @@ fn invalid_values_name_the_key() {
     let cases = [
         ("steps = 300", "steps = 0", "steps"),
         ("horizon = 5", "horizon = 0", "controller.horizon"),
-        ("tolerance = 1e-6", "tolerance = -1.0", "controller.tolerance"),
-        ("[metric]\nbeta = 0.1", "[metric]\nbeta = 1.5", "metric.beta"),
-        ("noise_std = 0.1", "noise_std = -0.1", "disturbance.channels[0].noise_std"),
-        ("name = \"lotka_volterra\"", "name = \"bad name/..\"", "name"),
+        (
+            "tolerance = 1e-6",
+            "tolerance = -1.0",
+            "controller.tolerance",
+        ),
+        (
+            "[metric]\nbeta = 0.1",
+            "[metric]\nbeta = 1.5",
+            "metric.beta",
+        ),
+        (
+            "noise_std = 0.1",
+            "noise_std = -0.1",
+            "disturbance.channels[0].noise_std",
+        ),
+        (
+            "name = \"lotka_volterra\"",
+            "name = \"bad name/..\"",
+            "name",
+        ),
     ];
     for (from, to, key) in cases {
         let text = paper_text().replace(from, to);
@@ -225,7 +249,10 @@ fn invalid_values_name_the_key() {
     assert!(parse(&text).is_err());
     let text = format!("{}\n[plant.cstr]\n", paper_text());
     let err = parse(&text).unwrap_err();
-    assert!(matches!(&err, SimError::Invalid { key, .. } if key == "plant.cstr"), "{err}");
+    assert!(
+        matches!(&err, SimError::Invalid { key, .. } if key == "plant.cstr"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -1,0 +1,341 @@
+//! The commands of the `ctmpc` binary as library functions (the binary and the root
+//! examples are thin wrappers around these).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use ctmpc_metric::RiemannianMetric;
+
+use crate::compare::{compare, markdown_table, progress_bar, text_table, Row};
+use crate::output::{write_run, write_text};
+use crate::plot::{write_plots, PlotOptions};
+use crate::scenario::ControllerKind;
+use crate::{obtain_metric, MetricOrigin, Prepared, RunResult, Scenario, ScenarioMetric, SimError};
+
+/// Options shared by the commands.
+#[derive(Debug, Clone)]
+pub struct CommonOptions {
+    /// Output folder (overrides the scenario's `output.dir`).
+    pub out: Option<PathBuf>,
+    /// Override the number of steps `T`.
+    pub steps: Option<usize>,
+    /// Use this metric file instead of the scenario's metric settings.
+    pub metric: Option<PathBuf>,
+    /// Hide progress bars.
+    pub quiet: bool,
+}
+
+impl Default for CommonOptions {
+    fn default() -> Self {
+        Self {
+            out: None,
+            steps: None,
+            metric: None,
+            quiet: false,
+        }
+    }
+}
+
+/// Load a scenario and apply the command-line overrides.
+///
+/// # Errors
+/// As [`Scenario::load`], and [`SimError::Invalid`] for `--steps 0`.
+pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimError> {
+    let mut s = Scenario::load(path)?;
+    if let Some(t) = opts.steps {
+        s.steps = t;
+    }
+    if let Some(m) = &opts.metric {
+        s.metric.file = Some(
+            std::env::current_dir()
+                .map(|d| d.join(m))
+                .unwrap_or(m.clone()),
+        );
+    }
+    if let Some(out) = &opts.out {
+        s.output.dir = out.clone();
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+/// A few lines describing a metric.
+pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
+    let b = metric.bounds();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "metric: beta = {}, W(x) of degree {} in states {:?}, L(x) of degree {} in states {:?}",
+        metric.beta,
+        metric.w.basis().degree(),
+        metric.w.basis().vars(),
+        metric.l.basis().degree(),
+        metric.l.basis().vars()
+    );
+    let _ = writeln!(
+        s,
+        "  bounds: m_lo = {:.4e}, m_hi = {:.4e}, m_hi/m_lo = {:.3}, sqrt(m_hi/m_lo) = {:.3}; alpha = {}",
+        b.m_lo,
+        b.m_hi,
+        b.m_hi / b.m_lo,
+        (b.m_hi / b.m_lo).sqrt(),
+        metric.alpha.map_or("none".into(), |a| format!("{a:.4}"))
+    );
+    if let Some(r) = &metric.report {
+        let _ = writeln!(
+            s,
+            "  synthesis: status {:?}, certified margin {:.3e} at {:?}, {} rounds, {} points, {} verification points, {:.2} s",
+            r.status, r.margin, r.worst_point, r.rounds, r.synthesis_points, r.verification_points, r.total_time_s
+        );
+    }
+    match origin {
+        MetricOrigin::File { path } => {
+            let _ = writeln!(s, "  read from {}", path.display());
+        }
+        MetricOrigin::Synthesised { seconds } => {
+            let _ = writeln!(s, "  synthesised in {seconds:.2} s");
+        }
+    }
+    s
+}
+
+fn spinner(msg: &str, quiet: bool) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new_spinner()
+    };
+    bar.set_message(msg.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
+}
+
+/// `ctmpc synthesize`: synthesise (or read) the scenario's metric and write it as
+/// `{out}/{name}_metric.json`. Returns the report text and the file.
+///
+/// # Errors
+/// As [`obtain_metric`], plus [`SimError::Io`] for the output.
+pub fn synthesize_command(
+    scenario: &Scenario,
+    opts: &CommonOptions,
+) -> Result<(String, PathBuf, ScenarioMetric), SimError> {
+    let bar = spinner("synthesising the metric", opts.quiet);
+    let (metric, origin) = obtain_metric(scenario)?;
+    bar.finish_and_clear();
+    let path = scenario
+        .output
+        .dir
+        .join(format!("{}_metric.json", scenario.name));
+    let json = metric.to_json()?;
+    write_text(&path, &json)?;
+    let mut report = metric_report(&metric, &origin);
+    let _ = writeln!(report, "  wrote {}", path.display());
+    Ok((report, path, metric))
+}
+
+/// Write the CSV, JSON and plots of a run; returns the files.
+///
+/// # Errors
+/// [`SimError::Io`], [`SimError::Json`], [`SimError::Plot`].
+pub fn write_result(
+    scenario: &Scenario,
+    result: &RunResult,
+    beta: Option<f64>,
+) -> Result<Vec<PathBuf>, SimError> {
+    let o = &scenario.output;
+    let prefix = format!("{}_{}", scenario.name, result.kind.as_str());
+    let mut files = write_run(&result.run, &o.dir, &prefix, o.csv, o.json)?;
+    if o.svg || o.png {
+        files.extend(write_plots(
+            &result.run,
+            &PlotOptions {
+                dir: o.dir.clone(),
+                prefix,
+                svg: o.svg,
+                png: o.png,
+                beta,
+                size: (900, 420),
+            },
+        )?);
+    }
+    Ok(files)
+}
+
+/// The report of one run: summary, checks, stop message.
+pub fn run_report(result: &RunResult) -> String {
+    let s = &result.summary;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} / {}: {} steps{}",
+        result.run.scenario,
+        result.kind.as_str(),
+        s.steps,
+        if s.completed { "" } else { " (STOPPED)" }
+    );
+    let _ = writeln!(
+        out,
+        "  sum|x - x*| = {:.4}, sum u^2 = {:.4}, max|u| = {:.4}, fallback {:.1}%, final |x - x*| = {:.3e}, step median {:.1} us, p95 {:.1} us",
+        s.tracking,
+        s.input_energy,
+        s.max_abs_input,
+        100.0 * s.fallback_share,
+        s.final_error,
+        1e6 * s.median_step_time,
+        1e6 * s.p95_step_time
+    );
+    let _ = writeln!(
+        out,
+        "  inputs in U: {}, states in X: {}",
+        s.inputs_in_box, s.states_in_box
+    );
+    if let crate::Outcome::Stopped { message, .. } = &result.run.outcome {
+        let _ = writeln!(out, "  stopped: {message}");
+    }
+    if let Some(t) = &result.theory {
+        for line in t.report().lines() {
+            let _ = writeln!(out, "  {line}");
+        }
+    }
+    out
+}
+
+/// `ctmpc simulate`: run the scenario's controller (or `kind`), write CSV + JSON + plots,
+/// and return the report. With `seeds > 1`, also a Monte Carlo of that controller over
+/// `seeds` realisations (mean and std); files are written for the scenario's own seed.
+///
+/// # Errors
+/// As [`obtain_metric`], [`Prepared::run`], [`write_result`].
+pub fn simulate_command(
+    scenario: &Scenario,
+    kind: Option<ControllerKind>,
+    seeds: usize,
+    opts: &CommonOptions,
+) -> Result<(String, RunResult), SimError> {
+    let kind = kind.unwrap_or(scenario.controller.kind);
+    let mut report = String::new();
+    // The metric is needed by the metric-based controllers, and by every run for the
+    // Riemannian distance in the record; a metric-free controller runs on without it.
+    let bar = spinner("synthesising the metric", opts.quiet);
+    let got = obtain_metric(scenario);
+    bar.finish_and_clear();
+    let metric = match got {
+        Ok((m, origin)) => {
+            report.push_str(&metric_report(&m, &origin));
+            Some(m)
+        }
+        Err(e) if !kind.needs_metric() => {
+            let _ = writeln!(report, "no metric ({e}); distances are Euclidean");
+            None
+        }
+        Err(e) => return Err(e),
+    };
+    let beta = metric.as_ref().map(|m| m.beta);
+    let prepared = Prepared::new(scenario.clone(), metric)?;
+    let n = seeds.max(1);
+    let bar = progress_bar((n * scenario.steps) as u64, kind.as_str(), opts.quiet);
+    let (rows, firsts) = compare(&prepared, &[kind], n, &bar)?;
+    bar.finish_and_clear();
+    let first = firsts
+        .into_iter()
+        .next()
+        .ok_or_else(|| SimError::Unavailable {
+            what: "the run".into(),
+            reason: "no result".into(),
+        })?;
+    report.push_str(&run_report(&first));
+    if n > 1 {
+        let _ = writeln!(
+            report,
+            "Monte Carlo over {n} noise realisations (mean ± std):"
+        );
+        report.push_str(&text_table(&rows));
+    }
+    let files = write_result(scenario, &first, beta)?;
+    let _ = writeln!(
+        report,
+        "wrote {} files to {}",
+        files.len(),
+        scenario.output.dir.display()
+    );
+    Ok((report, first))
+}
+
+/// `ctmpc compare`: the baseline set on each scenario; returns the text report and rows,
+/// and writes one overview plot per scenario and controller. With `results`, also writes
+/// the Markdown table there, headed by `command` (the command that regenerates it).
+///
+/// # Errors
+/// As [`simulate_command`].
+pub fn compare_command(
+    scenarios: &[Scenario],
+    kinds: &[ControllerKind],
+    seeds: usize,
+    opts: &CommonOptions,
+    results: Option<(&Path, &str)>,
+) -> Result<(String, Vec<Row>), SimError> {
+    let mut report = String::new();
+    let mut rows = Vec::new();
+    let mut metric_lines = String::new();
+    for scenario in scenarios {
+        let needs = kinds.iter().any(|k| k.needs_metric());
+        let metric = if needs {
+            let bar = spinner("synthesising the metric", opts.quiet);
+            let (m, origin) = obtain_metric(scenario)?;
+            bar.finish_and_clear();
+            let text = metric_report(&m, &origin);
+            let _ = writeln!(
+                metric_lines,
+                "{}: {}",
+                scenario.name,
+                text.lines().take(2).collect::<Vec<_>>().join("; ")
+            );
+            report.push_str(&text);
+            Some(m)
+        } else {
+            None
+        };
+        let beta = metric.as_ref().map(|m| m.beta);
+        let prepared = Prepared::new(scenario.clone(), metric)?;
+        let n = seeds.max(1);
+        let bar = progress_bar(
+            (n * kinds.len() * scenario.steps) as u64,
+            &scenario.name,
+            opts.quiet,
+        );
+        let (r, firsts) = compare(&prepared, kinds, n, &bar)?;
+        bar.finish_and_clear();
+        for f in &firsts {
+            report.push_str(&run_report(f));
+            write_result(scenario, f, beta)?;
+        }
+        rows.extend(r);
+    }
+    report.push('\n');
+    report.push_str(&text_table(&rows));
+    if let Some((path, command)) = results {
+        let mut md = String::new();
+        md.push_str("# Results: the paper's Lotka-Volterra example and baselines\n\n");
+        md.push_str("Generated by a command, never edited by hand. To regenerate:\n\n");
+        let _ = writeln!(md, "```sh\n{command}\n```\n");
+        let n = seeds.max(1);
+        if n > 1 {
+            let _ = writeln!(
+                md,
+                "Mean ± standard deviation over {n} noise realisations (seeds {}..{}); step times are wall-clock per controller call on this machine (2 cores, runs in parallel).\n",
+                scenarios.first().map_or(0, |s| s.disturbance.seed),
+                scenarios.first().map_or(0, |s| s.disturbance.seed) + n as u64 - 1
+            );
+        } else {
+            md.push_str("One noise realisation (the scenario's seed); step times are wall-clock per controller call.\n\n");
+        }
+        md.push_str(&markdown_table(&rows));
+        md.push_str("\nMetric:\n\n");
+        for l in metric_lines.lines() {
+            let _ = writeln!(md, "- {l}");
+        }
+        write_text(path, &md)?;
+        let _ = writeln!(report, "wrote {}", path.display());
+    }
+    Ok((report, rows))
+}

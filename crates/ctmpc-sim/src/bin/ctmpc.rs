@@ -1,0 +1,167 @@
+//! The `ctmpc` command: synthesise a metric, simulate a scenario, compare the baselines.
+//!
+//! ```text
+//! cargo run --release -p ctmpc-sim --bin ctmpc -- synthesize examples/scenarios/lotka_volterra.toml
+//! cargo run --release -p ctmpc-sim --bin ctmpc -- simulate examples/scenarios/lotka_volterra_offset.toml
+//! cargo run --release -p ctmpc-sim --bin ctmpc -- compare examples/scenarios/lotka_volterra.toml \
+//!     examples/scenarios/lotka_volterra_offset.toml --seeds 20 --results docs/results.md
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use ctmpc_sim::app::{
+    compare_command, load_scenario, simulate_command, synthesize_command, CommonOptions,
+};
+use ctmpc_sim::scenario::ControllerKind;
+
+/// Contraction-constrained MPC with disturbance forecasts: closed-loop experiments.
+#[derive(Debug, Parser)]
+#[command(name = "ctmpc", version, about, long_about = None)]
+struct Cli {
+    /// Output folder (default: the scenario's `output.dir`, `out/`).
+    #[arg(long, global = true)]
+    out: Option<PathBuf>,
+    /// Override the number of steps T.
+    #[arg(long, global = true)]
+    steps: Option<usize>,
+    /// Use this metric JSON file (from `ctmpc synthesize`) instead of synthesising.
+    #[arg(long, global = true)]
+    metric: Option<PathBuf>,
+    /// No progress bars.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The controller kinds, as command-line values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum Kind {
+    Ccmpc,
+    CcmpcHold,
+    Empc,
+    FeedbackFf,
+    OpenLoop,
+}
+
+impl From<Kind> for ControllerKind {
+    fn from(k: Kind) -> Self {
+        match k {
+            Kind::Ccmpc => ControllerKind::Ccmpc,
+            Kind::CcmpcHold => ControllerKind::CcmpcHold,
+            Kind::Empc => ControllerKind::Empc,
+            Kind::FeedbackFf => ControllerKind::FeedbackFf,
+            Kind::OpenLoop => ControllerKind::OpenLoop,
+        }
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Synthesise the scenario's contraction metric; write it as JSON and print its report.
+    Synthesize {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+    },
+    /// Run the closed loop; write CSV, JSON and plots; print the checks of the theory.
+    Simulate {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Run this controller instead of the scenario's.
+        #[arg(long, value_enum)]
+        controller: Option<Kind>,
+        /// Monte Carlo over this many noise realisations (seeds from the scenario's on).
+        #[arg(long, default_value_t = 1)]
+        seeds: usize,
+    },
+    /// Run the baseline set on each scenario and print the comparison table.
+    Compare {
+        /// The scenario files (TOML).
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+        /// Monte Carlo over this many noise realisations (mean and std).
+        #[arg(long, default_value_t = 1)]
+        seeds: usize,
+        /// The controllers to compare (default: all five).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        controllers: Vec<Kind>,
+        /// Also write the table as Markdown to this file (e.g. docs/results.md).
+        #[arg(long)]
+        results: Option<PathBuf>,
+    },
+}
+
+fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
+    let opts = CommonOptions {
+        out: cli.out,
+        steps: cli.steps,
+        metric: cli.metric,
+        quiet: cli.quiet,
+    };
+    match cli.command {
+        Command::Synthesize { scenario } => {
+            let s = load_scenario(&scenario, &opts)?;
+            let (report, _, _) = synthesize_command(&s, &opts)?;
+            print!("{report}");
+        }
+        Command::Simulate {
+            scenario,
+            controller,
+            seeds,
+        } => {
+            let s = load_scenario(&scenario, &opts)?;
+            let (report, result) = simulate_command(&s, controller.map(Into::into), seeds, &opts)?;
+            print!("{report}");
+            if let ctmpc_sim::Outcome::Stopped { step, message } = &result.run.outcome {
+                return Err(ctmpc_sim::SimError::ControllerFailed {
+                    controller: result.run.controller.clone(),
+                    step: *step,
+                    message: message.clone(),
+                });
+            }
+        }
+        Command::Compare {
+            scenarios,
+            seeds,
+            controllers,
+            results,
+        } => {
+            let loaded = scenarios
+                .iter()
+                .map(|p| load_scenario(p, &opts))
+                .collect::<Result<Vec<_>, _>>()?;
+            let kinds: Vec<ControllerKind> = if controllers.is_empty() {
+                ControllerKind::ALL.to_vec()
+            } else {
+                controllers.into_iter().map(Into::into).collect()
+            };
+            let command = std::env::args().skip(1).fold(
+                String::from("cargo run --release -p ctmpc-sim --bin ctmpc --"),
+                |acc, a| acc + " " + &a,
+            );
+            let (report, _) = compare_command(
+                &loaded,
+                &kinds,
+                seeds,
+                &opts,
+                results.as_deref().map(|p| (p, command.as_str())),
+            )?;
+            print!("{report}");
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,309 @@
+//! The comparison table: the baseline set on a scenario, optionally as a Monte Carlo over
+//! noise realisations (in parallel with rayon), with mean and standard deviation.
+
+use std::fmt::Write as _;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::ControllerKind;
+use crate::{Prepared, RunResult, SimError, Summary};
+
+/// Mean and (sample) standard deviation of one column over the runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for a single run).
+    pub std: f64,
+}
+
+impl Stat {
+    /// The statistics of `values` (NaN for none).
+    pub fn of(values: &[f64]) -> Self {
+        let n = values.len() as f64;
+        if values.is_empty() {
+            return Self {
+                mean: f64::NAN,
+                std: f64::NAN,
+            };
+        }
+        let mean = values.iter().sum::<f64>() / n;
+        let var = if values.len() > 1 {
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Self {
+            mean,
+            std: var.sqrt(),
+        }
+    }
+}
+
+/// One row of the comparison table: a controller on a scenario over `runs` realisations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// The scenario.
+    pub scenario: String,
+    /// The controller kind.
+    pub kind: ControllerKind,
+    /// Realisations run.
+    pub runs: usize,
+    /// Realisations that did not complete (controller failure without fallback).
+    pub stopped: usize,
+    /// `sum_k |x_k - x*_k|`.
+    pub tracking: Stat,
+    /// `sum_k u_k^2`.
+    pub input_energy: Stat,
+    /// `max_k |u_k|`.
+    pub max_abs_input: Stat,
+    /// Share of fallback steps.
+    pub fallback_share: Stat,
+    /// Median step time (s).
+    pub median_step_time: Stat,
+    /// 95th percentile step time (s).
+    pub p95_step_time: Stat,
+    /// `|x_T - x*_T|`.
+    pub final_error: Stat,
+    /// Whether all inputs of all runs stayed in the input box.
+    pub inputs_in_box: bool,
+    /// The first stop message, if any.
+    pub stop_message: Option<String>,
+}
+
+impl Row {
+    fn of(scenario: &str, kind: ControllerKind, results: &[(Summary, Option<String>)]) -> Self {
+        let col = |f: fn(&Summary) -> f64| {
+            Stat::of(&results.iter().map(|(s, _)| f(s)).collect::<Vec<_>>())
+        };
+        Self {
+            scenario: scenario.to_string(),
+            kind,
+            runs: results.len(),
+            stopped: results.iter().filter(|(s, _)| !s.completed).count(),
+            tracking: col(|s| s.tracking),
+            input_energy: col(|s| s.input_energy),
+            max_abs_input: col(|s| s.max_abs_input),
+            fallback_share: col(|s| s.fallback_share),
+            median_step_time: col(|s| s.median_step_time),
+            p95_step_time: col(|s| s.p95_step_time),
+            final_error: col(|s| s.final_error),
+            inputs_in_box: results.iter().all(|(s, _)| s.inputs_in_box),
+            stop_message: results.iter().find_map(|(_, m)| m.clone()),
+        }
+    }
+}
+
+/// A progress bar of `len` ticks on standard error; indicatif hides it when standard
+/// error is not a terminal, and `hidden` hides it always.
+pub fn progress_bar(len: u64, message: &str, hidden: bool) -> ProgressBar {
+    let target = if hidden {
+        ProgressDrawTarget::hidden()
+    } else {
+        ProgressDrawTarget::stderr()
+    };
+    let bar = ProgressBar::with_draw_target(Some(len), target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{msg:>24} [{bar:40}] {pos}/{len} steps ({elapsed}, eta {eta})",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(message.to_string());
+    bar
+}
+
+/// The seeds of a Monte Carlo of `count` realisations: the scenario's seed, then the
+/// following ones.
+pub fn seeds(prepared: &Prepared, count: usize) -> Vec<u64> {
+    let base = prepared.scenario.disturbance.seed;
+    (0..count.max(1) as u64)
+        .map(|i| base.wrapping_add(i))
+        .collect()
+}
+
+/// Run each controller kind on each seed (in parallel) and return one row per kind, plus
+/// the result of the first seed of each kind (for plots and files).
+///
+/// A run that cannot start (e.g. a kind whose layer is unavailable) is an error; a run
+/// that stops is counted in [`Row::stopped`].
+///
+/// # Errors
+/// The first error of [`Prepared::run`].
+pub fn compare(
+    prepared: &Prepared,
+    kinds: &[ControllerKind],
+    seed_count: usize,
+    progress: &ProgressBar,
+) -> Result<(Vec<Row>, Vec<RunResult>), SimError> {
+    let seeds = seeds(prepared, seed_count);
+    let jobs: Vec<(usize, ControllerKind, u64)> = kinds
+        .iter()
+        .enumerate()
+        .flat_map(|(i, &k)| seeds.iter().map(move |&s| (i, k, s)))
+        .collect();
+    let results: Vec<Result<(usize, u64, RunResult), SimError>> = jobs
+        .par_iter()
+        .map(|&(i, kind, seed)| {
+            prepared
+                .run(kind, Some(seed), Some(progress))
+                .map(|r| (i, seed, r))
+        })
+        .collect();
+    let mut per_kind: Vec<Vec<(Summary, Option<String>)>> = vec![Vec::new(); kinds.len()];
+    let mut firsts: Vec<Option<RunResult>> = vec![None; kinds.len()];
+    for r in results {
+        let (i, seed, result) = r?;
+        let msg = match &result.run.outcome {
+            crate::Outcome::Completed => None,
+            crate::Outcome::Stopped { message, .. } => Some(message.clone()),
+        };
+        per_kind[i].push((result.summary, msg));
+        if seed == seeds[0] {
+            firsts[i] = Some(result);
+        }
+    }
+    let rows = kinds
+        .iter()
+        .zip(&per_kind)
+        .map(|(&k, res)| Row::of(&prepared.scenario.name, k, res))
+        .collect();
+    Ok((rows, firsts.into_iter().flatten().collect()))
+}
+
+fn fmt_stat(s: Stat, runs: usize, digits: usize) -> String {
+    if s.mean.is_nan() {
+        return "n/a".into();
+    }
+    if runs > 1 {
+        format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std)
+    } else {
+        format!("{:.*}", digits, s.mean)
+    }
+}
+
+fn fmt_time(s: Stat, runs: usize) -> String {
+    if s.mean.is_nan() {
+        return "n/a".into();
+    }
+    let us = |v: f64| v * 1e6;
+    if runs > 1 {
+        format!("{:.1} ± {:.1}", us(s.mean), us(s.std))
+    } else {
+        format!("{:.1}", us(s.mean))
+    }
+}
+
+/// The rows as a Markdown table.
+pub fn markdown_table(rows: &[Row]) -> String {
+    let mut s = String::new();
+    s.push_str("| scenario | controller | sum_k \\|x_k - x*_k\\| | sum_k u_k^2 | max \\|u_k\\| | fallback steps | median step [µs] | p95 step [µs] | final \\|x_T - x*_T\\| |\n");
+    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for r in rows {
+        let mut name = format!("{} ({})", r.kind.as_str(), r.kind.describe());
+        if r.stopped > 0 {
+            let _ = write!(name, " — stopped in {}/{} runs", r.stopped, r.runs);
+        }
+        if !r.inputs_in_box {
+            name.push_str(" — input left U");
+        }
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.scenario,
+            name,
+            fmt_stat(r.tracking, r.runs, 3),
+            fmt_stat(r.input_energy, r.runs, 3),
+            fmt_stat(r.max_abs_input, r.runs, 3),
+            if r.fallback_share.mean.is_nan() {
+                "n/a".to_string()
+            } else if r.runs > 1 {
+                format!(
+                    "{:.1}% ± {:.1}%",
+                    100.0 * r.fallback_share.mean,
+                    100.0 * r.fallback_share.std
+                )
+            } else {
+                format!("{:.1}%", 100.0 * r.fallback_share.mean)
+            },
+            fmt_time(r.median_step_time, r.runs),
+            fmt_time(r.p95_step_time, r.runs),
+            fmt_stat(r.final_error, r.runs, 2),
+        );
+    }
+    s
+}
+
+/// The rows as plain text for a terminal (same columns, aligned).
+pub fn text_table(rows: &[Row]) -> String {
+    let header = [
+        "scenario",
+        "controller",
+        "sum|x-x*|",
+        "sum u^2",
+        "max|u|",
+        "fallback",
+        "median us",
+        "p95 us",
+        "final |x-x*|",
+    ];
+    let mut cells: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
+    for r in rows {
+        cells.push(vec![
+            r.scenario.clone(),
+            format!(
+                "{}{}",
+                r.kind.as_str(),
+                if r.stopped > 0 {
+                    format!(" (stopped {}/{})", r.stopped, r.runs)
+                } else {
+                    String::new()
+                }
+            ),
+            fmt_stat(r.tracking, r.runs, 3),
+            fmt_stat(r.input_energy, r.runs, 3),
+            fmt_stat(r.max_abs_input, r.runs, 3),
+            format!("{:.1}%", 100.0 * r.fallback_share.mean),
+            fmt_time(r.median_step_time, r.runs),
+            fmt_time(r.p95_step_time, r.runs),
+            fmt_stat(r.final_error, r.runs, 2),
+        ]);
+    }
+    let widths: Vec<usize> = (0..header.len())
+        .map(|c| {
+            cells
+                .iter()
+                .map(|r| r[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut s = String::new();
+    for row in &cells {
+        for (c, cell) in row.iter().enumerate() {
+            let pad = widths[c] - cell.chars().count();
+            if c < 2 {
+                let _ = write!(s, "{cell}{}  ", " ".repeat(pad));
+            } else {
+                let _ = write!(s, "{}{cell}  ", " ".repeat(pad));
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Stat;
+
+    #[test]
+    fn stat_is_mean_and_sample_std() {
+        let s = Stat::of(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(s.mean, 2.5);
+        assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+        assert_eq!(Stat::of(&[7.0]).std, 0.0);
+        assert!(Stat::of(&[]).mean.is_nan());
+    }
+}

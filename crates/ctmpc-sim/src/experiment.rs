@@ -1,0 +1,236 @@
+//! From a scenario to runs: the metric, the controllers, the closed loop, the checks.
+
+use std::path::PathBuf;
+
+use ctmpc_geodesic::GeodesicSettings;
+use ctmpc_metric::{synthesize, Metric, RiemannianMetric};
+use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::ControllerKind;
+use crate::{
+    simulate, Controller, FeedbackFf, GeodesicDistance, OpenLoop, Run, RunSetup, Scenario,
+    ScenarioPlant, SimError, Summary, TheoryCheck,
+};
+
+/// The metric every scenario-driven controller and distance uses (`N = 2`, `M = 1`).
+pub type ScenarioMetric = Metric<2, 1>;
+
+/// Where a metric came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "source", rename_all = "snake_case")]
+pub enum MetricOrigin {
+    /// Read from a file.
+    File {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Synthesised for this run (seconds of wall time).
+    Synthesised {
+        /// Wall time of the synthesis in seconds.
+        seconds: f64,
+    },
+}
+
+/// Read the scenario's metric file, or synthesise the metric with the scenario's settings.
+///
+/// # Errors
+/// [`SimError::Io`] / [`SimError::Metric`] for an unreadable or invalid metric file (a
+/// file whose `beta` differs from `metric.beta` is [`SimError::Invalid`]), and the
+/// synthesis errors of the metric layer (infeasible, not certified, ...), which say what
+/// to relax.
+pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigin), SimError> {
+    let plant = scenario.plant()?;
+    if let Some(file) = &scenario.metric.file {
+        let path = if file.is_absolute() {
+            file.clone()
+        } else {
+            scenario.base_dir.join(file)
+        };
+        let text = std::fs::read_to_string(&path).map_err(|e| SimError::io("read", &path, e))?;
+        let metric = Metric::<2, 1>::from_json(&text)?;
+        if (metric.beta - scenario.metric.beta).abs() > 1e-12 {
+            return Err(SimError::invalid(
+                "metric.file",
+                format!(
+                    "`{}` was synthesised with beta = {} but metric.beta = {}; re-synthesise or change metric.beta",
+                    path.display(),
+                    metric.beta,
+                    scenario.metric.beta
+                ),
+            ));
+        }
+        return Ok((metric, MetricOrigin::File { path }));
+    }
+    let settings = scenario.metric.settings(scenario.plant.kind);
+    let t0 = std::time::Instant::now();
+    let metric = synthesize(&plant, &settings)?;
+    Ok((
+        metric,
+        MetricOrigin::Synthesised {
+            seconds: t0.elapsed().as_secs_f64(),
+        },
+    ))
+}
+
+/// A scenario made ready to run: plant, initial state, reference and metric.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Its plant.
+    pub plant: ScenarioPlant,
+    /// `x_0`.
+    pub x0: SVector<f64, 2>,
+    /// The reference over `T + N + 1` states.
+    pub reference: Trajectory<2, 1, 1>,
+    /// The metric (absent when only metric-free controllers are run).
+    pub metric: Option<ScenarioMetric>,
+}
+
+impl Prepared {
+    /// Prepare a scenario: build the plant, the reference over `T + N` steps, and take the
+    /// given metric.
+    ///
+    /// # Errors
+    /// The errors of [`Scenario::plant`], [`Scenario::initial_state`],
+    /// [`Scenario::reference`].
+    pub fn new(scenario: Scenario, metric: Option<ScenarioMetric>) -> Result<Self, SimError> {
+        let plant = scenario.plant()?;
+        let x0 = scenario.initial_state()?;
+        let reference = scenario.reference(scenario.steps + scenario.controller.horizon)?;
+        Ok(Self {
+            scenario,
+            plant,
+            x0,
+            reference,
+            metric,
+        })
+    }
+
+    /// The metric, or an error naming the controller that needs it.
+    ///
+    /// # Errors
+    /// [`SimError::Unavailable`].
+    pub fn metric(&self, who: ControllerKind) -> Result<&ScenarioMetric, SimError> {
+        self.metric.as_ref().ok_or_else(|| SimError::Unavailable {
+            what: format!("controller `{}`", who.as_str()),
+            reason: "it needs a contraction metric; give [metric] settings or a metric file".into(),
+        })
+    }
+
+    /// The forecast model a controller kind runs with: the scenario's, except that
+    /// `ccmpc_hold` holds the measurement.
+    pub fn forecast_model(&self, kind: ControllerKind) -> ForecastModel {
+        match kind {
+            ControllerKind::CcmpcHold => ForecastModel::HoldLast,
+            _ => self.scenario.forecast.model,
+        }
+    }
+
+    /// Build a controller of the given kind with the scenario's settings.
+    ///
+    /// # Errors
+    /// [`SimError::Unavailable`] when the kind needs a metric and there is none, or a
+    /// lower layer rejects the settings.
+    pub fn controller(
+        &self,
+        kind: ControllerKind,
+    ) -> Result<Box<dyn Controller<2, 1, 1>>, SimError> {
+        let c = &self.scenario.controller;
+        Ok(match kind {
+            ControllerKind::OpenLoop => Box::new(OpenLoop),
+            ControllerKind::FeedbackFf => {
+                let metric = self.metric(kind)?.clone();
+                Box::new(
+                    FeedbackFf::new(
+                        self.plant,
+                        metric,
+                        GeodesicSettings::default(),
+                        true,
+                        c.saturate,
+                    )
+                    .map_err(|e| SimError::invalid("controller", e.to_string()))?,
+                )
+            }
+            ControllerKind::Ccmpc | ControllerKind::CcmpcHold | ControllerKind::Empc => {
+                return Err(SimError::Unavailable {
+                    what: format!("controller `{}`", kind.as_str()),
+                    reason: "the MPC layer (ctmpc-mpc) is not integrated in this build".into(),
+                })
+            }
+        })
+    }
+
+    /// Realise the disturbance for `T + N` steps with an optional seed override.
+    ///
+    /// # Errors
+    /// As [`Scenario::realise`].
+    pub fn realise(&self, seed: Option<u64>) -> Result<Realisation<1>, SimError> {
+        self.scenario
+            .realise(self.scenario.steps + self.scenario.controller.horizon, seed)
+    }
+
+    /// Run one controller kind on one noise realisation.
+    ///
+    /// # Errors
+    /// The errors of [`Prepared::controller`], [`Prepared::realise`] and [`simulate`].
+    pub fn run(
+        &self,
+        kind: ControllerKind,
+        seed: Option<u64>,
+        progress: Option<&indicatif::ProgressBar>,
+    ) -> Result<RunResult, SimError> {
+        let realisation = self.realise(seed)?;
+        let mut controller = self.controller(kind)?;
+        let setup = RunSetup {
+            scenario: &self.scenario.name,
+            plant: &self.plant,
+            x0: self.x0,
+            steps: self.scenario.steps,
+            reference: &self.reference,
+            realisation: &realisation,
+            forecast_model: self.forecast_model(kind),
+        };
+        let (run, theory) = match &self.metric {
+            Some(metric) => {
+                let mut distance =
+                    GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
+                        .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;
+                let run = simulate(&setup, &mut controller, &mut distance, progress)?;
+                let theory = TheoryCheck::of(&run, metric.beta, metric.bounds(), metric.alpha);
+                (run, Some(theory))
+            }
+            None => {
+                let run = simulate(&setup, &mut controller, &mut crate::Euclidean, progress)?;
+                (run, None)
+            }
+        };
+        let summary = Summary::of(&run);
+        Ok(RunResult {
+            kind,
+            run,
+            summary,
+            theory,
+        })
+    }
+
+    /// The plant's name.
+    pub fn plant_name(&self) -> &str {
+        self.plant.name()
+    }
+}
+
+/// One run with its summary and checks.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The controller kind.
+    pub kind: ControllerKind,
+    /// The record.
+    pub run: Run<2, 1, 1>,
+    /// The table columns.
+    pub summary: Summary,
+    /// The checks of the theory (with a metric).
+    pub theory: Option<TheoryCheck>,
+}
