@@ -631,3 +631,73 @@ fn larger_gemm_uses_blocked_kernels_correctly() {
         }
     }
 }
+
+#[test]
+fn larger_syrk_syr2k_keep_the_other_triangle() {
+    let mut rng = Rng::new(5);
+    let (n, k) = (97, 70);
+    for upper in [false, true] {
+        let a = Padded::random(&mut rng, k, n, 1); // 'T': A is k x n
+        let b = Padded::random(&mut rng, k, n, 2);
+        let mut c1 = Padded::from_fn(n, n, 3, |i, j| {
+            if in_tri(upper, i, j) {
+                f64::NAN
+            } else {
+                SENTINEL
+            }
+        });
+        let mut c2 = Padded::from_fn(
+            n,
+            n,
+            1,
+            |i, j| if in_tri(upper, i, j) { 0.25 } else { SENTINEL },
+        );
+        let (ni, ki, al, b0, b1) = (n as i32, k as i32, -0.5f64, 0.0f64, 2.0f64);
+        let u = ch(if upper { b'U' } else { b'L' }, false);
+        let t = ch(b'T', false);
+        unsafe {
+            dsyrk_(
+                &u,
+                &t,
+                &ni,
+                &ki,
+                &al,
+                a.data.as_ptr(),
+                &a.ld_i32(),
+                &b0,
+                c1.data.as_mut_ptr(),
+                &c1.ld_i32(),
+            );
+            dsyr2k_(
+                &u,
+                &t,
+                &ni,
+                &ki,
+                &al,
+                a.data.as_ptr(),
+                &a.ld_i32(),
+                b.data.as_ptr(),
+                &b.ld_i32(),
+                &b1,
+                c2.data.as_mut_ptr(),
+                &c2.ld_i32(),
+            );
+        }
+        assert!(c1.padding_intact() && c2.padding_intact());
+        for j in 0..n {
+            for i in 0..n {
+                if !in_tri(upper, i, j) {
+                    assert_eq!(c1.at(i, j).to_bits(), SENTINEL.to_bits());
+                    assert_eq!(c2.at(i, j).to_bits(), SENTINEL.to_bits());
+                    continue;
+                }
+                let aa: f64 = (0..k).map(|l| a.at(l, i) * a.at(l, j)).sum();
+                let ab: f64 = (0..k)
+                    .map(|l| a.at(l, i) * b.at(l, j) + b.at(l, i) * a.at(l, j))
+                    .sum();
+                assert!((c1.at(i, j) - al * aa).abs() < 1e-12 * k as f64);
+                assert!((c2.at(i, j) - (al * ab + 0.5)).abs() < 1e-12 * k as f64);
+            }
+        }
+    }
+}

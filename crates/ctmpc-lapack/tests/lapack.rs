@@ -884,3 +884,59 @@ fn single_precision_lapack_twins() {
         }
     }
 }
+
+#[test]
+fn large_potrf_blocked_path_factor_and_failing_minor() {
+    // n above faer's Cholesky recursion threshold (64) and block size (128): the blocked
+    // recursion must still leave the other triangle alone and report the global minor order.
+    let n = 150;
+    let mut rng = Rng::new(11);
+    let a = spd(&mut rng, n);
+    for upper in [false, true] {
+        let mut f = store_tri(&a, upper, 2);
+        let (ni, mut info) = (n as i32, 99);
+        unsafe {
+            dpotrf_(
+                &flag(if upper { b'U' } else { b'L' }, upper),
+                &ni,
+                f.data.as_mut_ptr(),
+                &f.ld_i32(),
+                &mut info,
+            )
+        };
+        assert_eq!(info, 0);
+        assert!(f.padding_intact() && other_triangle_intact(&f, upper));
+        let l = |i: usize, j: usize| {
+            if i < j {
+                0.0
+            } else if upper {
+                f.at(j, i)
+            } else {
+                f.at(i, j)
+            }
+        };
+        let mut worst: f64 = 0.0;
+        for i in 0..n {
+            for j in 0..=i {
+                let llt: f64 = (0..=j).map(|p| l(i, p) * l(j, p)).sum();
+                worst = worst.max((llt - a[i][j]).abs());
+            }
+        }
+        assert!(worst < 1e-10 * max_abs(&a), "LL^T residual {worst}");
+        for k in [1usize, 64, 65, 129, 150] {
+            let mut b = a.clone();
+            b[k - 1][k - 1] = -1e6;
+            let mut f = store_tri(&b, upper, 1);
+            unsafe {
+                dpotrf_(
+                    &flag(if upper { b'U' } else { b'L' }, false),
+                    &ni,
+                    f.data.as_mut_ptr(),
+                    &f.ld_i32(),
+                    &mut info,
+                )
+            };
+            assert_eq!(info, k as i32, "failing minor {k}, upper = {upper}");
+        }
+    }
+}
