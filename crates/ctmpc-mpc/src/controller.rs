@@ -81,6 +81,8 @@ struct Workspace<const N: usize, const M: usize, const P: usize> {
     b: Vec<SMatrix<f64, N, M>>,
     sens: Vec<f64>,
     grad: Vec<f64>,
+    step: Vec<f64>,
+    soc: Vec<f64>,
     cgrad: Vec<f64>,
     hess: Vec<f64>,
     chol: Vec<f64>,
@@ -121,6 +123,8 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
             b: vec![SMatrix::zeros(); h],
             sens: vec![0.0; (h + 1) * N * n],
             grad: vec![0.0; n],
+            step: vec![0.0; n],
+            soc: vec![0.0; n],
             cgrad: vec![0.0; h * n],
             hess: vec![0.0; n * n],
             chol: vec![0.0; n * n],
@@ -801,11 +805,19 @@ where
             Ok(f) => f,
             Err(_) => return Status::OracleFailed,
         };
-        let mut rho = 1.0f64;
+        let mut rho = 0.0f64;
         let mut status = Status::MaxIterations;
         let mut iter = 0;
         loop {
             let kkt = self.kkt();
+            if std::env::var_os("CTMPC_DEBUG").is_some() {
+                eprintln!(
+                    "DBG it {iter} f {f:.6e} kkt {kkt:?} u0 {:?} c {:?} lam {:?}",
+                    self.ws.u[0].as_slice(),
+                    &self.ws.c,
+                    &self.ws.lam
+                );
+            }
             report.kkt_residual = kkt.residual();
             report.cost = f;
             if kkt.residual() <= self.settings.kkt_tolerance {
@@ -847,36 +859,59 @@ where
             }
             ws.mu_lo.copy_from_slice(&ws.qp.z_lo);
             ws.mu_hi.copy_from_slice(&ws.qp.z_hi);
-            rho = rho.max(1.5 * lam_max + 1e-3);
-            // Line search on the l1 merit phi = f + rho * violation.
+            rho = rho.max(1.5 * lam_max + 1e-8);
+            // Line search on the l1 merit phi = f + rho * violation, with one
+            // second-order correction when the full step is rejected (Maratos effect).
+            self.ws.step.copy_from_slice(&self.ws.qp.p);
             let viol0 = self.violation(&self.ws.x, &self.ws.e);
             let phi0 = f + rho * viol0;
-            let dphi = dot(&self.ws.grad, &self.ws.qp.p) - rho * viol0;
+            let dphi = (dot(&self.ws.grad, &self.ws.step) - rho * viol0).min(0.0);
+            let slack = 1e-12 * (1.0 + phi0.abs());
+            let armijo = self.settings.armijo;
             let mut alpha = 1.0;
             let mut accepted = false;
-            for _ in 0..=self.settings.max_backtracks {
-                {
-                    let ws = &mut self.ws;
-                    for i in 0..h {
-                        for j in 0..M {
-                            ws.u_trial[i][j] = (ws.u[i][j] + alpha * ws.qp.p[i * M + j])
-                                .clamp(self.u_box.lo()[j], self.u_box.hi()[j]);
-                        }
-                    }
-                    rollout(&self.plant, &ws.u_trial, &ws.nu, &mut ws.x_trial);
+            for attempt in 0..=self.settings.max_backtracks {
+                let full_ok = self.trial(false, alpha, rho);
+                if std::env::var_os("CTMPC_DEBUG").is_some() && attempt < 3 {
+                    eprintln!(
+                        "DBG     a {alpha} phi0 {phi0:.12e} phit {full_ok:?} ft {:.12e} ct {:?}",
+                        horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial),
+                        self.ws
+                            .e_trial
+                            .iter()
+                            .zip(&self.ws.bound)
+                            .map(|(e, b)| e / b - 1.0)
+                            .collect::<Vec<_>>()
+                    );
                 }
-                if self.energies(true).is_ok() {
-                    let ft = horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial);
-                    let phit = ft + rho * self.violation(&self.ws.x_trial, &self.ws.e_trial);
-                    let slack = 1e-12 * (1.0 + phi0.abs());
-                    if phit.is_finite()
-                        && phit <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) + slack
-                    {
+                if let Some(phit) = full_ok {
+                    if phit <= phi0 + armijo * alpha * dphi + slack {
                         accepted = true;
                         break;
                     }
                 }
+                if attempt == 0
+                    && full_ok.is_some()
+                    && (self.settings.contraction || self.settings.state_constraints)
+                {
+                    if let Some((phit, qit)) = self.second_order_correction(rho) {
+                        report.qp_iterations += qit;
+                        if std::env::var_os("CTMPC_DEBUG").is_some() {
+                            eprintln!("DBG     soc phit {phit:.12e} soc {:?}", &self.ws.soc);
+                        }
+                        if phit <= phi0 + armijo * dphi + slack {
+                            accepted = true;
+                            break;
+                        }
+                    }
+                }
                 alpha *= 0.5;
+            }
+            if std::env::var_os("CTMPC_DEBUG").is_some() {
+                eprintln!(
+                    "DBG   alpha {alpha} step {:?} lam {:?} rho {rho} dphi {dphi:e}",
+                    &self.ws.step, &self.ws.lam
+                );
             }
             if !accepted {
                 status = Status::LineSearchFailed;
@@ -888,12 +923,6 @@ where
                 std::mem::swap(&mut ws.x, &mut ws.x_trial);
                 std::mem::swap(&mut ws.e, &mut ws.e_trial);
                 std::mem::swap(&mut ws.q, &mut ws.q_trial);
-                if alpha < 1.0 {
-                    // Damp the multiplier update with the step.
-                    for i in 0..h {
-                        ws.lam[i] *= alpha.max(0.1);
-                    }
-                }
             }
             f = match self.derivatives() {
                 Ok(f) => f,
@@ -905,6 +934,62 @@ where
         }
         report.iterations = iter;
         status
+    }
+
+    /// Evaluate the trial point `u + alpha * step` (or `u + soc` when `soc`): rollout,
+    /// energies, merit `f + rho * violation`. `None` when a geodesic solve failed.
+    fn trial(&mut self, soc: bool, alpha: f64, rho: f64) -> Option<f64> {
+        {
+            let ws = &mut self.ws;
+            let dir = if soc { &ws.soc } else { &ws.step };
+            for i in 0..ws.h {
+                for j in 0..M {
+                    ws.u_trial[i][j] = (ws.u[i][j] + alpha * dir[i * M + j])
+                        .clamp(self.u_box.lo()[j], self.u_box.hi()[j]);
+                }
+            }
+            rollout(&self.plant, &ws.u_trial, &ws.nu, &mut ws.x_trial);
+        }
+        self.energies(true).ok()?;
+        let ft = horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial);
+        let phit = ft + rho * self.violation(&self.ws.x_trial, &self.ws.e_trial);
+        phit.is_finite().then_some(phit)
+    }
+
+    /// Second-order correction: re-solve the QP at `u` with the constraints shifted to
+    /// their values at the rejected full step, `c(u + p) + grad c^T (p' - p) <= 0`
+    /// (Nocedal and Wright, Sec. 18.3), and evaluate `u + p'`. Needs the trial data of
+    /// the full step in the workspace. Returns the merit and the QP iterations.
+    fn second_order_correction(&mut self, rho: f64) -> Option<(f64, usize)> {
+        self.build_qp();
+        {
+            let ws = &mut self.ws;
+            let (h, n) = (ws.h, ws.n);
+            if self.settings.contraction {
+                for i in 0..h {
+                    let ct = ws.e_trial[i] / ws.bound[i] - 1.0;
+                    ws.qp.ru[i] = -ct + dot(&ws.cgrad[i * n..(i + 1) * n], &ws.step);
+                }
+            }
+            if self.settings.state_constraints {
+                for i in 0..h {
+                    for r in 0..N {
+                        let row = h + i * N + r;
+                        let off = ((i + 1) * N + r) * n;
+                        let sp = dot(&ws.sens[off..off + n], &ws.step);
+                        ws.qp.rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
+                        ws.qp.ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
+                    }
+                }
+            }
+        }
+        let (qs, qit) = self.ws.qp.solve(&QpSettings::default());
+        if qs != QpStatus::Solved {
+            return None;
+        }
+        let ws = &mut self.ws;
+        ws.soc.copy_from_slice(&ws.qp.p);
+        self.trial(true, 1.0, rho).map(|phi| (phi, qit))
     }
 
     /// Cold-started geodesic solves at the current predicted states (stages `0..stages`):

@@ -569,7 +569,11 @@ mod tests {
         qp.ru[0] = 1.0;
         let (status, _) = qp.solve(&QpSettings::default());
         assert_eq!(status, QpStatus::Solved);
-        assert!(qp.p[0].abs() < 1e-4 && (qp.p[1] - 1.0).abs() < 1e-4, "{:?}", qp.p);
+        assert!(
+            qp.p[0].abs() < 1e-4 && (qp.p[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            qp.p
+        );
         assert!((qp.y_hi[0] - 2.0).abs() < 1e-4);
     }
 

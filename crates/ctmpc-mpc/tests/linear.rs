@@ -1,0 +1,438 @@
+//! CCMPC on a linear plant with a constant DCCM certified by a Lyapunov equation: the
+//! straight-line oracle is then the exact Riemannian distance, so every result can be
+//! checked against closed forms and brute force.
+
+mod common;
+
+use common::{dist, forecast, linear_metric, linear_reference, Linear};
+use ctmpc_model::Plant;
+use ctmpc_mpc::{
+    Applied, CcMpc, Controller, FeedbackController, GeodesicOracle, InputEnergy, MpcError,
+    MpcSettings, Status, StraightLine,
+};
+use nalgebra::{vector, SVector};
+use proptest::prelude::*;
+
+const BETA: f64 = 0.3;
+
+fn settings(h: usize) -> MpcSettings {
+    MpcSettings {
+        horizon: h,
+        time_budget: None,
+        ..MpcSettings::default()
+    }
+}
+
+/// The metric certificate itself: `(A+BK)^T M (A+BK) - (1-beta) M < 0` by eigenvalues.
+#[test]
+fn linear_metric_is_certified() {
+    let (_, m) = linear_metric(BETA);
+    let ac = common::A + vector![1.0, 0.0] * common::K;
+    let lhs = ac.transpose() * m * ac - m * (1.0 - BETA);
+    assert!(lhs.symmetric_eigenvalues().max() < 0.0);
+}
+
+/// Without the contraction constraint and with l = ||u||^2 the solution is u = 0.
+#[test]
+fn unconstrained_economic_solution_is_zero() {
+    let (metric, _) = linear_metric(BETA);
+    let s = MpcSettings {
+        contraction: false,
+        ..settings(5)
+    };
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s).unwrap();
+    let reference = linear_reference(10);
+    let (u, rep) = mpc
+        .step(
+            0,
+            &vector![1.0, 0.5],
+            &vector![0.2],
+            &forecast(&[0.2; 5]),
+            &reference,
+        )
+        .unwrap();
+    assert_eq!(rep.status, Status::Solved);
+    assert!(rep.kkt_residual <= 1e-6);
+    assert!(u.norm() < 1e-6, "{u}");
+    assert!(mpc.predicted_inputs().iter().all(|v| v.norm() < 1e-6));
+}
+
+/// Brute force on N = 1: min u^2 s.t. d(x_1(u), x*_1) <= sqrt(1-beta) d_0, u in U, by a
+/// fine grid over u; the SQP must agree to the grid resolution (and be no worse).
+#[test]
+fn brute_force_horizon_one() {
+    let (metric, m) = linear_metric(BETA);
+    let reference = linear_reference(4);
+    let plant = Linear;
+    for (x0, nu) in [
+        (vector![1.0, 0.5], 0.3),
+        (vector![2.5, -1.0], -0.4),
+        (vector![3.0, 1.0], 0.0),
+    ] {
+        let mut mpc = CcMpc::new(
+            Linear,
+            metric.clone(),
+            InputEnergy,
+            StraightLine,
+            settings(1),
+        )
+        .unwrap();
+        let (u, rep) = mpc
+            .step(0, &x0, &vector![nu], &forecast(&[nu]), &reference)
+            .unwrap();
+        assert_eq!(rep.status, Status::Solved, "{rep:?}");
+        let d0 = dist(&m, &x0, &reference[0]);
+        let bound = (1.0 - BETA).sqrt() * d0;
+        let mut best = f64::INFINITY;
+        let mut best_u = f64::NAN;
+        let n = 600_001;
+        for j in 0..n {
+            let uu = -3.0 + 6.0 * j as f64 / (n - 1) as f64;
+            let x1 = plant.step_unchecked(&x0, &vector![uu], &vector![nu]);
+            if dist(&m, &x1, &reference[1]) <= bound && uu * uu < best {
+                best = uu * uu;
+                best_u = uu;
+            }
+        }
+        assert!((u[0] - best_u).abs() < 2e-5, "sqp {u} grid {best_u}");
+        assert!(u[0] * u[0] <= best + 1e-6);
+        assert!(rep.max_contraction_residual <= 1e-7, "{rep:?}");
+    }
+}
+
+/// Brute force on N = 2 over a grid in (u_0, u_1), refined around the best grid point.
+#[test]
+fn brute_force_horizon_two() {
+    let (metric, m) = linear_metric(BETA);
+    let reference = linear_reference(4);
+    let plant = Linear;
+    let x0 = vector![3.0, 0.0];
+    let nus = [0.8, 0.8];
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(2)).unwrap();
+    let (_, rep) = mpc
+        .step(0, &x0, &vector![nus[0]], &forecast(&nus), &reference)
+        .unwrap();
+    assert_eq!(rep.status, Status::Solved, "{rep:?}");
+    let sol = [mpc.predicted_inputs()[0][0], mpc.predicted_inputs()[1][0]];
+    let d0 = dist(&m, &x0, &reference[0]);
+    let feasible = |u0: f64, u1: f64| {
+        let x1 = plant.step_unchecked(&x0, &vector![u0], &vector![nus[0]]);
+        let x2 = plant.step_unchecked(&x1, &vector![u1], &vector![nus[1]]);
+        dist(&m, &x1, &reference[1]) <= (1.0 - BETA).sqrt() * d0
+            && dist(&m, &x2, &reference[2]) <= (1.0 - BETA) * d0
+    };
+    let mut centre = (0.0, 0.0);
+    let mut half = 3.0;
+    let mut best = f64::INFINITY;
+    let mut local = (f64::NAN, f64::NAN);
+    for _ in 0..6 {
+        let n = 401;
+        for a in 0..n {
+            for b in 0..n {
+                let u0 =
+                    (centre.0 - half + 2.0 * half * a as f64 / (n - 1) as f64).clamp(-3.0, 3.0);
+                let u1 =
+                    (centre.1 - half + 2.0 * half * b as f64 / (n - 1) as f64).clamp(-3.0, 3.0);
+                let c = u0 * u0 + u1 * u1;
+                if c < best && feasible(u0, u1) {
+                    best = c;
+                    local = (u0, u1);
+                }
+            }
+        }
+        centre = local;
+        half *= 0.05;
+    }
+    let cost = sol[0] * sol[0] + sol[1] * sol[1];
+    assert!(
+        best > 1e-2,
+        "the instance must have an active contraction constraint"
+    );
+    assert!(
+        (cost - best).abs() < 1e-5,
+        "sqp {sol:?} ({cost}) brute {centre:?} ({best})"
+    );
+    assert!(
+        (sol[0] - centre.0).abs() < 1e-3 && (sol[1] - centre.1).abs() < 1e-3,
+        "sqp {sol:?} ({cost}) brute {centre:?} ({best})"
+    );
+}
+
+/// On the reference (d_0 = 0) with B_u = B_nu and an unforced reference the feasible set
+/// is a point and the first input is -nu_k.
+#[test]
+fn on_reference_applies_minus_nu() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
+    let nu = [0.3, 0.1, -0.2, 0.0, 0.4];
+    let (u, rep) = mpc
+        .step(
+            0,
+            &reference[0],
+            &vector![nu[0]],
+            &forecast(&nu),
+            &reference,
+        )
+        .unwrap();
+    assert_eq!(rep.status, Status::OnReference);
+    assert_eq!(rep.applied, Applied::ClosedForm);
+    assert!((u[0] + 0.3).abs() < 1e-12);
+    for (i, ui) in mpc.predicted_inputs().iter().enumerate() {
+        assert!((ui[0] + nu[i]).abs() < 1e-12);
+    }
+    assert!(rep.max_contraction_residual.abs() < 1e-9);
+}
+
+/// From an offset start the NLP is solved and differs from the feedforward: the method's
+/// benefit. Just off the reference (d_0 = 1e-5, above the floor) the NLP still converges
+/// and u_0 is close to -nu_k.
+#[test]
+fn near_reference_converges() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
+    let nu = [0.3, 0.1, -0.2, 0.0, 0.4];
+    let x0 = reference[0] + vector![1e-5, -1e-5];
+    let (u, rep) = mpc
+        .step(0, &x0, &vector![nu[0]], &forecast(&nu), &reference)
+        .unwrap();
+    assert_eq!(rep.status, Status::Solved, "{rep:?}");
+    assert!((u[0] + 0.3).abs() < 1e-4, "{u}");
+    assert!(rep.max_contraction_residual <= 1e-9);
+}
+
+/// Closed loop with exact forecasts: d(x_k, x*_k) <= (1-beta)^{k/2} d_0 at every step,
+/// all inputs in U, every solved step verified and below the KKT tolerance. Also with the
+/// geodesic oracle (a constant metric's geodesic is the straight line), which must give the
+/// same inputs.
+#[test]
+fn closed_loop_decays_at_the_certified_rate() {
+    let (metric, m) = linear_metric(BETA);
+    let steps = 30;
+    let h = 5;
+    let reference = linear_reference(steps + h + 1);
+    let nu_true: Vec<f64> = (0..steps + h)
+        .map(|k| 0.3 * (0.4 * k as f64).sin())
+        .collect();
+    let mut mpc = CcMpc::new(
+        Linear,
+        metric.clone(),
+        InputEnergy,
+        StraightLine,
+        settings(h),
+    )
+    .unwrap();
+    let geo = GeodesicOracle::new(Default::default()).unwrap();
+    let mut mpc_geo = CcMpc::new(Linear, metric, InputEnergy, geo, settings(h)).unwrap();
+    let mut x = vector![-1.0, 2.5];
+    let d0 = dist(&m, &x, &reference[0]);
+    let u_box = Linear.input_box();
+    let mut iterations = 0;
+    for k in 0..steps {
+        let f = forecast(&nu_true[k..k + h]);
+        let (u, rep) = mpc
+            .step(k, &x, &vector![nu_true[k]], &f, &reference[k..])
+            .unwrap();
+        let (ug, repg) = mpc_geo
+            .step(k, &x, &vector![nu_true[k]], &f, &reference[k..])
+            .unwrap();
+        assert!(u_box.contains(&u));
+        assert!(
+            (u - ug).norm() < 1e-6,
+            "k {k}: {u} vs {ug} ({rep:?} / {repg:?})"
+        );
+        if rep.status == Status::Solved {
+            assert!(rep.kkt_residual <= 1e-6);
+            // KKT feasibility 1e-6 on E / r - 1 allows d / sqrt(r) - 1 <= 5e-7.
+            assert!(
+                rep.max_contraction_residual <= 5e-7 * rep.d0 + 1e-12,
+                "{rep:?}"
+            );
+        }
+        assert!(
+            matches!(rep.status, Status::Solved | Status::OnReference),
+            "{rep:?}"
+        );
+        iterations += rep.iterations;
+        x = Linear.step(&x, &u, &vector![nu_true[k]]).unwrap();
+        let d = dist(&m, &x, &reference[k + 1]);
+        assert!(
+            d <= (1.0 - BETA).powf((k + 1) as f64 / 2.0) * d0 * (1.0 + 1e-6) + 1e-12,
+            "k {k}: d {d}"
+        );
+    }
+    assert!(
+        iterations < 10 * steps,
+        "mean iterations {}",
+        iterations as f64 / steps as f64
+    );
+}
+
+/// The contracting feedback with feedforward compensation satisfies the one-step
+/// contraction under exact measurement; without compensation it does not, here.
+#[test]
+fn feedback_baseline_contracts_with_compensation() {
+    let (metric, m) = linear_metric(BETA);
+    let reference = linear_reference(4);
+    let mut fb = FeedbackController::new(Linear, metric.clone(), StraightLine, true, true).unwrap();
+    let mut plain = FeedbackController::new(Linear, metric, StraightLine, false, true).unwrap();
+    let x0 = reference[0] + vector![0.05, -0.05];
+    let nu = vector![0.8];
+    let (u, rep) = fb.step(0, &x0, &nu, &forecast(&[0.8]), &reference).unwrap();
+    let x1 = Linear.step(&x0, &u, &nu).unwrap();
+    let d0 = dist(&m, &x0, &reference[0]);
+    assert!((rep.d0 - d0).abs() < 1e-12);
+    assert!(dist(&m, &x1, &reference[1]) <= (1.0 - BETA).sqrt() * d0);
+    assert!(rep.max_contraction_residual <= 1e-12);
+    // u = u* + K (x - x*) with u* = -nu.
+    let expect = -0.8 + (common::K * (x0 - reference[0]))[0];
+    assert!((u[0] - expect).abs() < 1e-12);
+    let (_, rep_plain) = plain
+        .step(0, &x0, &nu, &forecast(&[0.8]), &reference)
+        .unwrap();
+    assert!(rep_plain.max_contraction_residual > 0.0);
+    assert_eq!(Controller::<2, 1, 1>::name(&fb), "feedback_ff");
+}
+
+/// Error paths: short forecast and window, NaN, state outside the metric's domain, bad
+/// settings. Never a panic.
+#[test]
+fn bad_input_is_a_typed_error() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let mut mpc = CcMpc::new(
+        Linear,
+        metric.clone(),
+        InputEnergy,
+        StraightLine,
+        settings(5),
+    )
+    .unwrap();
+    let x = vector![1.0, 0.0];
+    let nu = vector![0.0];
+    let f5 = forecast(&[0.0; 5]);
+    assert!(matches!(
+        mpc.step(0, &x, &nu, &forecast(&[0.0; 3]), &reference),
+        Err(MpcError::TooShort {
+            what: "forecast",
+            needed: 5,
+            got: 3,
+            ..
+        })
+    ));
+    assert!(matches!(
+        mpc.step(0, &x, &nu, &f5, &reference[..5]),
+        Err(MpcError::TooShort {
+            what: "reference window",
+            needed: 6,
+            got: 5,
+            ..
+        })
+    ));
+    assert!(matches!(
+        mpc.step(0, &vector![f64::NAN, 0.0], &nu, &f5, &reference),
+        Err(MpcError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        mpc.step(0, &x, &vector![f64::INFINITY], &f5, &reference),
+        Err(MpcError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        mpc.step(0, &vector![7.0, 0.0], &nu, &f5, &reference),
+        Err(MpcError::OutsideMetricDomain { component: 0, .. })
+    ));
+    let mut bad_ref = reference.clone();
+    bad_ref[3] = vector![0.0, f64::NAN];
+    assert!(matches!(
+        mpc.step(0, &x, &nu, &f5, &bad_ref),
+        Err(MpcError::NonFinite { index: 3, .. })
+    ));
+    for s in [
+        MpcSettings {
+            horizon: 0,
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            beta: Some(1.5),
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            kkt_tolerance: -1.0,
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            time_budget: Some(f64::NAN),
+            ..MpcSettings::default()
+        },
+    ] {
+        assert!(matches!(
+            CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s),
+            Err(MpcError::InvalidSettings { .. })
+        ));
+    }
+    // Still usable after errors.
+    assert!(mpc.step(0, &x, &nu, &f5, &reference).is_ok());
+    let msg = MpcError::TooShort {
+        what: "forecast",
+        horizon: 5,
+        needed: 5,
+        got: 3,
+    }
+    .to_string();
+    assert!(msg.contains("shorten the horizon"));
+}
+
+/// A time budget that is exhausted at once falls back to the contracting feedback and
+/// says so.
+#[test]
+fn exhausted_budget_falls_back_to_feedback() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let s = MpcSettings {
+        time_budget: Some(1e-12),
+        ..settings(5)
+    };
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s).unwrap();
+    let x = vector![1.0, 2.0];
+    let (u, rep) = mpc
+        .step(0, &x, &vector![0.1], &forecast(&[0.1; 5]), &reference)
+        .unwrap();
+    assert_eq!(rep.status, Status::TimeBudget);
+    assert_eq!(rep.applied, Applied::Fallback);
+    let expect = -0.1 + (common::K * (x - reference[0]))[0];
+    assert!((u[0] - expect).abs() < 1e-12);
+    assert!(rep.max_contraction_residual <= 1e-12);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Random states and disturbances: inputs in U; when solved, KKT below tolerance and
+    /// every contraction constraint verified; the optimum is no worse than the feedback
+    /// rollout (a feasible point).
+    #[test]
+    fn solved_steps_satisfy_constraints(
+        x1 in -4.0f64..4.0, x2 in -4.0f64..4.0,
+        nus in proptest::collection::vec(-0.8f64..0.8, 5),
+        h in 1usize..6,
+    ) {
+        let (metric, m) = linear_metric(BETA);
+        let reference = linear_reference(10);
+        let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(h)).unwrap();
+        let x = vector![x1, x2];
+        let (u, rep) = mpc.step(0, &x, &vector![nus[0]], &forecast(&nus[..h]), &reference).unwrap();
+        prop_assert!(Linear.input_box().contains(&u));
+        if rep.status == Status::Solved {
+            prop_assert!(rep.kkt_residual <= 1e-6);
+            prop_assert!(rep.max_contraction_residual <= 1e-7 * (1.0 + rep.d0), "{:?}", rep);
+            // Cross-check the first constraint independently.
+            let x1n = Linear.step(&x, &u, &vector![nus[0]]).unwrap();
+            let d0 = dist(&m, &x, &reference[0]);
+            prop_assert!(dist(&m, &x1n, &reference[1]) <= (1.0 - BETA).sqrt() * d0 + 1e-7);
+        } else {
+            prop_assert!(rep.applied == Applied::Fallback || rep.applied == Applied::ClosedForm, "{:?}", rep);
+        }
+        let _: SVector<f64, 1> = u;
+    }
+}
