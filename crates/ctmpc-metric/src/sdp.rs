@@ -467,6 +467,71 @@ pub(crate) struct SolveOutcome {
     pub(crate) wall_time_s: f64,
 }
 
+/// The cones of the blocks and the rows of `A` and `b` in clarabel's order. Blocks of
+/// dimension 2 become second-order cones, which are much cheaper for clarabel than
+/// 2 x 2 PSD cones: `[[a, b], [b, c]] >= 0` iff `(a + c, a - c, 2 b)` lies in the cone
+/// `{(t, y) : t >= |y|}`; with the svec `(a, sqrt(2) b, c)` that is the map
+/// `(s_0 + s_2, s_0 - s_2, sqrt(2) s_1)`. Blocks of dimension 1 are nonnegative cones.
+pub(crate) type ConicData = (
+    Vec<usize>,
+    Vec<usize>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<SupportedConeT<f64>>,
+);
+
+pub(crate) fn conic_data(prob: &Problem) -> ConicData {
+    let mut cones = Vec::with_capacity(prob.blocks.len());
+    // For every svec row inside a 2 x 2 block: the block's first row.
+    let mut soc_start: Vec<Option<usize>> = vec![None; prob.b.len()];
+    let mut b = prob.b.clone();
+    for blk in &prob.blocks {
+        match blk.dim {
+            1 => cones.push(SupportedConeT::NonnegativeConeT(1)),
+            2 => {
+                cones.push(SupportedConeT::SecondOrderConeT(3));
+                let r0 = blk.row0;
+                if let (Some(&s0), Some(&s1), Some(&s2)) =
+                    (prob.b.get(r0), prob.b.get(r0 + 1), prob.b.get(r0 + 2))
+                {
+                    b[r0] = s0 + s2;
+                    b[r0 + 1] = s0 - s2;
+                    b[r0 + 2] = SQRT_2 * s1;
+                }
+                for e in soc_start.iter_mut().skip(r0).take(3) {
+                    *e = Some(r0);
+                }
+            }
+            d => cones.push(SupportedConeT::PSDTriangleConeT(d)),
+        }
+    }
+    let mut rows = Vec::with_capacity(prob.rows.len() * 2);
+    let mut cols = Vec::with_capacity(prob.rows.len() * 2);
+    let mut vals = Vec::with_capacity(prob.rows.len() * 2);
+    for ((&r, &c), &v) in prob.rows.iter().zip(&prob.cols).zip(&prob.vals) {
+        let mut push = |row: usize, val: f64| {
+            rows.push(row);
+            cols.push(c);
+            vals.push(val);
+        };
+        match soc_start.get(r).copied().flatten() {
+            None => push(r, v),
+            Some(r0) => match r - r0 {
+                0 => {
+                    push(r0, v);
+                    push(r0 + 1, v);
+                }
+                1 => push(r0 + 2, SQRT_2 * v),
+                _ => {
+                    push(r0, v);
+                    push(r0 + 1, -v);
+                }
+            },
+        }
+    }
+    (rows, cols, vals, b, cones)
+}
+
 /// Solve the assembled problem with clarabel.
 ///
 /// # Errors
@@ -476,21 +541,10 @@ pub(crate) fn solve(
     settings: &SolverSettings,
 ) -> Result<SolveOutcome, MetricError> {
     let start = Instant::now();
-    let m = prob.b.len();
+    let (rows, cols, vals, b, cones) = conic_data(prob);
+    let a = CscMatrix::new_from_triplets(b.len(), prob.n_vars, rows, cols, vals);
     let n = prob.n_vars;
-    let a = CscMatrix::new_from_triplets(
-        m,
-        n,
-        prob.rows.clone(),
-        prob.cols.clone(),
-        prob.vals.clone(),
-    );
     let p = CscMatrix::zeros((n, n));
-    let cones: Vec<SupportedConeT<f64>> = prob
-        .blocks
-        .iter()
-        .map(|blk| SupportedConeT::PSDTriangleConeT(blk.dim))
-        .collect();
     let cs = DefaultSettings::<f64> {
         max_iter: settings.max_iter,
         time_limit: if settings.time_limit_s > 0.0 {
@@ -504,7 +558,7 @@ pub(crate) fn solve(
         tol_feas: settings.tol_feas,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&p, &prob.c, &a, &prob.b, &cones, cs)
+    let mut solver = DefaultSolver::new(&p, &prob.c, &a, &b, &cones, cs)
         .map_err(|e| MetricError::Solver(e.to_string()))?;
     solver.solve();
     let sol = &solver.solution;

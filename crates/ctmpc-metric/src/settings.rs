@@ -100,6 +100,13 @@ pub struct SynthesisSettings {
     pub verify_random_points: usize,
     /// Seed of the random verification points.
     pub seed: u64,
+    /// Local refinement: after each solve, the worst `verify_local_points` verification
+    /// points (spread out) get a local tensor grid of `verify_local_per_dim` points per
+    /// axis over their verification-grid cell, which finds dips of the LMI between the
+    /// verification points. These points stay in the verification set.
+    pub verify_local_points: usize,
+    /// Points per axis of each local grid (`>= 3` when local refinement is on).
+    pub verify_local_per_dim: usize,
     /// Maximum number of cutting-plane re-solves after the first solve.
     pub max_rounds: usize,
     /// Maximum number of violating verification points added per round.
@@ -129,6 +136,8 @@ impl Default for SynthesisSettings {
             verify_refinement: 4,
             verify_random_points: 500,
             seed: 1,
+            verify_local_points: 24,
+            verify_local_per_dim: 9,
             max_rounds: 8,
             max_cuts_per_round: 64,
             cut_fraction: 0.5,
@@ -198,6 +207,12 @@ impl SynthesisSettings {
             return bad(format!(
                 "verify_refinement = {} must be at least 4 (the verification grid is at least 4x finer)",
                 self.verify_refinement
+            ));
+        }
+        if self.verify_local_points > 0 && self.verify_local_per_dim < 3 {
+            return bad(format!(
+                "verify_local_per_dim = {} must be at least 3 when verify_local_points > 0",
+                self.verify_local_per_dim
             ));
         }
         if self.max_cuts_per_round == 0 {

@@ -35,6 +35,46 @@ fn driven_states<const N: usize>(
         .collect()
 }
 
+/// Up to `count` points from `order` (indices into `points`, best candidates first) that
+/// are more than 1.5 verification-grid cells apart (in box-normalised coordinates).
+fn spread<const N: usize>(
+    order: &[usize],
+    points: &[SVector<f64, N>],
+    scale: &SVector<f64, N>,
+    spacing: f64,
+    count: usize,
+) -> Vec<SVector<f64, N>> {
+    let mut chosen: Vec<SVector<f64, N>> = Vec::new();
+    for &i in order {
+        if chosen.len() >= count {
+            break;
+        }
+        let Some(x) = points.get(i) else {
+            continue;
+        };
+        let far = chosen
+            .iter()
+            .all(|y| (x - y).component_mul(scale).amax() > 1.5 * spacing);
+        if far {
+            chosen.push(*x);
+        }
+    }
+    chosen
+}
+
+/// A tensor grid of `per_dim` points per axis over `[c - cell, c + cell]` clipped to the box.
+fn local_grid<const N: usize>(
+    b: &BoxSet<N>,
+    c: &SVector<f64, N>,
+    cell: &SVector<f64, N>,
+    per_dim: usize,
+) -> Result<Vec<SVector<f64, N>>, MetricError> {
+    let lo = SVector::<f64, N>::from_fn(|i, _| (c[i] - cell[i]).max(b.lo()[i]));
+    let hi = SVector::<f64, N>::from_fn(|i, _| (c[i] + cell[i]).min(b.hi()[i]));
+    let local = BoxSet::new("local verification cell", lo, hi)?;
+    tensor_grid(&local, per_dim)
+}
+
 /// Synthesise a discrete-time control contraction metric `W(x) = M(x)^{-1}` and gain
 /// `L(x) = K(x) W(x)` for `plant` on its state box (Cor. cccontroller, eq. tractable_con;
 /// with [`Objective::L2Gain`] also Cor. dd_synth, eq. LMI_dd).
@@ -49,7 +89,7 @@ fn driven_states<const N: usize>(
 ///                    w_lo I <= W(y) <= w_hi I at every state and next state y,
 ///                    minimise w_hi  (or alpha^2 + w_hi_weight * w_hi / w_lo)
 ///     check the smallest eigenvalues on the verification grid (verify_refinement times
-///     finer per axis) and at random points
+///     finer per axis), at random points, and on local grids around the worst of them
 ///     cuts <- verification points whose LMI eigenvalue < cut_fraction * eps (or whose W
 ///             leaves [w_lo / 2, 2 w_hi]), at most max_cuts_per_round, spread out
 ///     if no cuts: stop; else add the cuts to the points
@@ -166,6 +206,10 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
         settings.verify_random_points,
         settings.seed,
     ));
+    // Half-width of a verification-grid cell per axis (for the local grids).
+    let cell = SVector::<f64, N>::from_fn(|i, _| {
+        (x_box.hi()[i] - x_box.lo()[i]) / (fine - 1).max(1) as f64
+    });
     let mut verify_samples = Vec::new();
     for x in &verify_points {
         input_set.samples(plant, *x, &mut verify_samples)?;
@@ -218,13 +262,56 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
         let (w, l) = layout.decode::<N, M>(&out.z)?;
         let w_hi_sdp = out.z.get(layout.w_hi).copied().unwrap_or(f64::NAN);
         let gamma = layout.gamma.and_then(|g| out.z.get(g).copied());
+        // eq. LMI_dd has O(1) entries (identity blocks, alpha^2) while its margin is scaled
+        // by w_lo: violations below the solver's accuracy only move alpha by as much, and
+        // alpha is re-evaluated on the verification points anyway, so they are not cut.
+        let l2_slack = 1e-8 * (1.0 + gamma.unwrap_or(0.0).abs());
 
         // Verify at the verification samples and at the synthesis samples.
-        let checks: Vec<SampleCheck> = verify_samples
-            .iter()
-            .chain(samples.iter())
-            .map(|s| check_sample(&w, &l, settings.beta, gamma, s))
-            .collect();
+        let check = |s: &Sample<N, M, P>| check_sample(&w, &l, settings.beta, gamma, s);
+        let mut checks: Vec<SampleCheck> = verify_samples.iter().map(check).collect();
+        // Score of each verification state point: how far its worst sample is below the cut
+        // level (negative = cut candidate; -inf for a grossly violated bound on W).
+        let score_of = |chunk: &[SampleCheck]| -> f64 {
+            let mut score = f64::INFINITY;
+            for c in chunk {
+                let nan_low = |v: f64| if v.is_nan() { f64::NEG_INFINITY } else { v };
+                score = score.min(nan_low(c.contraction) - cut_level);
+                if let Some(v) = c.l2 {
+                    score = score.min(nan_low(v) - (cut_level - l2_slack));
+                }
+                if !(c.w_min >= 0.5 * settings.w_lo && c.w_max <= 2.0 * w_hi_sdp) {
+                    score = f64::NEG_INFINITY;
+                }
+            }
+            score
+        };
+        let mut scores: Vec<f64> = checks.chunks(per_point.max(1)).map(score_of).collect();
+        // Local refinement around the worst points.
+        if settings.verify_local_points > 0 {
+            let mut order: Vec<usize> = (0..scores.len()).collect();
+            order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+            let centres = spread(
+                &order,
+                &verify_points,
+                &scale,
+                spacing,
+                settings.verify_local_points,
+            );
+            let before = verify_points.len();
+            for c in centres {
+                for x in local_grid(&x_box, &c, &cell, settings.verify_local_per_dim)? {
+                    verify_points.push(x);
+                    input_set.samples(plant, x, &mut verify_samples)?;
+                }
+            }
+            let first_sample = before * per_point;
+            let new_checks: Vec<SampleCheck> =
+                verify_samples[first_sample..].iter().map(check).collect();
+            scores.extend(new_checks.chunks(per_point.max(1)).map(score_of));
+            checks.extend(new_checks);
+        }
+        checks.extend(samples.iter().map(check));
         let imposed = |c: &SampleCheck| c.l2.unwrap_or(c.contraction);
         let verified_margin = checks.iter().map(imposed).fold(f64::INFINITY, |a, b| {
             if b.is_nan() {
@@ -234,47 +321,26 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
             }
         });
 
-        // Cuts among the verification points (one score per state point).
-        let mut candidates: Vec<(f64, usize)> = Vec::new();
-        for (pi, chunk) in checks[..verify_samples.len()]
-            .chunks(per_point.max(1))
+        // Cuts among the verification points.
+        let mut candidates: Vec<(f64, usize)> = scores
+            .iter()
             .enumerate()
-        {
-            let mut score = f64::INFINITY;
-            for c in chunk {
-                let lmi = imposed(c).min(c.contraction);
-                let lmi = if lmi.is_nan() { f64::NEG_INFINITY } else { lmi };
-                if lmi < cut_level {
-                    score = score.min(lmi - cut_level);
-                }
-                let gross = !(c.w_min >= 0.5 * settings.w_lo && c.w_max <= 2.0 * w_hi_sdp);
-                if gross {
-                    score = f64::NEG_INFINITY;
-                }
-            }
-            if score < 0.0 {
-                candidates.push((score, pi));
-            }
-        }
+            .filter(|(_, &s)| s < 0.0)
+            .map(|(i, &s)| (s, i))
+            .collect();
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut chosen: Vec<SVector<f64, N>> = Vec::new();
-        if round < settings.max_rounds {
-            for &(_, pi) in &candidates {
-                if chosen.len() >= settings.max_cuts_per_round {
-                    break;
-                }
-                let Some(x) = verify_points.get(pi) else {
-                    continue;
-                };
-                let far = chosen.iter().all(|y| {
-                    let d = (x - y).component_mul(&scale);
-                    d.amax() > 1.5 * spacing
-                });
-                if far {
-                    chosen.push(*x);
-                }
-            }
-        }
+        let chosen: Vec<SVector<f64, N>> = if round < settings.max_rounds {
+            let order: Vec<usize> = candidates.iter().map(|&(_, i)| i).collect();
+            spread(
+                &order,
+                &verify_points,
+                &scale,
+                spacing,
+                settings.max_cuts_per_round,
+            )
+        } else {
+            Vec::new()
+        };
         rounds.push(RoundReport {
             round,
             state_points: points.len(),

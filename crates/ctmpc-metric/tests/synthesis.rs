@@ -1,0 +1,477 @@
+//! Synthesis against references: closed-form optima of linear plants, the Lotka-Volterra
+//! metric checked at random points (contraction with finite-difference Jacobians, positive
+//! definiteness), the JSON round trip, and the error paths.
+
+use std::sync::OnceLock;
+
+use ctmpc_metric::{
+    synthesize, synthesize_lotka_volterra, ContractionMetric, Metric, MetricError, Objective,
+    RiemannianMetric, SolveStatus, SynthesisSettings, METRIC_FORMAT_VERSION,
+};
+use ctmpc_model::{BoxSet, LotkaVolterra, Plant, Real};
+use nalgebra::{SMatrix, SVector, Vector2};
+use proptest::prelude::*;
+
+/// The Lotka-Volterra metric of the preset, synthesised once for all tests.
+fn lv_metric() -> &'static Metric<2, 1> {
+    static METRIC: OnceLock<Metric<2, 1>> = OnceLock::new();
+    METRIC.get_or_init(|| synthesize_lotka_volterra().unwrap())
+}
+
+/// A linear plant `x+ = A x + B_u u + B_nu nu` on `[-1, 1]^2`.
+#[derive(Debug, Clone, Copy)]
+struct Linear2 {
+    a: SMatrix<f64, 2, 2>,
+    b_u: SMatrix<f64, 2, 1>,
+    b_nu: SMatrix<f64, 2, 1>,
+}
+
+impl Plant<2, 1, 1> for Linear2 {
+    fn name(&self) -> &str {
+        "linear2"
+    }
+    fn drift<T: Real>(&self, x: &SVector<T, 2>) -> SVector<T, 2> {
+        SVector::<T, 2>::new(
+            x[0] * self.a[(0, 0)] + x[1] * self.a[(0, 1)],
+            x[0] * self.a[(1, 0)] + x[1] * self.a[(1, 1)],
+        )
+    }
+    fn input_matrix<T: Real>(&self, _x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        SMatrix::<T, 2, 1>::new(T::from(self.b_u[0]), T::from(self.b_u[1]))
+    }
+    fn exogenous_matrix<T: Real>(&self, _x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        SMatrix::<T, 2, 1>::new(T::from(self.b_nu[0]), T::from(self.b_nu[1]))
+    }
+    fn state_box(&self) -> BoxSet<2> {
+        BoxSet::cube("state box", -1.0, 1.0).unwrap()
+    }
+    fn input_box(&self) -> BoxSet<1> {
+        BoxSet::cube("input box", -1.0, 1.0).unwrap()
+    }
+    fn exogenous_box(&self) -> BoxSet<1> {
+        BoxSet::cube("exogenous range", -0.5, 0.5).unwrap()
+    }
+}
+
+/// A scalar linear plant `x+ = a x + b u + b_nu nu` on `[-1, 1]`.
+#[derive(Debug, Clone, Copy)]
+struct Scalar {
+    a: f64,
+    b: f64,
+    b_nu: f64,
+}
+
+impl Plant<1, 1, 1> for Scalar {
+    fn name(&self) -> &str {
+        "scalar"
+    }
+    fn drift<T: Real>(&self, x: &SVector<T, 1>) -> SVector<T, 1> {
+        SVector::<T, 1>::new(x[0] * self.a)
+    }
+    fn input_matrix<T: Real>(&self, _x: &SVector<T, 1>) -> SMatrix<T, 1, 1> {
+        SMatrix::<T, 1, 1>::new(T::from(self.b))
+    }
+    fn exogenous_matrix<T: Real>(&self, _x: &SVector<T, 1>) -> SMatrix<T, 1, 1> {
+        SMatrix::<T, 1, 1>::new(T::from(self.b_nu))
+    }
+    fn state_box(&self) -> BoxSet<1> {
+        BoxSet::cube("state box", -1.0, 1.0).unwrap()
+    }
+    fn input_box(&self) -> BoxSet<1> {
+        BoxSet::cube("input box", -1.0, 1.0).unwrap()
+    }
+    fn exogenous_box(&self) -> BoxSet<1> {
+        BoxSet::cube("exogenous range", -0.5, 0.5).unwrap()
+    }
+}
+
+/// Constant `W` and `L` on a small grid (the plant is linear, so every point gives the same
+/// LMI).
+fn constant_settings() -> SynthesisSettings {
+    SynthesisSettings {
+        w_degree: 0,
+        l_degree: 0,
+        grid_per_dim: 3,
+        verify_random_points: 20,
+        ..SynthesisSettings::default()
+    }
+}
+
+/// Nilpotent `A = [[0, c], [0, 0]]` without input: eq. tractable_con with constant `W` is the
+/// Lyapunov inequality `A^T M A <= (1 - beta) M`, i.e. `(1 - beta) M - c^2 m_11 e_2 e_2^T >= 0`.
+/// A reflection symmetry (`A -> -A` under `diag(1, -1)`) makes a diagonal `M` optimal, so
+/// the smallest condition number is `w_1 / w_2 = c^2 / (1 - beta)` (when `> 1`).
+#[test]
+fn condition_number_of_a_nilpotent_lyapunov_inequality() {
+    let c = 2.0;
+    let beta = 0.1;
+    let plant = Linear2 {
+        a: SMatrix::<f64, 2, 2>::new(0.0, c, 0.0, 0.0),
+        b_u: SMatrix::<f64, 2, 1>::zeros(),
+        b_nu: SMatrix::<f64, 2, 1>::zeros(),
+    };
+    let settings = SynthesisSettings {
+        beta,
+        margin: 1e-9,
+        cut_fraction: 0.0,
+        ..constant_settings()
+    };
+    let metric = synthesize(&plant, &settings).unwrap();
+    let r = metric.report.as_ref().unwrap();
+    let expected = c * c / (1.0 - beta);
+    assert!(
+        (r.w_hi_sdp - expected).abs() < 1e-6 * expected,
+        "w_hi = {}, expected {expected}",
+        r.w_hi_sdp
+    );
+    assert!((r.condition_number - expected).abs() < 1e-6 * expected);
+    // W is diagonal with W_22 = w_lo = 1 and W_11 = w_hi.
+    let w = metric.w(&Vector2::zeros());
+    assert!((w[(1, 1)] - 1.0).abs() < 1e-6 && (w[(0, 0)] - expected).abs() < 1e-5 * expected);
+    assert!(w[(0, 1)].abs() < 1e-5);
+    assert_eq!(r.rounds, 0);
+}
+
+/// Scalar plant, L2-gain objective: eq. LMI_dd is `[[w, x, b_nu, 0], [x, (1-beta) w, 0, w],
+/// [b_nu, 0, gamma, 0], [0, w, 0, 1]] >= 0` with `x = a w + b l`. Its Schur complements give
+/// `gamma >= b_nu^2 / (w - x^2 / ((1 - beta) w - w^2))`, so the optimum is deadbeat
+/// (`l = -a w / b`, `x = 0`) with the largest `w = 1 - beta`: `alpha^2 = b_nu^2 / (1 - beta)`.
+#[test]
+fn l2_gain_of_a_scalar_plant_in_closed_form() {
+    let (a, b, b_nu, beta) = (1.3, 0.8, 0.7, 0.2);
+    let plant = Scalar { a, b, b_nu };
+    let settings = SynthesisSettings {
+        beta,
+        objective: Objective::L2Gain { w_hi_weight: 1e-7 },
+        w_lo: 1e-3,
+        margin: 1e-7,
+        cut_fraction: 0.0,
+        ..constant_settings()
+    };
+    let metric = synthesize(&plant, &settings).unwrap();
+    let r = metric.report.as_ref().unwrap();
+    let alpha2 = b_nu * b_nu / (1.0 - beta);
+    let alpha_sdp = r.alpha_sdp.unwrap();
+    assert!(
+        (alpha_sdp * alpha_sdp - alpha2).abs() < 1e-6,
+        "alpha^2 = {}, expected {alpha2}",
+        alpha_sdp * alpha_sdp
+    );
+    let alpha = r.alpha.unwrap();
+    assert!((alpha * alpha - alpha2).abs() < 1e-6);
+    let w = metric.w(&SVector::zeros())[(0, 0)];
+    assert!((w - (1.0 - beta)).abs() < 1e-6, "w = {w}");
+    let k = metric.gain(&SVector::zeros()).unwrap()[(0, 0)];
+    assert!(
+        (k + a / b).abs() < 1e-4,
+        "K = {k}, deadbeat -a/b = {}",
+        -a / b
+    );
+}
+
+/// The paper's case: `W(x_2)` of degree 4, non-negative margin on the fine grid, and the
+/// bounds stored in the artifact.
+#[test]
+fn lotka_volterra_preset_is_certified() {
+    let m = lv_metric();
+    let r = m.report.as_ref().unwrap();
+    assert_eq!(r.w_states, vec![1]);
+    assert!(r.w_degree <= 4 && (2..=4).contains(&r.l_degree));
+    assert!(r.margin >= 0.0, "margin {}", r.margin);
+    assert!(matches!(
+        r.status,
+        SolveStatus::Solved | SolveStatus::AlmostSolved
+    ));
+    assert!(r.condition_number >= 1.0 && r.condition_number.is_finite());
+    assert!(r.alpha.is_some());
+    assert_eq!(m.w_lo, r.w_lo);
+    assert_eq!(m.w_hi, r.w_hi);
+    assert!(r.verification_points >= 45 * 45);
+    // dW/dx_1 = 0: the metric does not depend on the input-driven state.
+    assert_eq!(
+        m.dw(&Vector2::new(0.5, 0.5), 0),
+        SMatrix::<f64, 2, 2>::zeros()
+    );
+}
+
+/// The Jacobian by central differences of the plant's step (independent of the AD).
+fn fd_jacobian(plant: &LotkaVolterra, x: &SVector<f64, 2>) -> SMatrix<f64, 2, 2> {
+    let h = 1e-6;
+    let mut a = SMatrix::<f64, 2, 2>::zeros();
+    for j in 0..2 {
+        let mut xp = *x;
+        let mut xm = *x;
+        xp[j] += h;
+        xm[j] -= h;
+        let d = (plant.step_unchecked(&xp, &SVector::zeros(), &SVector::zeros())
+            - plant.step_unchecked(&xm, &SVector::zeros(), &SVector::zeros()))
+            / (2.0 * h);
+        a.set_column(j, &d);
+    }
+    a
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// eq. pre ctr con at random states and directions:
+    /// `delta^T (A + B_u K)^T M(x_+) (A + B_u K) delta <= (1 - beta) delta^T M(x) delta`.
+    #[test]
+    fn lv_metric_contracts(
+        x1 in 0.1f64..=2.0, x2 in 0.1f64..=2.0,
+        d1 in -1.0f64..1.0, d2 in -1.0f64..1.0,
+    ) {
+        let m = lv_metric();
+        let plant = LotkaVolterra::default();
+        let x = Vector2::new(x1, x2);
+        let delta = Vector2::new(d1, d2);
+        prop_assume!(delta.norm() > 1e-3);
+        let a = fd_jacobian(&plant, &x);
+        let k = m.gain(&x).unwrap();
+        let ac = a + Vector2::new(1.0, 0.0) * k;
+        let x_next = plant.step_unchecked(&x, &SVector::zeros(), &SVector::zeros());
+        let m_next = m.m(&x_next).unwrap();
+        let m_here = m.m(&x).unwrap();
+        let lhs = (ac * delta).dot(&(m_next * ac * delta));
+        let rhs = (1.0 - m.beta()) * delta.dot(&(m_here * delta));
+        // The certified margin mu >= 0 gives rhs - lhs >= mu |M delta|^2 at checked points;
+        // allow finite-difference and rounding error only.
+        prop_assert!(lhs <= rhs + 1e-7 * rhs.abs(), "lhs {lhs} > rhs {rhs} at x = {x:?}");
+    }
+
+    /// `W` is positive definite, within the stored bounds, at random states and their next
+    /// states (under any admissible input: W does not depend on x_1).
+    #[test]
+    fn lv_metric_is_positive_definite(
+        x1 in 0.1f64..=2.0, x2 in 0.1f64..=2.0, u in -1.0f64..=1.0, nu in -0.5f64..=0.5,
+    ) {
+        let m = lv_metric();
+        let plant = LotkaVolterra::default();
+        let x = Vector2::new(x1, x2);
+        let xn = plant.step_unchecked(&x, &SVector::from([u]), &SVector::from([nu]));
+        for y in [x, xn] {
+            let e = m.w(&y).symmetric_eigenvalues();
+            prop_assert!(e.min() > 0.0);
+            prop_assert!(e.min() >= m.w_lo * (1.0 - 1e-3), "{} < w_lo {}", e.min(), m.w_lo);
+            prop_assert!(e.max() <= m.w_hi * (1.0 + 1e-3), "{} > w_hi {}", e.max(), m.w_hi);
+        }
+    }
+}
+
+/// JSON round trip: the same bits, the same text.
+#[test]
+fn json_round_trip_is_exact() {
+    let m = lv_metric();
+    let json = m.to_json().unwrap();
+    let back = Metric::<2, 1>::from_json(&json).unwrap();
+    assert_eq!(&back, m);
+    assert_eq!(back.to_json().unwrap(), json);
+    for (p, q) in m.w.coeffs().iter().zip(back.w.coeffs()) {
+        for (a, b) in p.iter().zip(q.iter()) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+    }
+    assert_eq!(back.version, METRIC_FORMAT_VERSION);
+    let x = Vector2::new(0.37, 1.91);
+    assert_eq!(back.gain(&x).unwrap(), m.gain(&x).unwrap());
+}
+
+#[test]
+fn json_of_another_version_is_rejected() {
+    let mut m = lv_metric().clone();
+    m.version = METRIC_FORMAT_VERSION + 1;
+    let json = serde_json::to_string(&m).unwrap();
+    assert!(matches!(
+        Metric::<2, 1>::from_json(&json),
+        Err(MetricError::FormatVersion { .. })
+    ));
+    assert!(matches!(
+        Metric::<2, 1>::from_json("{\"version\": 1}"),
+        Err(MetricError::Json(_))
+    ));
+}
+
+/// `A = diag(1.2, 0.5)`, input on state 2 only: state 1 is unstable and uncontrollable, so
+/// no metric contracts (and `beta = 1` never can with a positive margin).
+#[test]
+fn uncontrollable_plant_is_infeasible() {
+    let plant = Linear2 {
+        a: SMatrix::<f64, 2, 2>::new(1.2, 0.0, 0.0, 0.5),
+        b_u: SMatrix::<f64, 2, 1>::new(0.0, 1.0),
+        b_nu: SMatrix::<f64, 2, 1>::zeros(),
+    };
+    for beta in [0.1, 1.0] {
+        let settings = SynthesisSettings {
+            beta,
+            ..constant_settings()
+        };
+        match synthesize(&plant, &settings) {
+            Err(MetricError::Infeasible { advice, .. }) => {
+                assert!(advice.contains("smaller beta"))
+            }
+            other => panic!("expected Infeasible, got {other:?}"),
+        }
+    }
+}
+
+/// A plant whose Jacobian is NaN on part of the box: the error names the point.
+#[derive(Debug, Clone, Copy)]
+struct SqrtPlant;
+
+impl Plant<2, 1, 1> for SqrtPlant {
+    fn name(&self) -> &str {
+        "sqrt"
+    }
+    fn drift<T: Real>(&self, x: &SVector<T, 2>) -> SVector<T, 2> {
+        // sqrt(x_1 - 0.5) is NaN for x_1 < 0.5.
+        SVector::<T, 2>::new((x[0] - 0.5).sqrt(), x[1] * 0.5)
+    }
+    fn input_matrix<T: Real>(&self, _x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        SMatrix::<T, 2, 1>::new(T::from(1.0), T::from(0.0))
+    }
+    fn exogenous_matrix<T: Real>(&self, _x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
+        SMatrix::<T, 2, 1>::zeros()
+    }
+    fn state_box(&self) -> BoxSet<2> {
+        BoxSet::cube("state box", 0.0, 1.0).unwrap()
+    }
+    fn input_box(&self) -> BoxSet<1> {
+        BoxSet::cube("input box", -1.0, 1.0).unwrap()
+    }
+    fn exogenous_box(&self) -> BoxSet<1> {
+        BoxSet::cube("exogenous range", 0.0, 0.0).unwrap()
+    }
+}
+
+#[test]
+fn nan_in_the_plant_names_the_point() {
+    let err = synthesize(&SqrtPlant, &constant_settings()).unwrap_err();
+    match &err {
+        MetricError::NonFinitePlant { point, .. } => {
+            assert!(point[0] < 0.5, "{point:?}");
+            assert!(err.to_string().contains(&format!("{point:?}")));
+        }
+        other => panic!("expected NonFinitePlant, got {other:?}"),
+    }
+}
+
+#[test]
+fn metric_on_an_input_driven_state_needs_an_input_grid() {
+    let settings = SynthesisSettings {
+        w_states: Some(vec![0, 1]),
+        ..SynthesisSettings::lotka_volterra()
+    };
+    assert!(matches!(
+        synthesize(&LotkaVolterra::default(), &settings),
+        Err(MetricError::InputDrivenMetric { state: 0 })
+    ));
+}
+
+#[test]
+fn bad_settings_are_typed_errors() {
+    let lv = LotkaVolterra::default();
+    let cases = [
+        SynthesisSettings {
+            beta: 0.0,
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            grid_per_dim: 1,
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            verify_refinement: 2,
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            w_lo: f64::NAN,
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            w_states: Some(vec![1, 1]),
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            input_grid_per_dim: 1,
+            ..SynthesisSettings::default()
+        },
+    ];
+    for s in cases {
+        assert!(matches!(
+            synthesize(&lv, &s),
+            Err(MetricError::InvalidSettings(_))
+        ));
+    }
+    let s = SynthesisSettings {
+        w_states: Some(vec![5]),
+        ..SynthesisSettings::default()
+    };
+    assert!(matches!(
+        synthesize(&lv, &s),
+        Err(MetricError::InvalidSettings(_))
+    ));
+    for (p, bad) in [
+        (vec![1.0], "length"),
+        (vec![5.0, 1.0], "box"),
+        (vec![f64::NAN, 1.0], "finite"),
+    ] {
+        let s = SynthesisSettings {
+            extra_points: vec![p],
+            ..SynthesisSettings::default()
+        };
+        match synthesize(&lv, &s) {
+            Err(MetricError::InvalidPoint { reason, .. }) => assert!(reason.contains(bad)),
+            other => panic!("expected InvalidPoint, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn settings_round_trip_through_json() {
+    let s = SynthesisSettings::lotka_volterra().with_l2_gain();
+    let json = serde_json::to_string(&s).unwrap();
+    let back: SynthesisSettings = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, s);
+    back.validate().unwrap();
+}
+
+/// The worst contraction ratio `max_delta (delta^T A_c^T M_+ A_c delta) / (delta^T M delta)`
+/// (a generalised eigenvalue, with finite-difference Jacobians) over many random states and
+/// the box corners is at most `1 - beta`, and close to it (the condition-number objective
+/// makes the LMI active, so this check is sharp).
+#[test]
+fn lv_worst_contraction_ratio_is_one_minus_beta() {
+    use rand::{Rng, SeedableRng};
+    let m = lv_metric();
+    let plant = LotkaVolterra::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let mut points: Vec<Vector2<f64>> = (0..20_000)
+        .map(|_| Vector2::new(rng.random_range(0.1..=2.0), rng.random_range(0.1..=2.0)))
+        .collect();
+    points.extend(plant.state_box().corners());
+    let mut worst: f64 = 0.0;
+    for x in points {
+        let a = fd_jacobian(&plant, &x);
+        let ac = a + Vector2::new(1.0, 0.0) * m.gain(&x).unwrap();
+        let xn = plant.step_unchecked(&x, &SVector::zeros(), &SVector::zeros());
+        let m_next = m.m(&xn).unwrap();
+        // M = C C^T; ratio = lambda_max(C^{-1} A_c^T M_+ A_c C^{-T}).
+        let c = m.m(&x).unwrap().cholesky().unwrap();
+        let l_inv = c.l().try_inverse().unwrap();
+        let g = l_inv * ac.transpose() * m_next * ac * l_inv.transpose();
+        let r = g.symmetric_eigenvalues().max();
+        if r > worst {
+            worst = r;
+            eprintln!("ratio {r} at {x:?}");
+        }
+    }
+    let target = 1.0 - m.beta();
+    assert!(
+        worst <= target + 1e-7,
+        "worst ratio {worst} > 1 - beta = {target}"
+    );
+    assert!(
+        worst >= target - 0.05,
+        "worst ratio {worst} far below 1 - beta: check is not sharp"
+    );
+}
