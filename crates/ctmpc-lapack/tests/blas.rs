@@ -1,6 +1,8 @@
 //! BLAS routines against naive triple-loop references, on random shapes (0 and 1 included),
 //! padded leading dimensions (padding must stay untouched and is never read), every flag in
 //! both cases, and alpha/beta values including beta = 0 with a NaN-filled output.
+// These call the pure-Rust symbols directly; with `system-openblas` the crate exports none.
+#![cfg(not(feature = "system-openblas"))]
 
 mod common;
 

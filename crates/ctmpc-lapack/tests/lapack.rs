@@ -1,6 +1,8 @@
 //! LAPACK routines checked through their defining identities (L L^T = A, A Z = Z diag(w),
 //! Z^T Z = I, U diag(s) V^T = A, ...), untouched triangles/padding, info codes and the
 //! workspace-query protocol clarabel relies on.
+// These call the pure-Rust symbols directly; with `system-openblas` the crate exports none.
+#![cfg(not(feature = "system-openblas"))]
 
 mod common;
 
