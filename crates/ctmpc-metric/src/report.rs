@@ -74,12 +74,12 @@ pub struct SynthesisReport {
     pub condition_number: f64,
     /// The SDP's `w_hi` in the last round.
     pub w_hi_sdp: f64,
-    /// The L2 gain `alpha` of Cor. dd_synth certified at the checked points: at the
-    /// metric's own scale for the L2-gain objective, and for the best scaling `t W, t L`
-    /// of the shape for the condition-number objective. `None` when eq. LMI_dd holds for
-    /// no scaling.
+    /// The L2 gain `alpha` of Cor. dd_synth that the gain `K = L W^{-1}` certifies at the
+    /// checked points: the smallest `alpha` for which eq. LMI_dd holds (`>= 0`) at all of
+    /// them with `(t W, t L)`, over the scalings `t > 0` (the L2-gain objective gives
+    /// `t = 1` up to solver accuracy). `None` when eq. LMI_dd holds for no scaling.
     pub alpha: Option<f64>,
-    /// The scale `t` at which `alpha` holds (1 for the L2-gain objective).
+    /// The scale `t` at which `alpha` holds.
     pub alpha_scale: Option<f64>,
     /// For the L2-gain objective: `sqrt(gamma)` of the SDP in the last round.
     pub alpha_sdp: Option<f64>,

@@ -9,7 +9,7 @@ use crate::error::RELAX_ADVICE;
 use crate::grid::{random_points, tensor_grid, InputSet, Sample};
 use crate::report::{RoundReport, SynthesisReport};
 use crate::sdp::{assemble, solve, AssemblyData, Layout};
-use crate::verify::{alpha_at_scale_one, best_alpha, check_sample, SampleCheck};
+use crate::verify::{best_alpha, check_sample, SampleCheck};
 use crate::{Metric, MetricError, Monomials, Objective, SolveStatus, SynthesisSettings};
 
 /// A state box that is not empty and finite.
@@ -431,13 +431,11 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
     let w_lo_cert = settings.w_lo.min(w_min);
     let w_hi_cert = w_hi_sdp.max(w_max);
     let owned: Vec<Sample<N, M, P>> = all_samples.iter().map(|s| **s).collect();
-    let (alpha, alpha_scale) = if l2 {
-        (alpha_at_scale_one(&w, &l, settings.beta, &owned), Some(1.0))
-    } else {
-        match best_alpha(&w, &l, settings.beta, &owned) {
-            Some((a, t)) => (Some(a), Some(t)),
-            None => (None, None),
-        }
+    // The L2 gain that the gain K = L W^{-1} certifies on the checked points, with the best
+    // scaling t W, t L of the metric (t = 1 up to solver accuracy for the L2 objective).
+    let (alpha, alpha_scale) = match best_alpha(&w, &l, settings.beta, &owned) {
+        Some((a, t)) => (Some(a), Some(t)),
+        None => (None, None),
     };
     let report = SynthesisReport {
         plant: plant.name().to_string(),

@@ -230,14 +230,3 @@ pub(crate) fn best_alpha<const N: usize, const M: usize, const P: usize>(
     let (t, g) = if g_end < g { (t_max, g_end) } else { (t, g) };
     (g.is_finite() && g >= 0.0).then(|| (g.sqrt(), t))
 }
-
-/// The L2 gain `alpha = sqrt(max_i gamma_i(1))` the metric certifies at its own scale.
-pub(crate) fn alpha_at_scale_one<const N: usize, const M: usize, const P: usize>(
-    w: &PolyMatrix<N, N>,
-    l: &PolyMatrix<M, N>,
-    beta: f64,
-    samples: &[Sample<N, M, P>],
-) -> Option<f64> {
-    let g = worst_gamma(w, l, beta, 1.0, samples);
-    g.is_finite().then(|| g.sqrt())
-}
