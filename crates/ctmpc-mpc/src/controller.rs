@@ -515,6 +515,12 @@ where
         } else {
             (&ws.x, &mut ws.e, &mut ws.q)
         };
+        if !self.settings.contraction {
+            // The economic MPC baseline needs no geodesics.
+            e.iter_mut().for_each(|v| *v = 0.0);
+            q.iter_mut().for_each(|v| *v = SVector::zeros());
+            return Ok(());
+        }
         for i in 0..ws.h {
             in_domain(&self.metric.domain(), "predicted state", i + 1, &x[i + 1])?;
             let v = self.stage[i].energy(&self.metric, &ws.xref[i + 1], &x[i + 1], true)?;
@@ -639,7 +645,11 @@ where
         // the Gauss-Newton curvature lam_i S^T 2 M(x_{i+1}) S / r_i.
         for i in 0..h {
             let r_i = ws.bound[i];
-            ws.c[i] = ws.e[i] / r_i - 1.0;
+            ws.c[i] = if self.settings.contraction {
+                ws.e[i] / r_i - 1.0
+            } else {
+                -1.0
+            };
             let off = (i + 1) * N * n;
             let row = &mut ws.cgrad[i * n..(i + 1) * n];
             row.iter_mut().for_each(|v| *v = 0.0);
@@ -810,14 +820,6 @@ where
         let mut iter = 0;
         loop {
             let kkt = self.kkt();
-            if std::env::var_os("CTMPC_DEBUG").is_some() {
-                eprintln!(
-                    "DBG it {iter} f {f:.6e} kkt {kkt:?} u0 {:?} c {:?} lam {:?}",
-                    self.ws.u[0].as_slice(),
-                    &self.ws.c,
-                    &self.ws.lam
-                );
-            }
             report.kkt_residual = kkt.residual();
             report.cost = f;
             if kkt.residual() <= self.settings.kkt_tolerance {
@@ -872,18 +874,6 @@ where
             let mut accepted = false;
             for attempt in 0..=self.settings.max_backtracks {
                 let full_ok = self.trial(false, alpha, rho);
-                if std::env::var_os("CTMPC_DEBUG").is_some() && attempt < 3 {
-                    eprintln!(
-                        "DBG     a {alpha} phi0 {phi0:.12e} phit {full_ok:?} ft {:.12e} ct {:?}",
-                        horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial),
-                        self.ws
-                            .e_trial
-                            .iter()
-                            .zip(&self.ws.bound)
-                            .map(|(e, b)| e / b - 1.0)
-                            .collect::<Vec<_>>()
-                    );
-                }
                 if let Some(phit) = full_ok {
                     if phit <= phi0 + armijo * alpha * dphi + slack {
                         accepted = true;
@@ -896,9 +886,6 @@ where
                 {
                     if let Some((phit, qit)) = self.second_order_correction(rho) {
                         report.qp_iterations += qit;
-                        if std::env::var_os("CTMPC_DEBUG").is_some() {
-                            eprintln!("DBG     soc phit {phit:.12e} soc {:?}", &self.ws.soc);
-                        }
                         if phit <= phi0 + armijo * dphi + slack {
                             accepted = true;
                             break;
@@ -906,12 +893,6 @@ where
                     }
                 }
                 alpha *= 0.5;
-            }
-            if std::env::var_os("CTMPC_DEBUG").is_some() {
-                eprintln!(
-                    "DBG   alpha {alpha} step {:?} lam {:?} rho {rho} dphi {dphi:e}",
-                    &self.ws.step, &self.ws.lam
-                );
             }
             if !accepted {
                 status = Status::LineSearchFailed;
@@ -996,14 +977,20 @@ where
     /// the verified residuals of eq. cc_predH in distance form; returns their maximum.
     fn verify(&mut self, d0: f64, stages: usize) -> Result<f64, MpcError> {
         let mut worst = f64::NEG_INFINITY;
+        let domain = self.metric.domain();
         for i in 0..stages.min(self.ws.h) {
-            let v = self.verifier.energy(
-                &self.metric,
-                &self.ws.xref[i + 1],
-                &self.ws.x[i + 1],
-                false,
-            )?;
-            let r = v.energy.max(0.0).sqrt() - (1.0 - self.beta).powf((i as f64 + 1.0) / 2.0) * d0;
+            // A prediction outside the metric's domain has no distance: infinitely violated.
+            let r = if domain.contains(&self.ws.x[i + 1]) {
+                let v = self.verifier.energy(
+                    &self.metric,
+                    &self.ws.xref[i + 1],
+                    &self.ws.x[i + 1],
+                    false,
+                )?;
+                v.energy.max(0.0).sqrt() - (1.0 - self.beta).powf((i as f64 + 1.0) / 2.0) * d0
+            } else {
+                f64::INFINITY
+            };
             self.ws.verified[i] = r;
             worst = worst.max(r);
         }
