@@ -71,6 +71,8 @@ pub struct Row {
     pub inputs_in_box: bool,
     /// The first stop message, if any.
     pub stop_message: Option<String>,
+    /// The step at which the first stopped run stopped, if any.
+    pub stopped_at: Option<usize>,
 }
 
 impl Row {
@@ -92,6 +94,10 @@ impl Row {
             final_error: col(|s| s.final_error),
             inputs_in_box: results.iter().all(|(s, _)| s.inputs_in_box),
             stop_message: results.iter().find_map(|(_, m)| m.clone()),
+            stopped_at: results
+                .iter()
+                .find(|(s, _)| !s.completed)
+                .map(|(s, _)| s.steps),
         }
     }
 }
@@ -183,6 +189,24 @@ fn fmt_stat(s: Stat, runs: usize, digits: usize) -> String {
     }
 }
 
+fn fmt_sci(s: Stat, runs: usize) -> String {
+    if s.mean.is_nan() {
+        return "n/a".into();
+    }
+    if runs > 1 {
+        format!("{:.1e} ± {:.1e}", s.mean, s.std)
+    } else {
+        format!("{:.1e}", s.mean)
+    }
+}
+
+fn stopped_note(r: &Row) -> String {
+    match (r.runs, r.stopped_at) {
+        (1, Some(k)) => format!("stopped at k = {k}"),
+        _ => format!("stopped in {}/{} runs", r.stopped, r.runs),
+    }
+}
+
 fn fmt_time(s: Stat, runs: usize) -> String {
     if s.mean.is_nan() {
         return "n/a".into();
@@ -203,7 +227,7 @@ pub fn markdown_table(rows: &[Row]) -> String {
     for r in rows {
         let mut name = format!("{} ({})", r.kind.as_str(), r.kind.describe());
         if r.stopped > 0 {
-            let _ = write!(name, " — stopped in {}/{} runs", r.stopped, r.runs);
+            let _ = write!(name, " — {}", stopped_note(r));
         }
         if !r.inputs_in_box {
             name.push_str(" — input left U");
@@ -229,7 +253,7 @@ pub fn markdown_table(rows: &[Row]) -> String {
             },
             fmt_time(r.median_step_time, r.runs),
             fmt_time(r.p95_step_time, r.runs),
-            fmt_stat(r.final_error, r.runs, 2),
+            fmt_sci(r.final_error, r.runs),
         );
     }
     s
@@ -256,7 +280,7 @@ pub fn text_table(rows: &[Row]) -> String {
                 "{}{}",
                 r.kind.as_str(),
                 if r.stopped > 0 {
-                    format!(" (stopped {}/{})", r.stopped, r.runs)
+                    format!(" ({})", stopped_note(r))
                 } else {
                     String::new()
                 }
@@ -267,7 +291,7 @@ pub fn text_table(rows: &[Row]) -> String {
             format!("{:.1}%", 100.0 * r.fallback_share.mean),
             fmt_time(r.median_step_time, r.runs),
             fmt_time(r.p95_step_time, r.runs),
-            fmt_stat(r.final_error, r.runs, 2),
+            fmt_sci(r.final_error, r.runs),
         ]);
     }
     let widths: Vec<usize> = (0..header.len())

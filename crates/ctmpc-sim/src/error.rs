@@ -84,6 +84,15 @@ pub enum SimError {
         /// The controller's message.
         message: String,
     },
+    /// A run stopped before its last step (a controller failure without fallback, or a
+    /// plant step that was not finite); the record up to that step was written.
+    #[error("the run stopped at step {step}: {message}")]
+    Stopped {
+        /// The step.
+        step: usize,
+        /// Why.
+        message: String,
+    },
     /// A feature of the scenario that needs a lower layer which this build cannot serve.
     #[error("{what} is not available: {reason}")]
     Unavailable {
@@ -115,6 +124,12 @@ pub enum SimError {
     /// An error from the metric layer.
     #[error(transparent)]
     Metric(#[from] ctmpc_metric::MetricError),
+    /// An error from the geodesic layer (settings).
+    #[error(transparent)]
+    Geodesic(#[from] ctmpc_geodesic::GeodesicError),
+    /// An error from the MPC layer (settings).
+    #[error(transparent)]
+    Mpc(#[from] ctmpc_mpc::MpcError),
 }
 
 impl SimError {

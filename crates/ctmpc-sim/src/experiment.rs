@@ -8,10 +8,12 @@ use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use ctmpc_mpc::{CcMpc, FeedbackController, ForecastUse, GeodesicOracle, InputEnergy, MpcSettings};
+
 use crate::scenario::ControllerKind;
 use crate::{
-    simulate, Controller, FeedbackFf, GeodesicDistance, OpenLoop, Run, RunSetup, Scenario,
-    ScenarioPlant, SimError, Summary, TheoryCheck,
+    simulate, Controller, FeedbackFf, GeodesicDistance, MpcController, OpenLoop, Run, RunSetup,
+    Scenario, ScenarioPlant, SimError, Summary, TheoryCheck,
 };
 
 /// The metric every scenario-driven controller and distance uses (`N = 2`, `M = 1`).
@@ -143,22 +145,46 @@ impl Prepared {
             ControllerKind::OpenLoop => Box::new(OpenLoop),
             ControllerKind::FeedbackFf => {
                 let metric = self.metric(kind)?.clone();
-                Box::new(
-                    FeedbackFf::new(
+                if c.saturate {
+                    // The MPC layer's baseline: the same feedback as the CCMPC's fallback.
+                    let oracle = GeodesicOracle::<2, 1>::new(GeodesicSettings::default())?;
+                    Box::new(MpcController::new(FeedbackController::new(
+                        self.plant, metric, oracle, true, c.verify,
+                    )?))
+                } else {
+                    Box::new(FeedbackFf::new(
                         self.plant,
                         metric,
                         GeodesicSettings::default(),
                         true,
-                        c.saturate,
-                    )
-                    .map_err(|e| SimError::invalid("controller", e.to_string()))?,
-                )
+                        false,
+                    )?)
+                }
             }
             ControllerKind::Ccmpc | ControllerKind::CcmpcHold | ControllerKind::Empc => {
-                return Err(SimError::Unavailable {
-                    what: format!("controller `{}`", kind.as_str()),
-                    reason: "the MPC layer (ctmpc-mpc) is not integrated in this build".into(),
-                })
+                let metric = self.metric(kind)?.clone();
+                let mut settings = MpcSettings {
+                    horizon: c.horizon,
+                    contraction: kind != ControllerKind::Empc,
+                    forecast_use: if kind == ControllerKind::CcmpcHold {
+                        ForecastUse::HoldMeasurement
+                    } else {
+                        ForecastUse::Forecast
+                    },
+                    kkt_tolerance: c.tolerance,
+                    verify: c.verify,
+                    ..MpcSettings::default()
+                };
+                if let Some(it) = c.max_iterations {
+                    settings.max_iterations = it;
+                }
+                if c.time_budget.is_some() {
+                    settings.time_budget = c.time_budget;
+                }
+                let oracle = GeodesicOracle::<2, 1>::new(GeodesicSettings::default())?;
+                let mut mpc = CcMpc::new(self.plant, metric, InputEnergy, oracle, settings)?;
+                mpc.set_name(kind.as_str());
+                Box::new(MpcController::new(mpc))
             }
         })
     }

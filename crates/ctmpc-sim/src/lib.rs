@@ -34,6 +34,7 @@ mod distance;
 mod error;
 pub mod experiment;
 mod feedback;
+mod mpc;
 pub mod output;
 pub mod plot;
 mod runner;
@@ -48,6 +49,7 @@ pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLen
 pub use error::SimError;
 pub use experiment::{obtain_metric, MetricOrigin, Prepared, RunResult, ScenarioMetric};
 pub use feedback::FeedbackFf;
+pub use mpc::{status_name, MpcController};
 pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, Scenario, ScenarioPlant};
 pub use summary::{quantile, Summary, TheoryCheck};

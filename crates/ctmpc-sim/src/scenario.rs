@@ -270,9 +270,14 @@ pub struct ControllerSection {
     /// The NLP's iteration cap per step (default: the MPC layer's).
     #[serde(default)]
     pub max_iterations: Option<usize>,
-    /// Weight `r` of the stage cost `l = r ||u||^2` (the paper's: 1).
-    #[serde(default = "default_weight")]
-    pub input_weight: f64,
+    /// Wall-clock budget of one MPC step in seconds (default: the MPC layer's, 0.05 s);
+    /// past it the step falls back to the contracting feedback.
+    #[serde(default)]
+    pub time_budget: Option<f64>,
+    /// Verify the contraction constraints at the applied input by fresh geodesic solves
+    /// (default `true`; reported per step by the MPC layer).
+    #[serde(default = "yes")]
+    pub verify: bool,
     /// Saturate the feedback controller's input to the input box (default `true`).
     #[serde(default = "yes")]
     pub saturate: bool,
@@ -283,9 +288,6 @@ fn default_horizon() -> usize {
 }
 fn default_tolerance() -> f64 {
     1e-6
-}
-fn default_weight() -> f64 {
-    1.0
 }
 
 /// `[disturbance]`: the actual exogenous input `nu_k`, one channel per exogenous input.
@@ -562,11 +564,13 @@ impl Scenario {
                 format!("= {} must be finite and positive", c.tolerance),
             ));
         }
-        if !(c.input_weight.is_finite() && c.input_weight > 0.0) {
-            return Err(SimError::invalid(
-                "controller.input_weight",
-                format!("= {} must be finite and positive", c.input_weight),
-            ));
+        if let Some(t) = c.time_budget {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(SimError::invalid(
+                    "controller.time_budget",
+                    format!("= {t} must be finite and positive (seconds)"),
+                ));
+            }
         }
         if c.max_iterations == Some(0) {
             return Err(SimError::invalid(

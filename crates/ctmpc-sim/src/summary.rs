@@ -91,9 +91,13 @@ pub struct TheoryCheck {
     /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` (eq. shrinking_Rdist; `<= 1` when it
     /// holds).
     pub distance_bound_ratio: f64,
-    /// Steps where the distance bound is violated (by more than `1e-6` relative plus
-    /// `1e-9` absolute, the geodesic solver's accuracy).
+    /// Steps where the distance bound is violated by more than `1e-6` relative plus
+    /// [`TheoryCheck::abs_tol`] absolute.
     pub distance_violations: usize,
+    /// The absolute tolerance of both bounds: deviations below it are not counted (the
+    /// geodesic solver's accuracy, and the MPC's floor under which a state counts as on
+    /// the reference, `d < sqrt(e0_floor) = 1e-7` by default).
+    pub abs_tol: f64,
     /// `sum_k |nu_k - nu_hat_k|` with `nu_hat_k` the one-step-ahead forecast.
     pub forecast_error_sum: f64,
     /// `sum_k |x_k - x*_k| / sum_k |nu_k - nu_hat_k|` (the empirical incremental L2 gain
@@ -104,12 +108,28 @@ pub struct TheoryCheck {
 }
 
 impl TheoryCheck {
-    /// Check a run against the metric's `beta` and bounds.
+    /// The default absolute tolerance of the bounds (see [`TheoryCheck::abs_tol`]).
+    pub const DEFAULT_ABS_TOL: f64 = 1e-6;
+
+    /// Check a run against the metric's `beta` and bounds, with the default absolute
+    /// tolerance.
     pub fn of<const N: usize, const M: usize, const P: usize>(
         run: &Run<N, M, P>,
         beta: f64,
         bounds: MetricBounds,
         alpha: Option<f64>,
+    ) -> Self {
+        Self::with_tolerance(run, beta, bounds, alpha, Self::DEFAULT_ABS_TOL)
+    }
+
+    /// Check a run against the metric's `beta` and bounds; deviations below `abs_tol`
+    /// are not counted as violations.
+    pub fn with_tolerance<const N: usize, const M: usize, const P: usize>(
+        run: &Run<N, M, P>,
+        beta: f64,
+        bounds: MetricBounds,
+        alpha: Option<f64>,
+        abs_tol: f64,
     ) -> Self {
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
@@ -126,7 +146,7 @@ impl TheoryCheck {
                 if bound > 0.0 {
                     e_ratio = f64::max(e_ratio, e / bound);
                 }
-                if *e > bound * (1.0 + 1e-9) + 1e-12 {
+                if *e > bound * (1.0 + 1e-9) + abs_tol {
                     e_viol += 1;
                 }
             }
@@ -141,7 +161,7 @@ impl TheoryCheck {
                 if bound > 0.0 {
                     d_ratio = f64::max(d_ratio, dk / bound);
                 }
-                if *dk > bound * (1.0 + 1e-6) + 1e-9 {
+                if *dk > bound * (1.0 + 1e-6) + abs_tol {
                     d_viol += 1;
                 }
             }
@@ -159,6 +179,7 @@ impl TheoryCheck {
             euclidean_violations: e_viol,
             distance_bound_ratio: d_ratio,
             distance_violations: d_viol,
+            abs_tol,
             forecast_error_sum: fe,
             l2_ratio: if fe > 0.0 { tracking / fe } else { f64::NAN },
             alpha,
@@ -177,8 +198,8 @@ impl TheoryCheck {
             s.push_str("x_0 = x*_0, bound is 0 (exact start)\n");
         } else {
             s.push_str(&format!(
-                "max ratio {:.3}, {} violation(s)\n",
-                self.euclidean_bound_ratio, self.euclidean_violations
+                "max ratio {:.3}, {} violation(s) above {:.0e}\n",
+                self.euclidean_bound_ratio, self.euclidean_violations, self.abs_tol
             ));
         }
         s.push_str("Riemannian bound d_k <= (1-beta)^(k/2) d_0: ");
@@ -186,8 +207,8 @@ impl TheoryCheck {
             s.push_str("d_0 = 0\n");
         } else {
             s.push_str(&format!(
-                "max ratio {:.3}, {} violation(s)\n",
-                self.distance_bound_ratio, self.distance_violations
+                "max ratio {:.3}, {} violation(s) above {:.0e}\n",
+                self.distance_bound_ratio, self.distance_violations, self.abs_tol
             ));
         }
         s.push_str(&format!(

@@ -33,7 +33,6 @@ fn shipped_scenarios_are_the_papers_case() {
         assert_eq!(s.metric.beta, 0.1);
         assert_eq!(s.controller.kind, ControllerKind::Ccmpc);
         assert_eq!(s.controller.horizon, 5);
-        assert_eq!(s.controller.input_weight, 1.0);
         assert_eq!(s.reference.start, vec![0.99, 0.99]);
         assert_eq!(s.initial.state, x0.to_vec());
         assert_eq!(s.forecast.model, ForecastModel::Deterministic);

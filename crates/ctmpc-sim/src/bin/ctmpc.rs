@@ -116,8 +116,7 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
             let (report, result) = simulate_command(&s, controller.map(Into::into), seeds, &opts)?;
             print!("{report}");
             if let ctmpc_sim::Outcome::Stopped { step, message } = &result.run.outcome {
-                return Err(ctmpc_sim::SimError::ControllerFailed {
-                    controller: result.run.controller.clone(),
+                return Err(ctmpc_sim::SimError::Stopped {
                     step: *step,
                     message: message.clone(),
                 });
