@@ -62,11 +62,12 @@ pub enum GeodesicError {
         /// Upper bound of the domain in this component.
         hi: f64,
     },
-    /// `W(gamma(s))` is not positive definite (or not finite) at a quadrature node of the
-    /// initial path, which lies inside the certified domain: the metric is broken there.
-    #[error("W is not positive definite at quadrature node {node} (s = {s}, x = {point:?}) inside the metric's domain; the metric is not valid there (re-synthesise or shrink its domain)")]
+    /// `W(gamma(s))` is not positive definite (or not finite) at an interpolation node of
+    /// the straight-line initial path, which lies inside the certified domain: the metric
+    /// is broken there.
+    #[error("W is not positive definite at path node {node} (s = {s}, x = {point:?}) inside the metric's domain; the metric is not valid there (re-synthesise or shrink its domain)")]
     NotPositiveDefinite {
-        /// Index of the quadrature node.
+        /// Index of the interpolation node.
         node: usize,
         /// The path parameter `s` of the node.
         s: f64,

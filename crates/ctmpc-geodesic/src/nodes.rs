@@ -1,58 +1,100 @@
-//! Nodes: Chebyshev-Gauss-Lobatto points of `[0, 1]`, Clenshaw-Curtis weights, and the
+//! Nodes: Legendre-Gauss-Lobatto points and weights on `[0, 1]`, and the
 //! Lagrange interpolation and differentiation matrices from the `D + 1` interpolation
 //! nodes to the `K` quadrature nodes (barycentric formulas, Berrut and Trefethen 2004).
 
 use nalgebra::DMatrix;
 
-/// The `n + 1` Chebyshev-Gauss-Lobatto points of `[0, 1]`, increasing:
-/// `s_j = (1 - cos(pi j / n)) / 2`, so `s_0 = 0`, `s_n = 1`.
-pub(crate) fn lobatto_points(n: usize) -> Vec<f64> {
-    (0..=n)
-        .map(|j| {
-            // sin form is symmetric and exact at the ends.
-            let t = std::f64::consts::FRAC_PI_2 * j as f64 / n as f64;
-            let s = t.sin();
-            s * s
-        })
-        .collect()
+/// The `n + 1` Legendre-Gauss-Lobatto (LGL) points of `[0, 1]` (increasing, `s_0 = 0`,
+/// `s_n = 1`: the ends and the roots of `P_n'`) and their quadrature weights (summing to
+/// 1; the rule is exact for polynomials of degree `2n - 1`). Newton iteration from the
+/// Chebyshev-Gauss-Lobatto points, using `(1 - x^2) P_n'' = 2 x P_n' - n (n + 1) P_n`.
+pub(crate) fn legendre_lobatto(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let nf = n as f64;
+    let legendre = |x: f64| {
+        // (P_n(x), P_n'(x)) by the three-term recurrence.
+        let (mut p0, mut p1) = (1.0, x);
+        for k in 2..=n {
+            let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+            p0 = p1;
+            p1 = p2;
+        }
+        let dp = if n == 0 {
+            0.0
+        } else {
+            nf * (p0 - x * p1) / (1.0 - x * x)
+        };
+        (p1, dp, p0)
+    };
+    let mut x = vec![0.0; n + 1];
+    let mut w = vec![0.0; n + 1];
+    for j in 0..=n {
+        // Nodes on [-1, 1] in decreasing order: x_j ~ cos(pi j / n).
+        let mut z = (std::f64::consts::PI * j as f64 / nf).cos();
+        if j == 0 {
+            z = 1.0;
+        } else if j == n {
+            z = -1.0;
+        } else {
+            for _ in 0..100 {
+                let (p, dp, _) = legendre(z);
+                let d2p = (2.0 * z * dp - nf * (nf + 1.0) * p) / (1.0 - z * z);
+                let dz = dp / d2p;
+                z -= dz;
+                if dz.abs() <= 1e-16 {
+                    break;
+                }
+            }
+        }
+        let pn = if j == 0 {
+            1.0
+        } else if j == n {
+            if n % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            }
+        } else {
+            legendre(z).0
+        };
+        x[j] = 0.5 * (1.0 - z);
+        w[j] = 1.0 / (nf * (nf + 1.0) * pn * pn);
+    }
+    (x, w)
 }
 
-/// Clenshaw-Curtis weights for the `n + 1` points of [`lobatto_points`] on `[0, 1]`
-/// (they sum to 1; explicit formula, e.g. Trefethen, *Spectral Methods in MATLAB*,
-/// `clencurt`, mapped from `[-1, 1]`).
-pub(crate) fn clenshaw_curtis_weights(n: usize) -> Vec<f64> {
-    let pi = std::f64::consts::PI;
-    let mut w = vec![0.0; n + 1];
-    for (j, wj) in w.iter_mut().enumerate() {
-        let theta = pi * j as f64 / n as f64;
-        let mut sum = 0.0;
-        for k in 1..=(n / 2) {
-            let b = if 2 * k == n { 1.0 } else { 2.0 };
-            sum += b / (4.0 * (k * k) as f64 - 1.0) * (2.0 * k as f64 * theta).cos();
+/// Barycentric weights `lambda_j = 1 / prod_{i != j} (s_j - s_i)`, scaled to max 1.
+pub(crate) fn barycentric_weights(s: &[f64]) -> Vec<f64> {
+    let mut lambda: Vec<f64> = (0..s.len())
+        .map(|j| {
+            let mut p = 1.0;
+            for (i, &si) in s.iter().enumerate() {
+                if i != j {
+                    // Scale each factor by 4 (the inverse of the mean spacing on [0, 1]
+                    // times a constant) to keep the product in range for large n.
+                    p *= 4.0 * (s[j] - si);
+                }
+            }
+            1.0 / p
+        })
+        .collect();
+    let max = lambda.iter().fold(0.0f64, |m, l| m.max(l.abs()));
+    if max > 0.0 {
+        for l in &mut lambda {
+            *l /= max;
         }
-        let c = if j == 0 || j == n { 1.0 } else { 2.0 };
-        // On [-1, 1]: c/n (1 - sum); on [0, 1] half of that.
-        *wj = 0.5 * c / n as f64 * (1.0 - sum);
     }
-    w
+    lambda
 }
 
 /// Interpolation matrix `Phi[k][j] = L_j(t_k)` and differentiation matrix
-/// `Psi[k][j] = L_j'(t_k)` (derivative in `s`) of the Lagrange basis on the
-/// Chebyshev-Gauss-Lobatto points `s` (degree `D = s.len() - 1`) at the points `t`.
-pub(crate) fn lagrange_matrices(s: &[f64], t: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
+/// `Psi[k][j] = L_j'(t_k)` (derivative in `s`) of the Lagrange basis on the points `s`
+/// (degree `D = s.len() - 1`, barycentric weights `lambda`) at the points `t`.
+pub(crate) fn lagrange_matrices(
+    s: &[f64],
+    lambda: &[f64],
+    t: &[f64],
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = s.len() - 1;
-    // Barycentric weights of CGL points: (-1)^j, halved at the ends (any common scale).
-    let lambda: Vec<f64> = (0..=n)
-        .map(|j| {
-            let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
-            if j == 0 || j == n {
-                0.5 * sign
-            } else {
-                sign
-            }
-        })
-        .collect();
     let k = t.len();
     let mut phi = DMatrix::zeros(k, n + 1);
     let mut psi = DMatrix::zeros(k, n + 1);
@@ -96,13 +138,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn clenshaw_curtis_integrates_polynomials_exactly() {
-        for n in 2..12 {
-            let s = lobatto_points(n);
-            let w = clenshaw_curtis_weights(n);
-            for p in 0..=n {
+    fn legendre_lobatto_is_exact_to_degree_2n_minus_1() {
+        for n in 1..40 {
+            let (s, w) = legendre_lobatto(n);
+            assert_eq!(s[0], 0.0);
+            assert_eq!(s[n], 1.0);
+            assert!(s.windows(2).all(|p| p[0] < p[1]), "n {n}");
+            for p in 0..(2 * n) {
                 let q: f64 = s.iter().zip(&w).map(|(x, w)| w * x.powi(p as i32)).sum();
-                assert!((q - 1.0 / (p as f64 + 1.0)).abs() < 1e-14, "n {n} p {p}");
+                assert!(
+                    (q - 1.0 / (p as f64 + 1.0)).abs() < 1e-13,
+                    "n {n} p {p}: {q}"
+                );
             }
         }
     }
@@ -110,10 +157,15 @@ mod tests {
     #[test]
     fn lagrange_matrices_reproduce_polynomials_and_derivatives() {
         let d = 7;
-        let s = lobatto_points(d);
-        let t = lobatto_points(12);
-        let t: Vec<f64> = t.into_iter().chain([0.123, 0.77]).collect();
-        let (phi, psi) = lagrange_matrices(&s, &t);
+        let (s, _) = legendre_lobatto(d);
+        let (t, _) = legendre_lobatto(12);
+        let t: Vec<f64> = t
+            .into_iter()
+            .chain([0.123, 0.77])
+            .chain(s.clone())
+            .collect();
+        let lambda = barycentric_weights(&s);
+        let (phi, psi) = lagrange_matrices(&s, &lambda, &t);
         for p in 0..=d as i32 {
             for (k, &tk) in t.iter().enumerate() {
                 let v: f64 = (0..=d).map(|j| phi[(k, j)] * s[j].powi(p)).sum();

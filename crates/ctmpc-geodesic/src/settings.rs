@@ -14,10 +14,11 @@ pub struct GeodesicSettings {
     /// Polynomial degree `D` of each coordinate of the path (`D >= 2`). The path has
     /// `(D - 1) N` free values (its values at the interior Chebyshev-Gauss-Lobatto points).
     pub degree: usize,
-    /// Number `K` of Clenshaw-Curtis quadrature nodes (Chebyshev-Gauss-Lobatto points of
-    /// `[0, 1]`) for the energy, `K >= D + 1`. With `K = D + 1` the quadrature nodes are the
-    /// interpolation nodes, so the box constraint holds exactly at every node where `M` is
-    /// evaluated.
+    /// Number `K` of Legendre-Gauss-Lobatto quadrature nodes for the energy, `K >= D + 1`.
+    /// The default `K = D + 1` makes them the interpolation nodes (Legendre pseudospectral
+    /// collocation): the domain constraint then holds exactly at every point where `M` is
+    /// evaluated. `K > D + 1` over-integrates; the nodes between interpolation nodes are
+    /// then not constrained to the domain.
     pub nodes: usize,
     /// Convergence tolerance on the infinity norm of the projected gradient of the discrete
     /// energy with respect to the free node values, relative to `max(1, E)`.
@@ -33,8 +34,8 @@ pub struct GeodesicSettings {
 impl Default for GeodesicSettings {
     fn default() -> Self {
         Self {
-            degree: 8,
-            nodes: 9,
+            degree: 10,
+            nodes: 11,
             tolerance: 1e-10,
             max_iterations: 50,
             max_line_search: 30,
@@ -44,20 +45,25 @@ impl Default for GeodesicSettings {
 }
 
 impl GeodesicSettings {
-    /// Settings of degree `D` with the default `K = D + 1` quadrature nodes.
+    /// Settings of degree `D` with `K = D + 1` quadrature nodes, the rest default.
     pub fn with_degree(degree: usize) -> Self {
         Self {
             degree,
-            nodes: degree + 1,
+            nodes: Self::collocation_nodes(degree),
             ..Self::default()
         }
+    }
+
+    /// The default node count for degree `D`: `K = D + 1` (collocation).
+    pub fn collocation_nodes(degree: usize) -> usize {
+        degree + 1
     }
 
     /// Check the settings.
     ///
     /// # Errors
     /// [`GeodesicError::InvalidSettings`] naming the field: `degree < 2` or `> 64`,
-    /// `nodes < degree + 1` or `> 256`, a tolerance that is not finite and positive,
+    /// `nodes < degree + 1` or `> 512`, a tolerance that is not finite and positive,
     /// `max_iterations == 0`, or `armijo` outside `(0, 1/2)`.
     pub fn validate(&self) -> Result<(), GeodesicError> {
         let bad = |field, value: f64, reason| {
@@ -74,11 +80,11 @@ impl GeodesicSettings {
                 "the path degree D must lie in 2..=64",
             );
         }
-        if self.nodes < self.degree + 1 || self.nodes > 256 {
+        if self.nodes < self.degree + 1 || self.nodes > 512 {
             return bad(
                 "nodes",
                 self.nodes as f64,
-                "the quadrature needs degree + 1 <= K <= 256 nodes",
+                "the quadrature needs degree + 1 <= K <= 512 nodes",
             );
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0) {

@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::linalg::{cholesky_into, cholesky_solve};
-use crate::nodes::{clenshaw_curtis_weights, lagrange_matrices, lobatto_points};
+use crate::nodes::{barycentric_weights, lagrange_matrices, legendre_lobatto};
 use crate::{Endpoint, GeodesicError, GeodesicSettings};
 
 /// How to initialise the path of a solve.
@@ -65,6 +65,12 @@ pub struct GeodesicReport<const N: usize> {
     pub start: WarmStart,
     /// How many free node components ended on the boundary of the metric's domain.
     pub active_bounds: usize,
+    /// How far the path at the quadrature nodes leaves the domain (infinity norm). Zero
+    /// with the default `K = D + 1`, where the quadrature nodes are the interpolation
+    /// nodes that the solver keeps in the domain; with `K > D + 1` the polynomial can
+    /// overshoot between them when a bound is active (`W` is still checked positive
+    /// definite at every quadrature node).
+    pub domain_excursion: f64,
 }
 
 impl<const N: usize> GeodesicReport<N> {
@@ -112,6 +118,7 @@ pub struct GeodesicSolver<const N: usize> {
     settings: GeodesicSettings,
     degree: usize,
     interp_s: Vec<f64>,
+    lambda: Vec<f64>,
     quad_s: Vec<f64>,
     weights: Vec<f64>,
     phi: DMatrix<f64>,
@@ -161,16 +168,17 @@ impl<const N: usize> GeodesicSolver<N> {
         }
         let degree = settings.degree;
         let k = settings.nodes;
-        let interp_s = lobatto_points(degree);
-        let quad_s = lobatto_points(k - 1);
-        let weights = clenshaw_curtis_weights(k - 1);
-        let (phi, psi) = lagrange_matrices(&interp_s, &quad_s);
+        let (interp_s, _) = legendre_lobatto(degree);
+        let (quad_s, weights) = legendre_lobatto(k - 1);
+        let lambda = barycentric_weights(&interp_s);
+        let (phi, psi) = lagrange_matrices(&interp_s, &lambda, &quad_s);
         let identity = k == degree + 1;
         let nv = (degree - 1) * N;
         Ok(Self {
             settings,
             degree,
             interp_s,
+            lambda,
             quad_s,
             weights,
             phi,
@@ -248,7 +256,6 @@ impl<const N: usize> GeodesicSolver<N> {
     /// values of the last solve); `s` is clamped to `[0, 1]`.
     pub fn path_at(&self, s: f64) -> SVector<f64, N> {
         let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, 1.0) };
-        let n = self.degree;
         let mut num = SVector::<f64, N>::zeros();
         let mut den = 0.0;
         for (j, &sj) in self.interp_s.iter().enumerate() {
@@ -256,9 +263,7 @@ impl<const N: usize> GeodesicSolver<N> {
             if diff.abs() <= 1e-15 {
                 return self.nodes[j];
             }
-            let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
-            let lam = if j == 0 || j == n { 0.5 * sign } else { sign };
-            let r = lam / diff;
+            let r = self.lambda[j] / diff;
             num += self.nodes[j] * r;
             den += r;
         }
@@ -374,6 +379,13 @@ impl<const N: usize> GeodesicSolver<N> {
 
         let (de_dx_star, de_dx) = self.endpoint_gradients();
         let active_bounds = self.count_active(&domain);
+        let mut domain_excursion: f64 = 0.0;
+        for c in &self.c {
+            for a in 0..N {
+                let out = (domain.lo()[a] - c[a]).max(c[a] - domain.hi()[a]);
+                domain_excursion = domain_excursion.max(out);
+            }
+        }
         self.has_previous = true;
         let energy = energy.max(0.0);
         Ok(GeodesicReport {
@@ -386,6 +398,7 @@ impl<const N: usize> GeodesicSolver<N> {
             de_dx_star,
             start: used,
             active_bounds,
+            domain_excursion,
         })
     }
 
@@ -413,12 +426,13 @@ impl<const N: usize> GeodesicSolver<N> {
             self.tc[q] = cq;
             self.tv[q] = vq;
         }
+        // With K = D + 1 the quadrature nodes are the interpolation nodes, which the
+        // projection keeps in the domain. With K > D + 1 the nodes between them may
+        // overshoot it by the interpolation error; W must be positive definite there.
+        let _ = domain;
         let mut e = 0.0;
         for q in 0..k {
             let cq = self.tc[q];
-            if !domain.contains(&cq) {
-                return Err(NodeFailure { node: q });
-            }
             let w = metric.w(&cq);
             let Some(ch) = w.cholesky() else {
                 return Err(NodeFailure { node: q });

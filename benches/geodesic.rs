@@ -1,0 +1,159 @@
+//! Geodesic solve timings (criterion): `geodesic/lv/{cold,warm}/dD` for the synthesised
+//! Lotka-Volterra metric (the JSON fixture written by `ctmpc_metric::synthesize_lotka_volterra`,
+//! stored in `crates/ctmpc-geodesic/tests/data/lv_metric.json`), a synthetic `n = 6` metric,
+//! and the contracting feedback.
+//!
+//! `cargo bench --bench geodesic -- --warm-up-time 1 --measurement-time 3`
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ctmpc::geodesic::{ContractingFeedback, GeodesicSettings, GeodesicSolver, WarmStart};
+use ctmpc::metric::{Metric, MetricBounds, RiemannianMetric};
+use ctmpc::model::BoxSet;
+use nalgebra::{vector, SMatrix, SVector};
+
+fn lv_metric() -> Metric<2, 1> {
+    Metric::from_json(include_str!(
+        "../crates/ctmpc-geodesic/tests/data/lv_metric.json"
+    ))
+    .expect("LV metric fixture")
+}
+
+/// `W(x) = I + 0.1 x x^T + 0.3 diag(x)^2` on `[-1, 1]^6`.
+struct Synthetic6;
+
+impl RiemannianMetric<6> for Synthetic6 {
+    fn w(&self, x: &SVector<f64, 6>) -> SMatrix<f64, 6, 6> {
+        let mut w = SMatrix::<f64, 6, 6>::identity() + x * x.transpose() * 0.1;
+        for i in 0..6 {
+            w[(i, i)] += 0.3 * x[i] * x[i];
+        }
+        w
+    }
+    fn dw(&self, x: &SVector<f64, 6>, i: usize) -> SMatrix<f64, 6, 6> {
+        let e = SVector::<f64, 6>::from_fn(|r, _| if r == i { 1.0 } else { 0.0 });
+        let mut d = (e * x.transpose() + x * e.transpose()) * 0.1;
+        d[(i, i)] += 0.6 * x[i];
+        d
+    }
+    fn d2w(&self, _x: &SVector<f64, 6>, i: usize, l: usize) -> SMatrix<f64, 6, 6> {
+        let ei = SVector::<f64, 6>::from_fn(|r, _| if r == i { 1.0 } else { 0.0 });
+        let el = SVector::<f64, 6>::from_fn(|r, _| if r == l { 1.0 } else { 0.0 });
+        let mut d = (ei * el.transpose() + el * ei.transpose()) * 0.1;
+        if i == l {
+            d[(i, i)] += 0.6;
+        }
+        d
+    }
+    fn domain(&self) -> BoxSet<6> {
+        BoxSet::cube("synthetic domain", -1.0, 1.0).expect("box")
+    }
+    fn bounds(&self) -> MetricBounds {
+        MetricBounds {
+            m_lo: 1.0 / 1.9,
+            m_hi: 1.0,
+        }
+    }
+}
+
+/// Deterministic pseudo-random pairs (fixed seed, LCG) in a box.
+fn pairs<const N: usize>(lo: f64, hi: f64, count: usize, seed: u64) -> Vec<[SVector<f64, N>; 2]> {
+    let mut state = seed;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    (0..count)
+        .map(|_| [SVector::from_fn(|_, _| next()), SVector::from_fn(|_, _| next())])
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let lv = lv_metric();
+    // Cold: a fixed set of random pairs in the LV box, each solved from the straight line.
+    let lv_pairs = pairs::<2>(0.2, 1.9, 64, 7);
+    // Warm: a tracking-like sequence, x* and x moving by about 1e-2 per step.
+    let x_star_path: Vec<SVector<f64, 2>> = (0..64)
+        .map(|k| {
+            let t = 0.1 * k as f64;
+            vector![1.0 + 0.3 * t.sin(), 1.0 + 0.3 * t.cos()]
+        })
+        .collect();
+    let x_path: Vec<SVector<f64, 2>> = x_star_path
+        .iter()
+        .enumerate()
+        .map(|(k, xs)| xs + vector![0.3, -0.2] * (0.97f64).powi(k as i32))
+        .collect();
+    for d in [4usize, 6, 8, 10] {
+        let settings = GeodesicSettings::with_degree(d);
+        let mut solver = GeodesicSolver::<2>::new(settings).expect("settings");
+        let mut i = 0;
+        c.bench_function(&format!("geodesic/lv/cold/d{d}"), |b| {
+            b.iter(|| {
+                let [a, bb] = &lv_pairs[i % lv_pairs.len()];
+                i += 1;
+                black_box(solver.solve(&lv, a, bb, WarmStart::Cold).expect("solve"))
+            })
+        });
+        let mut k = 0;
+        c.bench_function(&format!("geodesic/lv/warm/d{d}"), |b| {
+            b.iter(|| {
+                let j = k % x_path.len();
+                k += 1;
+                black_box(
+                    solver
+                        .solve(&lv, &x_star_path[j], &x_path[j], WarmStart::Previous)
+                        .expect("solve"),
+                )
+            })
+        });
+    }
+    let settings = GeodesicSettings::default();
+    let mut feedback = ContractingFeedback::<2, 1>::new(settings).expect("settings");
+    let u_box = BoxSet::cube("U", -1.0, 1.0).expect("box");
+    let mut k = 0;
+    c.bench_function(
+        &format!("geodesic/lv/feedback/d{}", settings.degree),
+        |b| {
+            b.iter(|| {
+                let j = k % x_path.len();
+                k += 1;
+                black_box(
+                    feedback
+                        .control(&lv, &x_path[j], &x_star_path[j], &vector![0.0], Some(&u_box))
+                        .expect("control"),
+                )
+            })
+        },
+    );
+    let syn_pairs = pairs::<6>(-0.9, 0.9, 64, 11);
+    for d in [4usize, 6, 8] {
+        let mut solver = GeodesicSolver::<6>::new(GeodesicSettings::with_degree(d)).expect("settings");
+        let mut i = 0;
+        c.bench_function(&format!("geodesic/n6/cold/d{d}"), |b| {
+            b.iter(|| {
+                let [a, bb] = &syn_pairs[i % syn_pairs.len()];
+                i += 1;
+                black_box(solver.solve(&Synthetic6, a, bb, WarmStart::Cold).expect("solve"))
+            })
+        });
+        let mut i = 0;
+        c.bench_function(&format!("geodesic/n6/warm/d{d}"), |b| {
+            b.iter(|| {
+                let [a, bb] = &syn_pairs[0];
+                let t = 0.01 * (i % 32) as f64;
+                i += 1;
+                let shift = SVector::<f64, 6>::repeat(t);
+                black_box(
+                    solver
+                        .solve(&Synthetic6, a, &(bb * (1.0 - t) + shift * 0.1), WarmStart::Previous)
+                        .expect("solve"),
+                )
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

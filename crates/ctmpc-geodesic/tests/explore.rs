@@ -1,0 +1,66 @@
+//! Accuracy study (prints the table in the crate docs): `cargo test --release -p ctmpc-geodesic --test explore -- --ignored --nocapture`
+mod common;
+use common::*;
+use ctmpc_geodesic::*;
+use nalgebra::{vector, Vector1};
+
+#[test]
+#[ignore]
+fn accuracy_study() {
+    let lv = lv_fixture();
+    let hyp = hyperbolic();
+    let sep = separable();
+    let mut near_ref = 0.0;
+    let mut far_ref = 0.0;
+    for d in [48usize, 4, 5, 6, 7, 8, 9, 10, 12, 14, 16, 20, 24, 32] {
+        let k = d + 1;
+        let mut s = GeodesicSolver::<2>::new(GeodesicSettings {
+            degree: d,
+            nodes: k,
+            ..Default::default()
+        })
+        .unwrap();
+        let mut s1 = GeodesicSolver::<1>::new(GeodesicSettings {
+            degree: d,
+            nodes: k,
+            ..Default::default()
+        })
+        .unwrap();
+        let a = vector![-1.0, 0.5];
+        let b = vector![1.5, 3.0];
+        let r = s.solve(&hyp, &a, &b, WarmStart::Cold).unwrap();
+        let eh = r.distance - hyperbolic_distance(&a, &b);
+        let a2 = vector![-1.8, 1.5];
+        let b2 = vector![1.9, -1.7];
+        let r2 = s.solve(&sep, &a2, &b2, WarmStart::Cold).unwrap();
+        let es = r2.distance - separable_distance(&a2, &b2);
+        let r3 = s1
+            .solve(
+                &ExpMetric,
+                &Vector1::new(-2.0),
+                &Vector1::new(2.0),
+                WarmStart::Cold,
+            )
+            .unwrap();
+        let ee = r3.distance - exp_distance(-2.0, 2.0);
+        let near = s
+            .solve(
+                &lv,
+                &vector![0.9, 1.0],
+                &vector![1.1, 1.05],
+                WarmStart::Cold,
+            )
+            .unwrap();
+        let far = s
+            .solve(&lv, &vector![0.5, 0.5], &vector![1.8, 1.8], WarmStart::Cold)
+            .unwrap();
+        if d == 48 {
+            near_ref = near.distance;
+            far_ref = far.distance;
+            println!("reference D=48: near {near_ref:.14} far {far_ref:.14}");
+            continue;
+        }
+        println!("| {d:2} | {eh:+.1e} ({} it) | {es:+.1e} | {ee:+.1e} | {:+.1e} ({:?}, {} it) | {:+.1e} ({:?}, {} it, {} active) |",
+          r.iterations, (near.distance - near_ref) / near_ref, near.status, near.iterations, (far.distance - far_ref) / far_ref, far.status, far.iterations, far.active_bounds);
+    }
+}

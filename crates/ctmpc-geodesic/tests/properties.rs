@@ -1,0 +1,281 @@
+//! Geodesic solver against independent references: closed-form distances, the metric
+//! bounds, the straight-line length by fine quadrature, finite differences, and the metric
+//! axioms (symmetry, triangle inequality).
+
+mod common;
+
+use common::*;
+use ctmpc_geodesic::{GeodesicSettings, GeodesicSolver, GeodesicStatus, WarmStart};
+use ctmpc_metric::{ConstantMetric, RiemannianMetric};
+use ctmpc_model::BoxSet;
+use nalgebra::{matrix, vector, Vector1, Vector2};
+use proptest::prelude::*;
+
+fn solver(d: usize) -> GeodesicSolver<2> {
+    GeodesicSolver::new(GeodesicSettings::with_degree(d)).unwrap()
+}
+
+fn distance(
+    s: &mut GeodesicSolver<2>,
+    m: &impl RiemannianMetric<2>,
+    a: Vector2<f64>,
+    b: Vector2<f64>,
+) -> f64 {
+    let r = s.solve(m, &a, &b, WarmStart::Cold).unwrap();
+    assert_eq!(r.status, GeodesicStatus::Converged, "{a:?} -> {b:?}: {r:?}");
+    r.distance
+}
+
+fn lv_point() -> impl Strategy<Value = Vector2<f64>> {
+    (0.1f64..2.0, 0.1f64..2.0).prop_map(|(a, b)| vector![a, b])
+}
+
+#[test]
+fn constant_metric_gives_the_straight_line_in_one_iteration() {
+    let domain = BoxSet::cube("X", -3.0, 3.0).unwrap();
+    let w = matrix![2.0, 0.3; 0.3, 0.5];
+    let metric = ConstantMetric::<2, 1>::new(w, matrix![0.0, 0.0], 0.5, domain).unwrap();
+    let m = w.try_inverse().unwrap();
+    for d in [2, 4, 7, 10] {
+        let mut s = solver(d);
+        let (a, b) = (vector![-1.0, 2.0], vector![2.5, -2.0]);
+        let r = s.solve(&metric, &a, &b, WarmStart::Cold).unwrap();
+        let dx = b - a;
+        assert_eq!(r.status, GeodesicStatus::Converged);
+        assert_eq!(r.iterations, 1);
+        assert!((r.energy - dx.dot(&(m * dx))).abs() < 1e-12 * r.energy);
+        for (j, p) in s.node_values().iter().enumerate() {
+            let sj = s.interpolation_nodes()[j];
+            assert!((p - (a + dx * sj)).norm() < 1e-14);
+        }
+        for v in s.path_derivative() {
+            assert!((v - dx).norm() < 1e-11);
+        }
+        // First variations of E = dx^T M dx: 2 M dx and -2 M dx.
+        assert!((r.de_dx - 2.0 * m * dx).norm() < 1e-10);
+        assert!((r.de_dx_star + 2.0 * m * dx).norm() < 1e-10);
+    }
+}
+
+#[test]
+fn equal_endpoints_give_zero_distance() {
+    let lv = lv_fixture();
+    let mut s = solver(8);
+    let x = vector![0.7, 1.3];
+    let r = s.solve(&lv, &x, &x, WarmStart::Cold).unwrap();
+    assert_eq!(r.status, GeodesicStatus::Converged);
+    assert!(r.distance < 1e-12);
+    assert!(r.de_dx.norm() < 1e-12);
+}
+
+#[test]
+fn one_dimensional_closed_form_to_1e_8() {
+    let mut s = GeodesicSolver::<1>::new(GeodesicSettings::with_degree(16)).unwrap();
+    for (a, b) in [(-2.0, 2.0), (1.5, -0.5), (0.0, 0.3), (-1.9, -1.2)] {
+        let r = s
+            .solve(
+                &ExpMetric,
+                &Vector1::new(a),
+                &Vector1::new(b),
+                WarmStart::Cold,
+            )
+            .unwrap();
+        let exact = exp_distance(a, b);
+        assert!(
+            (r.distance - exact).abs() < 1e-8,
+            "{a} {b}: {} vs {exact}",
+            r.distance
+        );
+    }
+}
+
+#[test]
+fn hyperbolic_plane_far_pair_to_1e_8() {
+    // Strong curvature: the geodesic is a semicircle rising to x2 = 2.2.
+    let h = hyperbolic();
+    let mut s = solver(16);
+    let (a, b) = (vector![-1.0, 0.5], vector![1.5, 3.0]);
+    let d = distance(&mut s, &h, a, b);
+    assert!((d - hyperbolic_distance(&a, &b)).abs() < 1e-8);
+    // The geodesic is the arc of the circle centred at (2, 0) through both points.
+    let radius = (a - vector![2.0, 0.0]).norm();
+    for t in [0.1, 0.3, 0.5, 0.7, 0.9] {
+        let p = s.path_at(t);
+        assert!(
+            ((p - vector![2.0, 0.0]).norm() - radius).abs() < 1e-6,
+            "{t}: {p:?}"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn closed_form_distances_to_1e_8(
+        a in (-1.0f64..1.0, 0.5f64..2.0), b in (-1.0f64..1.0, 0.5f64..2.0),
+        c in (-1.9f64..1.9, -1.9f64..1.9), e in (-1.9f64..1.9, -1.9f64..1.9),
+    ) {
+        let mut s = solver(16);
+        let (a, b) = (vector![a.0, a.1], vector![b.0, b.1]);
+        let dh = distance(&mut s, &hyperbolic(), a, b);
+        prop_assert!((dh - hyperbolic_distance(&a, &b)).abs() < 1e-8, "hyperbolic {dh}");
+        let (c, e) = (vector![c.0, c.1], vector![e.0, e.1]);
+        let ds = distance(&mut s, &separable(), c, e);
+        prop_assert!((ds - separable_distance(&c, &e)).abs() < 1e-8, "separable {ds}");
+    }
+
+    #[test]
+    fn symmetric_and_within_metric_bounds(a in lv_point(), b in lv_point()) {
+        let lv = lv_fixture();
+        let mut s = solver(10);
+        let dab = distance(&mut s, &lv, a, b);
+        let dba = distance(&mut s, &lv, b, a);
+        prop_assert!((dab - dba).abs() <= 1e-9 * (1.0 + dab), "{dab} vs {dba}");
+        let bounds = lv.bounds();
+        let e = (a - b).norm();
+        prop_assert!(dab >= bounds.m_lo.sqrt() * e * (1.0 - 1e-9), "{dab} < lower {}", bounds.m_lo.sqrt() * e);
+        prop_assert!(dab <= bounds.m_hi.sqrt() * e * (1.0 + 1e-9), "{dab} > upper {}", bounds.m_hi.sqrt() * e);
+    }
+
+    #[test]
+    fn not_longer_than_the_straight_line(a in lv_point(), b in lv_point()) {
+        let lv = lv_fixture();
+        let mut s = solver(8);
+        let d = distance(&mut s, &lv, a, b);
+        // Independent reference: composite 5-point Gauss on 64 panels of the straight line.
+        let line = length_of(&lv, |t| a + (b - a) * t, 64);
+        prop_assert!(d <= line * (1.0 + 1e-9) + 1e-12, "{d} > straight line {line}");
+    }
+
+    #[test]
+    fn triangle_inequality(a in lv_point(), b in lv_point(), c in lv_point()) {
+        let lv = lv_fixture();
+        let mut s = solver(12);
+        let dac = distance(&mut s, &lv, a, c);
+        let dab = distance(&mut s, &lv, a, b);
+        let dbc = distance(&mut s, &lv, b, c);
+        // Tolerance: the discretisation error of paths that run along the box boundary
+        // (about 1e-3 relative at D = 12, see the accuracy study).
+        prop_assert!(dac <= (dab + dbc) * (1.0 + 2e-3), "{dac} > {dab} + {dbc}");
+    }
+
+    #[test]
+    fn first_variation_matches_finite_differences(a in lv_point(), b in lv_point()) {
+        let lv = lv_fixture();
+        let mut s = solver(8);
+        let r = s.solve(&lv, &a, &b, WarmStart::Cold).unwrap();
+        prop_assume!(r.status == GeodesicStatus::Converged);
+        let h = 1e-6;
+        let energy = |s: &mut GeodesicSolver<2>, xs: Vector2<f64>, x: Vector2<f64>| {
+            s.solve(&lv, &xs, &x, WarmStart::Cold).unwrap().energy
+        };
+        let dom = lv.domain();
+        for i in 0..2 {
+            let e = Vector2::from_fn(|r, _| if r == i { h } else { 0.0 });
+            // One-sided where the endpoint sits at the boundary.
+            let (bp, bm) = (dom.project(&(b + e)), dom.project(&(b - e)));
+            let fd_x = (energy(&mut s, a, bp) - energy(&mut s, a, bm)) / (bp[i] - bm[i]);
+            let (ap, am) = (dom.project(&(a + e)), dom.project(&(a - e)));
+            let fd_xs = (energy(&mut s, ap, b) - energy(&mut s, am, b)) / (ap[i] - am[i]);
+            let scale = 1.0 + r.de_dx.norm() + r.de_dx_star.norm();
+            prop_assert!((fd_x - r.de_dx[i]).abs() < 1e-5 * scale, "dE/dx_{i}: fd {fd_x} vs {}", r.de_dx[i]);
+            prop_assert!((fd_xs - r.de_dx_star[i]).abs() < 1e-5 * scale, "dE/dx*_{i}: fd {fd_xs} vs {}", r.de_dx_star[i]);
+        }
+    }
+
+    #[test]
+    fn warm_start_agrees_with_cold(a in lv_point(), b in lv_point(), da in (-0.05f64..0.05, -0.05f64..0.05)) {
+        let lv = lv_fixture();
+        let mut s = solver(8);
+        s.solve(&lv, &a, &b, WarmStart::Cold).unwrap();
+        let b2 = lv.domain().project(&(b + vector![da.0, da.1]));
+        let warm = s.solve(&lv, &a, &b2, WarmStart::Previous).unwrap();
+        prop_assert_eq!(warm.start, WarmStart::Previous);
+        let cold = s.solve(&lv, &a, &b2, WarmStart::Cold).unwrap();
+        prop_assert!(warm.iterations <= cold.iterations + 1);
+        // Same local minimiser (paths along the boundary may have nearby competitors).
+        prop_assert!((warm.distance - cold.distance).abs() < 1e-7 * (1.0 + cold.distance), "{} vs {}", warm.distance, cold.distance);
+    }
+}
+
+#[test]
+fn first_variation_is_2_m_gamma_s_at_the_ends() {
+    // Interior geodesic: the discrete envelope gradient converges to 2 M(x) gamma_s(1).
+    let lv = lv_fixture();
+    let mut s = solver(16);
+    let (xs, x) = (vector![0.8, 1.1], vector![1.2, 0.9]);
+    let r = s.solve(&lv, &xs, &x, WarmStart::Cold).unwrap();
+    let vs = s.path_derivative();
+    let (v0, v1) = (vs[0], vs[vs.len() - 1]);
+    let cont_x = 2.0 * lv.m(&x).unwrap() * v1;
+    let cont_xs = -2.0 * lv.m(&xs).unwrap() * v0;
+    assert!(
+        (cont_x - r.de_dx).norm() < 1e-8 * r.de_dx.norm(),
+        "{cont_x} vs {}",
+        r.de_dx
+    );
+    assert!((cont_xs - r.de_dx_star).norm() < 1e-8 * r.de_dx.norm());
+    // d d/dx = dE/dx / (2 d) is a unit covector in the metric: |dd/dx|_W = 1.
+    let g = r.dd_dx();
+    let wn = g.dot(&(lv.w(&x) * g)).sqrt();
+    assert!((wn - 1.0).abs() < 1e-8, "{wn}");
+}
+
+#[test]
+fn converges_in_degree_for_interior_pairs() {
+    let lv = lv_fixture();
+    let pairs = [
+        (vector![0.9, 1.0], vector![1.1, 1.05]),
+        (vector![0.6, 1.4], vector![1.3, 0.8]),
+        (vector![1.5, 1.5], vector![1.2, 0.5]),
+    ];
+    for (a, b) in pairs {
+        let d10 = distance(&mut solver(10), &lv, a, b);
+        let d12 = distance(&mut solver(12), &lv, a, b);
+        let d14 = distance(&mut solver(14), &lv, a, b);
+        assert!((d12 - d14).abs() < 1e-8, "{a:?} {b:?}: {d12} vs {d14}");
+        assert!((d10 - d12).abs() < 1e-7, "{a:?} {b:?}: {d10} vs {d12}");
+    }
+}
+
+#[test]
+fn far_pair_stays_in_the_domain_and_converges_slowly() {
+    // The far pair: the geodesic runs along the box boundary.
+    let lv = lv_fixture();
+    let (a, b) = (vector![0.5, 0.5], vector![1.8, 1.8]);
+    let dom = lv.domain();
+    let mut last = 0.0;
+    for d in [8, 16, 32] {
+        let mut s = solver(d);
+        let r = s.solve(&lv, &a, &b, WarmStart::Cold).unwrap();
+        println!("far pair D = {d}: {r:?}");
+        assert_eq!(r.status, GeodesicStatus::Converged);
+        assert!(r.active_bounds > 0);
+        assert!(s.node_values().iter().all(|p| dom.contains(p)));
+        assert!(r.domain_excursion < 0.05, "{}", r.domain_excursion);
+        last = r.distance;
+    }
+    // Against the straight line (which stays in the box): strictly shorter.
+    let line = length_of(&lv, |t| a + (b - a) * t, 64);
+    assert!(last < line);
+}
+
+#[test]
+fn iteration_cap_is_a_status_with_the_best_path() {
+    let lv = lv_fixture();
+    let settings = GeodesicSettings {
+        max_iterations: 2,
+        ..GeodesicSettings::with_degree(8)
+    };
+    let mut s = GeodesicSolver::<2>::new(settings).unwrap();
+    let (a, b) = (vector![0.5, 0.5], vector![1.8, 1.8]);
+    let r = s.solve(&lv, &a, &b, WarmStart::Cold).unwrap();
+    assert_eq!(r.status, GeodesicStatus::MaxIterations);
+    assert_eq!(r.iterations, 2);
+    // Energy of the straight line at constant parameter speed (the cold start), by an
+    // independent fine quadrature: the capped solve must have decreased it.
+    let line_energy = energy_of(&lv, |t| a + (b - a) * t, 64);
+    assert!(r.energy < line_energy, "{} vs {line_energy}", r.energy);
+    assert!(r.gradient_norm > 0.0);
+}
