@@ -83,13 +83,14 @@ pub struct TheoryCheck {
     /// `sqrt(m_hi / m_lo)`, the overshoot factor of the exponential bound.
     pub overshoot: f64,
     /// `max_{k >= 1} |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the
-    /// steps with a positive bound (the bound of Cor. cccontroller holds when this is `<= 1`).
+    /// steps with a positive bound and an error above [`TheoryCheck::abs_tol`] (the bound
+    /// of Cor. cccontroller holds when this is `<= 1`).
     /// `NaN` when `x_0 = x*_0`.
     pub euclidean_bound_ratio: f64,
     /// Steps where the Euclidean bound is violated (by more than `1e-9` relative).
     pub euclidean_violations: usize,
-    /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` (eq. shrinking_Rdist; `<= 1` when it
-    /// holds).
+    /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` over the steps with `d_k` above
+    /// [`TheoryCheck::abs_tol`] (eq. shrinking_Rdist; `<= 1` when it holds).
     pub distance_bound_ratio: f64,
     /// Steps where the distance bound is violated by more than `1e-6` relative plus
     /// [`TheoryCheck::abs_tol`] absolute.
@@ -143,7 +144,7 @@ impl TheoryCheck {
             e_ratio = 0.0;
             for (k, e) in errors.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * overshoot * e0;
-                if bound > 0.0 {
+                if bound > 0.0 && *e > abs_tol {
                     e_ratio = f64::max(e_ratio, e / bound);
                 }
                 if *e > bound * (1.0 + 1e-9) + abs_tol {
@@ -158,7 +159,7 @@ impl TheoryCheck {
             d_ratio = 0.0;
             for (k, dk) in d.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * d0;
-                if bound > 0.0 {
+                if bound > 0.0 && *dk > abs_tol {
                     d_ratio = f64::max(d_ratio, dk / bound);
                 }
                 if *dk > bound * (1.0 + 1e-6) + abs_tol {
