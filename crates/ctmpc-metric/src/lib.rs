@@ -75,6 +75,7 @@ mod synth;
 mod verify;
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests;
 
 pub use basis::Monomials;

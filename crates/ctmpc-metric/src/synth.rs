@@ -420,10 +420,10 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
         status: out.clarabel_status.clone(),
         advice: RELAX_ADVICE,
     };
-    if !(w_min > 0.0) {
+    if w_min.is_nan() || w_min <= 0.0 {
         return Err(fail("W", w_min, w_min_point));
     }
-    if !(margin >= 0.0) {
+    if margin.is_nan() || margin < 0.0 {
         return Err(fail("contraction LMI (tractable_con)", margin, worst_point));
     }
     let _ = l2_point;

@@ -121,7 +121,7 @@ pub(crate) fn l2_gamma<const N: usize, const M: usize, const P: usize>(
     t: f64,
     s: &Sample<N, M, P>,
 ) -> f64 {
-    if !(t > 0.0) {
+    if t.is_nan() || t <= 0.0 {
         return f64::INFINITY;
     }
     let wx = w.eval(s.x.as_slice());
@@ -156,7 +156,7 @@ fn worst_gamma<const N: usize, const M: usize, const P: usize>(
     let mut worst: f64 = 0.0;
     for s in samples {
         let g = l2_gamma(w, l, beta, t, s);
-        if !(g < f64::INFINITY) {
+        if !g.is_finite() {
             return f64::INFINITY;
         }
         worst = worst.max(g);
@@ -179,7 +179,7 @@ pub(crate) fn best_alpha<const N: usize, const M: usize, const P: usize>(
     let mut t_hi = f64::INFINITY;
     for s in samples {
         let (_, hi) = eig_range(&w.eval(s.x.as_slice()));
-        if !(hi > 0.0) {
+        if hi.is_nan() || hi <= 0.0 {
             return None;
         }
         t_hi = t_hi.min((1.0 - beta) / hi);

@@ -2,6 +2,8 @@
 //! metric checked at random points (contraction with finite-difference Jacobians, positive
 //! definiteness), the JSON round trip, and the error paths.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::sync::OnceLock;
 
 use ctmpc_metric::{

@@ -1,0 +1,49 @@
+//! Metric synthesis and evaluation timings (criterion):
+//!
+//! - `metric/lv/synthesis`: [`ctmpc::metric::synthesize_lotka_volterra`] (condition-number
+//!   objective, 12 x 12 grid, verification and cutting planes included);
+//! - `metric/lv/synthesis_l2`: the same with the L2-gain objective (eq. LMI_dd);
+//! - `metric/lv/w`, `metric/lv/dw`, `metric/lv/gain`: one evaluation of `W(x)`, `dW/dx_2`
+//!   and `K(x) = L(x) W(x)^{-1}` (the calls of the geodesic and MPC inner loops).
+//!
+//! `cargo bench --bench metric -- --warm-up-time 1 --measurement-time 10`
+
+// `criterion_group!` generates an undocumented `pub fn`.
+#![allow(missing_docs)]
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ctmpc::metric::{
+    synthesize, synthesize_lotka_volterra, ContractionMetric, RiemannianMetric,
+    SynthesisSettings,
+};
+use ctmpc::model::LotkaVolterra;
+use nalgebra::vector;
+
+fn synthesis(c: &mut Criterion) {
+    let mut g = c.benchmark_group("metric/lv");
+    g.sample_size(10);
+    g.bench_function("synthesis", |b| {
+        b.iter(|| black_box(synthesize_lotka_volterra().expect("LV synthesis")))
+    });
+    let l2 = SynthesisSettings::lotka_volterra().with_l2_gain();
+    let plant = LotkaVolterra::default();
+    g.bench_function("synthesis_l2", |b| {
+        b.iter(|| black_box(synthesize(&plant, &l2).expect("LV L2 synthesis")))
+    });
+    g.finish();
+}
+
+fn evaluation(c: &mut Criterion) {
+    let metric = synthesize_lotka_volterra().expect("LV synthesis");
+    let x = vector![0.8, 1.3];
+    let mut g = c.benchmark_group("metric/lv");
+    g.bench_function("w", |b| b.iter(|| black_box(metric.w(black_box(&x)))));
+    g.bench_function("dw", |b| b.iter(|| black_box(metric.dw(black_box(&x), 1))));
+    g.bench_function("gain", |b| {
+        b.iter(|| black_box(metric.gain(black_box(&x)).expect("gain")))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, synthesis, evaluation);
+criterion_main!(benches);
