@@ -1,4 +1,4 @@
-//! Geodesic solve timings (criterion): `geodesic/lv/{cold,warm}/dD` for the synthesised
+//! Geodesic solve timings (criterion): `geodesic/lv/{cold,cold_far,warm}/dD` for the synthesised
 //! Lotka-Volterra metric (the JSON fixture written by `ctmpc_metric::synthesize_lotka_volterra`,
 //! stored in `crates/ctmpc-geodesic/tests/data/lv_metric.json`), a synthetic `n = 6` metric,
 //! and the contracting feedback.
@@ -71,9 +71,12 @@ fn pairs<const N: usize>(lo: f64, hi: f64, count: usize, seed: u64) -> Vec<[SVec
 
 fn bench(c: &mut Criterion) {
     let lv = lv_metric();
-    // Cold: a fixed set of random pairs in the LV box, each solved from the straight line.
+    // cold_far: random pairs anywhere in the LV box, from the straight line (many such
+    // geodesics run along the box boundary).
     let lv_pairs = pairs::<2>(0.2, 1.9, 64, 7);
-    // Warm: a tracking-like sequence, x* and x moving by about 1e-2 per step.
+    // cold and warm: a tracking-like sequence, x* moving on a circle by about 3e-2 per step
+    // and x converging to it; cold solves each pair from the straight line, warm from the
+    // previous geodesic.
     let x_star_path: Vec<SVector<f64, 2>> = (0..64)
         .map(|k| {
             let t = 0.1 * k as f64;
@@ -85,11 +88,23 @@ fn bench(c: &mut Criterion) {
         .enumerate()
         .map(|(k, xs)| xs + vector![0.3, -0.2] * (0.97f64).powi(k as i32))
         .collect();
-    for d in [4usize, 6, 8, 10] {
+    for d in [4usize, 6, 8, 10, 12] {
         let settings = GeodesicSettings::with_degree(d);
         let mut solver = GeodesicSolver::<2>::new(settings).expect("settings");
         let mut i = 0;
         c.bench_function(&format!("geodesic/lv/cold/d{d}"), |b| {
+            b.iter(|| {
+                let j = i % x_path.len();
+                i += 1;
+                black_box(
+                    solver
+                        .solve(&lv, &x_star_path[j], &x_path[j], WarmStart::Cold)
+                        .expect("solve"),
+                )
+            })
+        });
+        let mut i = 0;
+        c.bench_function(&format!("geodesic/lv/cold_far/d{d}"), |b| {
             b.iter(|| {
                 let [a, bb] = &lv_pairs[i % lv_pairs.len()];
                 i += 1;
