@@ -13,7 +13,7 @@ use crate::scenario::ControllerKind;
 use crate::{obtain_metric, MetricOrigin, Prepared, RunResult, Scenario, ScenarioMetric, SimError};
 
 /// Options shared by the commands.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct CommonOptions {
     /// Output folder (overrides the scenario's `output.dir`).
     pub out: Option<PathBuf>,
@@ -23,17 +23,6 @@ pub struct CommonOptions {
     pub metric: Option<PathBuf>,
     /// Hide progress bars.
     pub quiet: bool,
-}
-
-impl Default for CommonOptions {
-    fn default() -> Self {
-        Self {
-            out: None,
-            steps: None,
-            metric: None,
-            quiet: false,
-        }
-    }
 }
 
 /// Load a scenario and apply the command-line overrides.

@@ -1,4 +1,5 @@
 //! Scenario parsing: the shipped files load, and every error path names what is wrong.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,441 @@
+//! The closed loop end to end on the paper's Lotka-Volterra case (short T), the runner's
+//! record against independent recomputation, controller failures, and plot files.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ctmpc_model::{
+    Channel, Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Signal,
+    Trajectory,
+};
+use ctmpc_sim::plot::{write_plots, PlotOptions};
+use ctmpc_sim::scenario::ControllerKind;
+use ctmpc_sim::{
+    obtain_metric, simulate, Controller, ControllerFailure, Decision, Euclidean, OpenLoop, Outcome,
+    Prepared, RunSetup, Scenario, ScenarioMetric, SimError, StepContext, Summary, TheoryCheck,
+};
+use nalgebra::{vector, SVector};
+
+fn scenario(file: &str, steps: usize) -> Scenario {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios");
+    let mut s = Scenario::load(&dir.join(file)).unwrap();
+    s.steps = steps;
+    s
+}
+
+/// The paper's metric, synthesised once per test binary (about a second).
+fn metric() -> &'static ScenarioMetric {
+    static METRIC: OnceLock<ScenarioMetric> = OnceLock::new();
+    METRIC.get_or_init(|| {
+        obtain_metric(&scenario("lotka_volterra.toml", 1))
+            .unwrap()
+            .0
+    })
+}
+
+fn prepared(file: &str, steps: usize) -> Prepared {
+    Prepared::new(scenario(file, steps), Some(metric().clone())).unwrap()
+}
+
+#[test]
+fn ccmpc_tracks_from_the_offset_start() {
+    let p = prepared("lotka_volterra_offset.toml", 60);
+    let r = p.run(ControllerKind::Ccmpc, None, None).unwrap();
+    let s = &r.summary;
+    assert!(r.run.completed(), "{:?}", r.run.outcome);
+    assert_eq!(s.steps, 60);
+    // Tracking: from |x_0 - x*_0| = 0.56 to below 1e-3 in 60 steps.
+    let e0 = r.run.steps[0].error_norm;
+    assert!(
+        (e0 - (0.41f64.powi(2) + 0.39f64.powi(2)).sqrt()).abs() < 1e-12,
+        "{e0}"
+    );
+    assert!(s.final_error < 1e-3, "final error {}", s.final_error);
+    // The Riemannian distance decays at least as fast as the bound (1-beta)^{k/2} d_0
+    // (eq. cc_predH at i = 0 uses the exact measurement, so it holds with wrong forecasts).
+    let d = r.run.distances();
+    assert!(d[60] < 0.01 * d[0], "d_0 = {}, d_T = {}", d[0], d[60]);
+    let t = r.theory.unwrap();
+    assert_eq!(t.distance_violations, 0, "{}", t.report());
+    assert_eq!(t.euclidean_violations, 0, "{}", t.report());
+    assert!(t.distance_bound_ratio <= 1.0 + 1e-6, "{}", t.report());
+    // Inputs within U = [-1, 1], recomputed from the record.
+    assert!(s.inputs_in_box);
+    assert!(r.run.steps.iter().all(|st| st.input[0].abs() <= 1.0));
+}
+
+#[test]
+fn ccmpc_uses_less_input_energy_than_feedforward_compensation() {
+    let p = prepared("lotka_volterra_offset.toml", 60);
+    let cc = p.run(ControllerKind::Ccmpc, None, None).unwrap().summary;
+    let ff = p
+        .run(ControllerKind::FeedbackFf, None, None)
+        .unwrap()
+        .summary;
+    assert!(
+        cc.input_energy < ff.input_energy,
+        "CCMPC {} vs feedback + feedforward {}",
+        cc.input_energy,
+        ff.input_energy
+    );
+    // Both converge; the economic controller converges more slowly (it trades tracking
+    // speed for input energy inside the contraction constraint).
+    assert!(cc.final_error < 1e-3 && ff.final_error < 1e-3);
+}
+
+#[test]
+fn on_the_reference_ccmpc_is_feedforward() {
+    // Why CCMPC cannot save input on the reference: with d_0 = 0 the constraint
+    // d(x_1, x*_1) <= sqrt(1 - beta) d_0 forces x_1 = x*_1, i.e. u_0 = -nu_k (B_u = B_nu),
+    // exactly the feedforward compensation. The input energies are equal.
+    let p = prepared("lotka_volterra.toml", 40);
+    let cc = p.run(ControllerKind::Ccmpc, None, None).unwrap();
+    let ff = p.run(ControllerKind::FeedbackFf, None, None).unwrap();
+    for (a, b) in cc.run.steps.iter().zip(&ff.run.steps) {
+        assert!((a.input[0] + a.disturbance[0]).abs() < 1e-9, "k = {}", a.k);
+        assert!((a.input[0] - b.input[0]).abs() < 1e-9, "k = {}", a.k);
+    }
+    assert!(cc.summary.final_error < 1e-12);
+}
+
+#[test]
+fn record_matches_an_independent_recomputation() {
+    let p = prepared("lotka_volterra_offset.toml", 30);
+    let r = p.run(ControllerKind::FeedbackFf, Some(11), None).unwrap();
+    let real = p.realise(Some(11)).unwrap();
+    let plant = LotkaVolterra::default();
+    let run = &r.run;
+    for (k, st) in run.steps.iter().enumerate() {
+        assert_eq!(st.k, k);
+        assert_eq!(st.disturbance, real.actual[k]);
+        assert_eq!(st.reference, p.reference.states[k]);
+        // The forecast: element 0 is the exact measurement, then the deterministic part.
+        let f = run.forecast_at(k).unwrap();
+        assert_eq!(f[0], real.actual[k]);
+        assert_eq!(st.error_norm, (st.state - st.reference).norm());
+        // Dynamics, recomputed by the model itself.
+        let next = plant.step(&st.state, &st.input, &st.disturbance).unwrap();
+        let recorded = run.steps.get(k + 1).map_or(run.final_state, |n| n.state);
+        assert_eq!(next, recorded, "step {k}");
+        // The Riemannian distance lies between sqrt(m_lo)|dx| and sqrt(m_hi)|dx|.
+        let b = ctmpc_metric::RiemannianMetric::bounds(metric());
+        let e = st.error_norm;
+        assert!(
+            st.distance >= b.m_lo.sqrt() * e * (1.0 - 1e-6) - 1e-12,
+            "k = {k}"
+        );
+        assert!(
+            st.distance <= b.m_hi.sqrt() * e * (1.0 + 1e-6) + 1e-12,
+            "k = {k}"
+        );
+    }
+    // The summary columns, by hand.
+    let s = Summary::of(run);
+    let tracking: f64 = run.steps.iter().map(|st| st.error_norm).sum();
+    let energy: f64 = run.steps.iter().map(|st| st.input[0] * st.input[0]).sum();
+    assert!((s.tracking - tracking).abs() < 1e-12);
+    assert!((s.input_energy - energy).abs() < 1e-12);
+}
+
+/// A small deterministic setup for runner tests: the LV plant, a constant disturbance.
+struct Small {
+    plant: LotkaVolterra,
+    reference: Trajectory<2, 1, 1>,
+    realisation: Realisation<1>,
+}
+
+fn small(steps: usize, h: usize, nu: f64) -> Small {
+    let plant = LotkaVolterra::default();
+    let reference = Trajectory::generate(
+        &plant,
+        &vector![0.99, 0.99],
+        steps + h,
+        |_| SVector::zeros(),
+        |_| SVector::zeros(),
+        true,
+    )
+    .unwrap();
+    let realisation = Disturbance {
+        channels: vec![Channel {
+            signal: Signal::Ramp {
+                start: 0,
+                initial: nu,
+                slope: 0.001,
+            },
+            noise_std: 0.0,
+        }],
+        seed: 0,
+    }
+    .realise::<1>(steps + h)
+    .unwrap();
+    Small {
+        plant,
+        reference,
+        realisation,
+    }
+}
+
+impl Small {
+    fn setup(&self, steps: usize, model: ForecastModel) -> RunSetup<'_, LotkaVolterra, 2, 1, 1> {
+        RunSetup {
+            scenario: "small",
+            plant: &self.plant,
+            x0: vector![1.2, 0.8],
+            steps,
+            reference: &self.reference,
+            realisation: &self.realisation,
+            forecast_model: model,
+        }
+    }
+}
+
+/// A controller that fails at step `at`, with or without a fallback input; otherwise it
+/// applies `-nu_k` and checks what it is given.
+struct Failing {
+    at: usize,
+    fallback: Option<f64>,
+    horizon: usize,
+}
+
+impl Controller<2, 1, 1> for Failing {
+    fn name(&self) -> &str {
+        "failing"
+    }
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn step(
+        &mut self,
+        ctx: &StepContext<'_, 2, 1, 1>,
+    ) -> Result<Decision<1>, ControllerFailure<1>> {
+        assert_eq!(ctx.forecast.horizon(), self.horizon);
+        assert_eq!(ctx.reference_states.len(), self.horizon + 1);
+        assert_eq!(ctx.reference_inputs.len(), self.horizon);
+        if ctx.k == self.at {
+            return Err(ControllerFailure {
+                message: "solver exploded".into(),
+                fallback: self.fallback.map(SVector::<f64, 1>::new),
+            });
+        }
+        Ok(Decision::new(-ctx.measured(), "ok", 0))
+    }
+}
+
+#[test]
+fn controller_failure_without_fallback_stops_the_run() {
+    let sm = small(20, 3, 0.05);
+    let mut c = Failing {
+        at: 7,
+        fallback: None,
+        horizon: 3,
+    };
+    let run = simulate(
+        &sm.setup(20, ForecastModel::Deterministic),
+        &mut c,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap();
+    assert_eq!(run.steps.len(), 7);
+    match &run.outcome {
+        Outcome::Stopped { step, message } => {
+            assert_eq!(*step, 7);
+            assert!(message.contains("failing") && message.contains("solver exploded"));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(!Summary::of(&run).completed);
+}
+
+#[test]
+fn controller_failure_with_fallback_continues() {
+    let sm = small(20, 2, 0.05);
+    let mut c = Failing {
+        at: 4,
+        fallback: Some(0.25),
+        horizon: 2,
+    };
+    let run = simulate(
+        &sm.setup(20, ForecastModel::HoldLast),
+        &mut c,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap();
+    assert!(run.completed());
+    let st = &run.steps[4];
+    assert!(st.fallback);
+    assert_eq!(st.input[0], 0.25);
+    assert!(st.note.as_deref().unwrap_or("").contains("solver exploded"));
+    let s = Summary::of(&run);
+    assert!((s.fallback_share - 1.0 / 20.0).abs() < 1e-15);
+    // Hold-last forecast: every element is the measurement, and the one-step prediction
+    // recorded at k + 1 is nu_k.
+    for k in 0..20 {
+        let f = run.forecast_at(k).unwrap();
+        assert!(f.iter().all(|v| *v == sm.realisation.actual[k]));
+        if k > 0 {
+            assert_eq!(run.steps[k].predicted, sm.realisation.actual[k - 1]);
+        }
+    }
+}
+
+#[test]
+fn l2_ratio_is_tracking_over_forecast_error() {
+    let sm = small(10, 2, 0.05);
+    let run = simulate(
+        &sm.setup(10, ForecastModel::HoldLast),
+        &mut OpenLoop,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap();
+    let bounds = ctmpc_metric::MetricBounds {
+        m_lo: 1.0,
+        m_hi: 4.0,
+    };
+    let t = TheoryCheck::of(&run, 0.1, bounds, Some(2.0));
+    // Hold-last forecasts of a ramp with slope 0.001 are wrong by 0.001 at each k >= 1.
+    assert!(
+        (t.forecast_error_sum - 9.0 * 0.001).abs() < 1e-12,
+        "{}",
+        t.forecast_error_sum
+    );
+    let tracking: f64 = run.steps.iter().map(|s| s.error_norm).sum();
+    assert!((t.l2_ratio - tracking / t.forecast_error_sum).abs() < 1e-9);
+    assert_eq!(t.overshoot, 2.0);
+}
+
+#[test]
+fn short_inputs_are_errors() {
+    let sm = small(10, 2, 0.0);
+    // The reference covers 12 steps; a run of 11 with H = 2 needs 14 states.
+    let err = simulate(
+        &sm.setup(11, ForecastModel::Deterministic),
+        &mut Failing {
+            at: usize::MAX,
+            fallback: None,
+            horizon: 2,
+        },
+        &mut Euclidean,
+        None,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, SimError::TooShort { needed: 14, .. }),
+        "{err}"
+    );
+    let err = simulate(
+        &sm.setup(0, ForecastModel::Deterministic),
+        &mut OpenLoop,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap_err();
+    assert!(matches!(err, SimError::Invalid { .. }), "{err}");
+    // A forecast shorter than a controller's horizon is the model layer's TooShort.
+    let f = Forecast::<1>::new(vec![SVector::zeros()]).unwrap();
+    assert!(f.require(5).is_err());
+}
+
+#[test]
+fn divergence_stops_the_run_with_a_message() {
+    // The discrete Lotka-Volterra orbits spiral outwards: in open loop from (1.4, 0.6)
+    // under the paper's disturbance the state overflows; the run stops with the plant's
+    // message and keeps the record up to there (the metric is only used for distances,
+    // which fail with a note once the state leaves the certified box).
+    let p = prepared("lotka_volterra_offset.toml", 300);
+    let r = p.run(ControllerKind::OpenLoop, None, None).unwrap();
+    match &r.run.outcome {
+        Outcome::Stopped { step, message } => {
+            assert!(message.contains("plant step"), "{message}");
+            assert_eq!(r.run.steps.len(), step + 1);
+        }
+        Outcome::Completed => panic!("expected divergence"),
+    }
+    assert!(!r.summary.states_in_box);
+    let last = r.run.steps.last().unwrap();
+    assert!(last.distance.is_nan());
+    assert!(last.note.as_deref().unwrap_or("").contains("distance"));
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ctmpc-sim-plots-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn plot_files_are_produced_and_non_empty() {
+    let p = prepared("lotka_volterra_offset.toml", 40);
+    let r = p.run(ControllerKind::FeedbackFf, None, None).unwrap();
+    let dir = temp_dir("lv");
+    let files = write_plots(
+        &r.run,
+        &PlotOptions {
+            dir: dir.clone(),
+            prefix: "lv".into(),
+            svg: true,
+            png: true,
+            beta: Some(0.1),
+            size: (640, 360),
+        },
+    )
+    .unwrap();
+    assert_eq!(files.len(), 10);
+    for name in ["states", "input", "disturbance", "distance", "overview"] {
+        let png = std::fs::read(dir.join(format!("lv_{name}.png"))).unwrap();
+        assert!(png.len() > 5_000, "{name}.png has {} bytes", png.len());
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let svg = std::fs::read_to_string(dir.join(format!("lv_{name}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg"), "{name}.svg");
+        assert!(svg.contains("step k"), "{name}.svg has no axis label");
+    }
+    let svg = std::fs::read_to_string(dir.join("lv_distance.svg")).unwrap();
+    assert!(svg.contains("bound (1-beta)^(k/2) d_0"), "no bound legend");
+    let svg = std::fs::read_to_string(dir.join("lv_states.svg")).unwrap();
+    assert!(svg.contains("reference x*_k") && svg.contains("x1 (predator)"));
+    // Text is rendered into the PNG: a plot with text has many more distinct dark pixels
+    // than the same size without; checked indirectly by file size above and here by a
+    // second render being byte-identical (deterministic output).
+    let again = write_plots(
+        &r.run,
+        &PlotOptions {
+            dir: dir.join("again"),
+            prefix: "lv".into(),
+            svg: false,
+            png: true,
+            beta: Some(0.1),
+            size: (640, 360),
+        },
+    )
+    .unwrap();
+    assert_eq!(again.len(), 5);
+    assert_eq!(
+        std::fs::read(dir.join("lv_input.png")).unwrap(),
+        std::fs::read(dir.join("again/lv_input.png")).unwrap()
+    );
+}
+
+#[test]
+fn csv_and_json_of_a_run() {
+    let p = prepared("lotka_volterra.toml", 15);
+    let r = p.run(ControllerKind::OpenLoop, None, None).unwrap();
+    let dir = temp_dir("csv");
+    let files = ctmpc_sim::output::write_run(&r.run, &dir, "lv", true, true).unwrap();
+    assert_eq!(files.len(), 2);
+    let csv = std::fs::read_to_string(dir.join("lv.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 16);
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let cols = header.len();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols));
+    let x1 = header.iter().position(|h| *h == "x1").unwrap();
+    let v: f64 = lines[5].split(',').nth(x1).unwrap().parse().unwrap();
+    assert_eq!(v, r.run.steps[4].state[0]);
+    let json = std::fs::read_to_string(dir.join("lv.json")).unwrap();
+    let back: ctmpc_sim::Run<2, 1, 1> = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.steps.len(), 15);
+    assert_eq!(back.steps[3].state, r.run.steps[3].state);
+}
