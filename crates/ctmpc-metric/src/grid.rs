@@ -15,7 +15,7 @@ pub(crate) const MAX_GRID_POINTS: usize = 2_000_000;
 /// a degenerate axis gives repeated points, which are harmless).
 ///
 /// # Errors
-/// [`MetricError::InvalidSettings`] when the grid would exceed [`MAX_GRID_POINTS`].
+/// [`MetricError::InvalidSettings`] when the grid would exceed 2,000,000 points.
 pub fn tensor_grid<const D: usize>(
     b: &BoxSet<D>,
     per_dim: usize,

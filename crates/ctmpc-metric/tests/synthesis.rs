@@ -477,3 +477,37 @@ fn lv_worst_contraction_ratio_is_one_minus_beta() {
         "worst ratio {worst} far below 1 - beta: check is not sharp"
     );
 }
+
+/// `W` over both Lotka-Volterra states (the input moves `x_1`) with the input box gridded
+/// explicitly: the LMI is imposed for every gridded `u` (and, since `nu` also moves `x_1`,
+/// every corner of the exogenous range), so `W(x_+)` is evaluated at the true next states.
+#[test]
+fn metric_on_an_input_driven_state_with_an_input_grid() {
+    let plant = LotkaVolterra::default();
+    let settings = SynthesisSettings {
+        w_states: Some(vec![0, 1]),
+        w_degree: 2,
+        l_degree: 2,
+        grid_per_dim: 5,
+        input_grid_per_dim: 2,
+        verify_random_points: 100,
+        verify_local_points: 8,
+        ..SynthesisSettings::lotka_volterra()
+    };
+    let m = synthesize(&plant, &settings).unwrap();
+    let r = m.report.as_ref().unwrap();
+    assert_eq!(r.w_states, vec![0, 1]);
+    assert!(r.margin >= 0.0);
+    // 2 inputs x (nominal + 2 corners) exogenous inputs per state point.
+    assert_eq!(r.round_reports[0].samples, 25 * 2 * 3);
+    // Contraction at a state under a nonzero input, with x_+ under that input.
+    let x = Vector2::new(1.2, 0.4);
+    let u = SVector::from([0.7]);
+    let xn = plant.step_unchecked(&x, &u, &SVector::zeros());
+    let jac = plant.jacobians(&x, &u, &SVector::zeros());
+    let ac = jac.a + jac.b_u * m.gain(&x).unwrap();
+    let c = m.m(&x).unwrap().cholesky().unwrap();
+    let l_inv = c.l().try_inverse().unwrap();
+    let g = l_inv * ac.transpose() * m.m(&xn).unwrap() * ac * l_inv.transpose();
+    assert!(g.symmetric_eigenvalues().max() <= 1.0 - m.beta() + 1e-9);
+}
