@@ -275,9 +275,13 @@ pub fn compare_command(
             let text = metric_report(&m, &origin);
             let _ = writeln!(
                 metric_lines,
-                "{}: {}",
+                "`{}`: {}",
                 scenario.name,
-                text.lines().take(2).collect::<Vec<_>>().join("; ")
+                text.lines()
+                    .take(2)
+                    .map(|l| l.trim().trim_start_matches("metric: "))
+                    .collect::<Vec<_>>()
+                    .join("; ")
             );
             report.push_str(&text);
             Some(m)
@@ -319,7 +323,14 @@ pub fn compare_command(
             md.push_str("One noise realisation (the scenario's seed); step times are wall-clock per controller call.\n\n");
         }
         md.push_str(&markdown_table(&rows));
-        md.push_str("\nMetric:\n\n");
+        md.push_str(
+            "\nSums run over the steps that ran: a run that diverged or left the metric's \
+             domain stopped early, and its sums cover only the steps before (diverged runs, \
+             whose sums are infinite, are left out of the means).\n",
+        );
+        md.push_str("\nReading the table (generated from the numbers above):\n\n");
+        md.push_str(&crate::compare::findings(&rows));
+        md.push_str("\nMetrics:\n\n");
         for l in metric_lines.lines() {
             let _ = writeln!(md, "- {l}");
         }

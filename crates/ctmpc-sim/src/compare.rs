@@ -20,8 +20,10 @@ pub struct Stat {
 }
 
 impl Stat {
-    /// The statistics of `values` (NaN for none).
+    /// The statistics of the finite `values` (NaN for none: a diverged run's sums are
+    /// infinite and are left out).
     pub fn of(values: &[f64]) -> Self {
+        let values: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
         let n = values.len() as f64;
         if values.is_empty() {
             return Self {
@@ -71,8 +73,8 @@ pub struct Row {
     pub inputs_in_box: bool,
     /// The first stop message, if any.
     pub stop_message: Option<String>,
-    /// The step at which the first stopped run stopped, if any.
-    pub stopped_at: Option<usize>,
+    /// The steps at which the stopped runs stopped (mean and std), if any stopped.
+    pub stopped_at: Option<Stat>,
 }
 
 impl Row {
@@ -94,10 +96,14 @@ impl Row {
             final_error: col(|s| s.final_error),
             inputs_in_box: results.iter().all(|(s, _)| s.inputs_in_box),
             stop_message: results.iter().find_map(|(_, m)| m.clone()),
-            stopped_at: results
-                .iter()
-                .find(|(s, _)| !s.completed)
-                .map(|(s, _)| s.steps),
+            stopped_at: {
+                let at: Vec<f64> = results
+                    .iter()
+                    .filter(|(s, _)| !s.completed)
+                    .map(|(s, _)| s.steps as f64)
+                    .collect();
+                (!at.is_empty()).then(|| Stat::of(&at))
+            },
         }
     }
 }
@@ -201,9 +207,18 @@ fn fmt_sci(s: Stat, runs: usize) -> String {
 }
 
 fn stopped_note(r: &Row) -> String {
+    let why = match &r.stop_message {
+        Some(m) if m.contains("plant step") => "diverged",
+        Some(m) if m.contains("outside") => "left the metric's domain",
+        _ => "stopped",
+    };
     match (r.runs, r.stopped_at) {
-        (1, Some(k)) => format!("stopped at k = {k}"),
-        _ => format!("stopped in {}/{} runs", r.stopped, r.runs),
+        (1, Some(k)) => format!("{why} at k = {:.0}", k.mean),
+        (_, Some(k)) => format!(
+            "{why} in {}/{} runs, at k = {:.0} ± {:.0}",
+            r.stopped, r.runs, k.mean, k.std
+        ),
+        _ => String::new(),
     }
 }
 
@@ -330,4 +345,47 @@ mod tests {
         assert_eq!(Stat::of(&[7.0]).std, 0.0);
         assert!(Stat::of(&[]).mean.is_nan());
     }
+}
+
+/// Sentences that read the table: per scenario, the input energy of CCMPC against the
+/// contracting feedback with feedforward and against CCMPC holding `nu_k` (generated, so
+/// the text never disagrees with the numbers).
+pub fn findings(rows: &[Row]) -> String {
+    let mut out = String::new();
+    let mut scenarios: Vec<&str> = rows.iter().map(|r| r.scenario.as_str()).collect();
+    scenarios.dedup();
+    for sc in scenarios {
+        let get = |k: ControllerKind| rows.iter().find(|r| r.scenario == sc && r.kind == k);
+        let (Some(cc), Some(ff)) = (get(ControllerKind::Ccmpc), get(ControllerKind::FeedbackFf))
+        else {
+            continue;
+        };
+        let rel = |a: f64, b: f64| 100.0 * (a - b) / b;
+        let e = rel(cc.input_energy.mean, ff.input_energy.mean);
+        let _ = write!(
+            out,
+            "- `{sc}`: CCMPC input energy {:.4} vs {:.4} for feedback + feedforward ({:+.2}%)",
+            cc.input_energy.mean, ff.input_energy.mean, e
+        );
+        if e.abs() < 1e-6 {
+            out.push_str(
+                ": identical, because on the reference (d_0 = 0) the contraction constraint \
+                 forces x_1 = x*_1, i.e. u_0 = -nu_k, which is the feedforward compensation",
+            );
+        }
+        if let Some(h) = get(ControllerKind::CcmpcHold) {
+            let _ = write!(
+                out,
+                "; CCMPC holding nu_k {:.4} ({:+.2}% vs forecasts)",
+                h.input_energy.mean,
+                rel(h.input_energy.mean, cc.input_energy.mean)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "; tracking sum_k |x_k - x*_k| {:.4} (CCMPC) vs {:.4} (feedback).",
+            cc.tracking.mean, ff.tracking.mean
+        );
+    }
+    out
 }
