@@ -59,6 +59,7 @@ struct Workspace<const N: usize, const M: usize, const P: usize> {
     u: Vec<SVector<f64, M>>,
     u_trial: Vec<SVector<f64, M>>,
     u_prev: Vec<SVector<f64, M>>,
+    u_ff_prev: Vec<SVector<f64, M>>,
     have_prev: bool,
     lam: Vec<f64>,
     lam_prev: Vec<f64>,
@@ -101,6 +102,7 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
             u: vec![SVector::zeros(); h],
             u_trial: vec![SVector::zeros(); h],
             u_prev: vec![SVector::zeros(); h],
+            u_ff_prev: vec![SVector::zeros(); h],
             have_prev: false,
             lam: vec![0.0; h],
             lam_prev: vec![0.0; h],
@@ -326,6 +328,7 @@ where
             report.applied = Applied::ClosedForm;
             report.cost = horizon_cost(&self.cost, &self.ws.u, &self.ws.x);
             self.ws.u_prev.copy_from_slice(&self.ws.u);
+            self.ws.u_ff_prev.copy_from_slice(&self.ws.u_ff);
             self.ws.lam_prev.iter_mut().for_each(|l| *l = 0.0);
             self.ws.have_prev = true;
             if self.settings.verify {
@@ -366,6 +369,7 @@ where
         if status == Status::Solved {
             report.applied = Applied::Optimal;
             self.ws.u_prev.copy_from_slice(&self.ws.u);
+            self.ws.u_ff_prev.copy_from_slice(&self.ws.u_ff);
             self.ws.lam_prev.copy_from_slice(&self.ws.lam);
             self.ws.have_prev = true;
             if self.settings.verify {
@@ -477,13 +481,17 @@ where
         Ok(())
     }
 
-    /// The shifted previous solution; the new last input from the feedback at the
-    /// predicted `x_{N-1}`. Rotates the stage oracles with the shift.
+    /// The shifted previous solution, corrected by the change of the least-squares
+    /// feedforward (new measurement and forecast); the new last input from the feedback
+    /// at the predicted `x_{N-1}`. Rotates the stage oracles with the shift.
     fn shift_warm_start(&mut self) -> Result<(), MpcError> {
         let ws = &mut self.ws;
         let h = ws.h;
         for i in 0..h - 1 {
-            ws.u[i] = ws.u_prev[i + 1];
+            // Shift, corrected by the change of the feedforward: for a matched disturbance
+            // this cancels the forecast error of the previous plan, so the new predicted
+            // states are the previous plan's.
+            ws.u[i] = ws.u_prev[i + 1] + ws.u_ff[i] - ws.u_ff_prev[i + 1];
             ws.lam[i] = ws.lam_prev[i + 1];
         }
         ws.lam[h - 1] = ws.lam_prev[h - 1];
