@@ -511,3 +511,48 @@ fn metric_on_an_input_driven_state_with_an_input_grid() {
     let g = l_inv * ac.transpose() * m.m(&xn).unwrap() * ac * l_inv.transpose();
     assert!(g.symmetric_eigenvalues().max() <= 1.0 - m.beta() + 1e-9);
 }
+
+/// The Lotka-Volterra metric of the L2-gain objective, synthesised once.
+fn lv_l2_metric() -> &'static Metric<2, 1> {
+    static METRIC: OnceLock<Metric<2, 1>> = OnceLock::new();
+    METRIC.get_or_init(|| {
+        synthesize(
+            &LotkaVolterra::default(),
+            &SynthesisSettings::lotka_volterra().with_l2_gain(),
+        )
+        .unwrap()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// The differential dissipation inequality behind Cor. dd_synth with `Q = -I`, `S = 0`,
+    /// `R = alpha^2 I` (eq. diff diss sub), checked directly at random states and
+    /// directions with `M_t = (t W)^{-1}` and finite-difference Jacobians:
+    /// `V(x_+, A_c dx + B_nu dnu) - (1 - beta) V(x, dx) <= -|dx|^2 + alpha^2 |dnu|^2`.
+    /// This is the sign-corrected form (`(1 - beta) M - I`) that eq. LMI_dd encodes.
+    #[test]
+    fn lv_l2_metric_is_dissipative(
+        x1 in 0.1f64..=2.0, x2 in 0.1f64..=2.0,
+        d1 in -1.0f64..1.0, d2 in -1.0f64..1.0, dnu in -1.0f64..1.0,
+    ) {
+        let m = lv_l2_metric();
+        let r = m.report.as_ref().unwrap();
+        let (alpha, t) = (r.alpha.unwrap(), r.alpha_scale.unwrap());
+        let plant = LotkaVolterra::default();
+        let x = Vector2::new(x1, x2);
+        let dx = Vector2::new(d1, d2);
+        let a = fd_jacobian(&plant, &x);
+        let ac = a + Vector2::new(1.0, 0.0) * m.gain(&x).unwrap();
+        let b_nu = Vector2::new(1.0, 0.0);
+        let xn = plant.step_unchecked(&x, &SVector::zeros(), &SVector::zeros());
+        let m_next = m.m(&xn).unwrap() / t;
+        let m_here = m.m(&x).unwrap() / t;
+        let dxn = ac * dx + b_nu * dnu;
+        let lhs = dxn.dot(&(m_next * dxn)) - (1.0 - m.beta()) * dx.dot(&(m_here * dx));
+        let rhs = -dx.norm_squared() + alpha * alpha * dnu * dnu;
+        let scale = dxn.dot(&(m_next * dxn)).abs() + dx.dot(&(m_here * dx)).abs();
+        prop_assert!(lhs <= rhs + 1e-6 * scale, "{lhs} > {rhs} at x = {x:?}");
+    }
+}
