@@ -48,7 +48,7 @@ pub(crate) fn legendre_lobatto(n: usize) -> (Vec<f64>, Vec<f64>) {
         let pn = if j == 0 {
             1.0
         } else if j == n {
-            if n % 2 == 0 {
+            if n.is_multiple_of(2) {
                 1.0
             } else {
                 -1.0

@@ -36,7 +36,7 @@ impl Default for GeodesicSettings {
         Self {
             degree: 10,
             nodes: 11,
-            tolerance: 1e-10,
+            tolerance: 1e-8,
             max_iterations: 50,
             max_line_search: 30,
             armijo: 1e-4,
@@ -91,7 +91,7 @@ impl GeodesicSettings {
             return bad(
                 "tolerance",
                 self.tolerance,
-                "must be finite and positive (e.g. 1e-10)",
+                "must be finite and positive (e.g. 1e-8)",
             );
         }
         if self.max_iterations == 0 {

@@ -134,6 +134,7 @@ pub struct GeodesicSolver<const N: usize> {
     tm: Vec<SMatrix<f64, N, N>>,
     vgrad: Vec<SVector<f64, N>>,
     cgrad: Vec<SVector<f64, N>>,
+    qmat: Vec<SMatrix<f64, N, N>>,
     blk_a: Vec<SMatrix<f64, N, N>>,
     blk_b: Vec<SMatrix<f64, N, N>>,
     blk_c: Vec<SMatrix<f64, N, N>>,
@@ -194,6 +195,7 @@ impl<const N: usize> GeodesicSolver<N> {
             tm: vec![SMatrix::zeros(); k],
             vgrad: vec![SVector::zeros(); k],
             cgrad: vec![SVector::zeros(); k],
+            qmat: vec![SMatrix::zeros(); k],
             blk_a: vec![SMatrix::zeros(); k],
             blk_b: vec![SMatrix::zeros(); k],
             blk_c: vec![SMatrix::zeros(); k],
@@ -358,7 +360,7 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut pg_norm;
         loop {
             iterations += 1;
-            self.derivatives(metric);
+            self.gradient(metric);
             pg_norm = self.projected_gradient_norm(&domain);
             if pg_norm <= tol * energy.max(1.0) {
                 status = GeodesicStatus::Converged;
@@ -368,6 +370,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 status = GeodesicStatus::MaxIterations;
                 break;
             }
+            self.hessian(metric);
             match self.newton_step(metric, &domain, energy, pg_norm) {
                 Some(e) => energy = e,
                 None => {
@@ -457,12 +460,13 @@ impl<const N: usize> GeodesicSolver<N> {
         std::mem::swap(&mut self.m, &mut self.tm);
     }
 
-    /// Gradient and exact Hessian of the discrete energy at the current path.
+    /// Gradient of the discrete energy at the current path (all quadrature-node partials,
+    /// assembled over the interior nodes), keeping `q_i = dW_i y` for the Hessian.
     ///
     /// Per node, with `y = M v`, `q_i = dW_i y`: `dE/dv = 2 w y`,
     /// `dE/dc_i = -w y^T q_i`, and the Hessian blocks `E_vv = 2 w M`,
     /// `E_vc = -2 w M Q`, `E_cc[i][l] = w (2 q_i^T M q_l - y^T d2W_il y)`.
-    fn derivatives<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
+    fn gradient<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
         let k = self.quad_s.len();
         for q in 0..k {
             let cq = self.c[q];
@@ -477,23 +481,10 @@ impl<const N: usize> GeodesicSolver<N> {
             for i in 0..N {
                 g[i] = -y.dot(&qm.column(i));
             }
-            let mqm = mq * qm;
-            let mut s = qm.transpose() * mqm * 2.0;
-            for i in 0..N {
-                for l in i..N {
-                    let h = y.dot(&(metric.d2w(&cq, i, l) * y));
-                    s[(i, l)] -= h;
-                    if l != i {
-                        s[(l, i)] -= h;
-                    }
-                }
-            }
             let w = self.weights[q];
             self.vgrad[q] = y * (2.0 * w);
             self.cgrad[q] = g * w;
-            self.blk_a[q] = mq * (2.0 * w);
-            self.blk_b[q] = mqm * (-2.0 * w);
-            self.blk_c[q] = s * w;
+            self.qmat[q] = qm;
         }
         let d = self.degree;
         // Gradient over interior nodes j = 1..D-1.
@@ -512,6 +503,37 @@ impl<const N: usize> GeodesicSolver<N> {
                 self.grad[(j - 1) * N + a] = gj[a];
             }
         }
+    }
+
+    /// The exact Hessian over the interior nodes at the current path (after
+    /// [`Self::gradient`], whose `q_i = dW_i y` it reuses).
+    fn hessian<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
+        let k = self.quad_s.len();
+        for q in 0..k {
+            let mq = self.m[q];
+            let qm = self.qmat[q];
+            let mqm = mq * qm;
+            let mut s = qm.transpose() * mqm * 2.0;
+            // With K = D + 1 the end nodes are fixed: their E_cc block is never used.
+            if !(self.identity && (q == 0 || q == k - 1)) {
+                let cq = self.c[q];
+                let y = mq * self.v[q];
+                for i in 0..N {
+                    for l in i..N {
+                        let h = y.dot(&(metric.d2w(&cq, i, l) * y));
+                        s[(i, l)] -= h;
+                        if l != i {
+                            s[(l, i)] -= h;
+                        }
+                    }
+                }
+            }
+            let w = self.weights[q];
+            self.blk_a[q] = mq * (2.0 * w);
+            self.blk_b[q] = mqm * (-2.0 * w);
+            self.blk_c[q] = s * w;
+        }
+        let d = self.degree;
         // Hessian blocks (j, l), j <= l, interior.
         for j in 1..d {
             for l in j..d {

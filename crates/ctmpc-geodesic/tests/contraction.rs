@@ -2,6 +2,8 @@
 //! (eq. pre ctl int), with the Lotka-Volterra DCCM synthesised by `ctmpc-metric`:
 //! `d(x_{k+1}, x*_{k+1}) <= sqrt(1 - beta) d(x_k, x*_k)`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::sync::OnceLock;
 
 use ctmpc_geodesic::{

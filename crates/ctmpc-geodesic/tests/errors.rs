@@ -1,6 +1,8 @@
 //! Error paths: bad settings, NaN, endpoints outside the domain, a metric that is not
 //! positive definite inside its domain, a broken gain. None of them panics.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::*;

@@ -1,6 +1,8 @@
 //! A solve and a feedback evaluation after set-up do not touch the heap (counting
 //! global allocator).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};

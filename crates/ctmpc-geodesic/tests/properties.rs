@@ -2,6 +2,8 @@
 //! bounds, the straight-line length by fine quadrature, finite differences, and the metric
 //! axioms (symmetry, triangle inequality).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::*;

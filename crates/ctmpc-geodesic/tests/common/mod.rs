@@ -1,5 +1,5 @@
 //! Test metrics with closed-form distances, and the Lotka-Volterra fixture.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
 use ctmpc_metric::{
     ContractionMetric, Metric, MetricBounds, MetricError, Monomials, PolyMatrix, RiemannianMetric,

@@ -1,4 +1,6 @@
 //! Accuracy study (prints the table in the crate docs): `cargo test --release -p ctmpc-geodesic --test explore -- --ignored --nocapture`
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
 use common::*;
 use ctmpc_geodesic::*;
