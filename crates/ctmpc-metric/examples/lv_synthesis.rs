@@ -57,6 +57,38 @@ fn main() -> Result<(), MetricError> {
             first = Some(metric);
         }
     }
+    // The pitfall of issue 3: W(x_2), L of degree 2 on a 15 x 15 grid with a margin of
+    // 1e-3 and no cutting planes is not certified between the grid points; the cutting
+    // planes fix it.
+    let pitfall = SynthesisSettings {
+        w_degree: 2,
+        l_degree: 2,
+        grid_per_dim: 15,
+        ..SynthesisSettings::lotka_volterra()
+    };
+    let blunt = SynthesisSettings {
+        max_rounds: 0,
+        ..pitfall.clone()
+    };
+    println!("pitfall: degree 2/2, 15 x 15 grid, margin 1e-3");
+    match synthesize(&plant, &blunt) {
+        Ok(m) => println!(
+            "  without cutting planes: certified (unexpected), {:?}",
+            m.report.map(|r| r.margin)
+        ),
+        Err(e) => println!("  without cutting planes: {e}"),
+    }
+    match synthesize(&plant, &pitfall) {
+        Ok(m) => {
+            if let Some(r) = m.report {
+                println!(
+                    "  with cutting planes: w_hi/w_lo = {:.4}, margin {:.3e}, {} rounds, {} points",
+                    r.condition_number, r.margin, r.rounds, r.synthesis_points
+                );
+            }
+        }
+        Err(e) => println!("  with cutting planes: {e}"),
+    }
     if let (Some(path), Some(metric)) = (std::env::args().nth(1), first) {
         std::fs::write(&path, metric.to_json()?)
             .map_err(|e| MetricError::InvalidSettings(format!("cannot write {path}: {e}")))?;

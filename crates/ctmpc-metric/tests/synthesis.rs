@@ -556,3 +556,24 @@ proptest! {
         prop_assert!(lhs <= rhs + 1e-6 * scale, "{lhs} > {rhs} at x = {x:?}");
     }
 }
+
+/// The pitfall of issue 3: `W(x_2)`, `L` of degree 2 on a 15 x 15 grid with a margin of
+/// `1e-3` and no cutting planes has a smallest eigenvalue of about -0.2 between the grid
+/// points; the verification finds it and synthesis refuses to return the metric.
+#[test]
+fn grid_margin_alone_is_not_a_certificate() {
+    let settings = SynthesisSettings {
+        w_degree: 2,
+        l_degree: 2,
+        grid_per_dim: 15,
+        max_rounds: 0,
+        ..SynthesisSettings::lotka_volterra()
+    };
+    match synthesize(&LotkaVolterra::default(), &settings) {
+        Err(MetricError::NotCertified { margin, rounds, .. }) => {
+            assert!(margin < -0.1, "margin {margin}");
+            assert_eq!(rounds, 0);
+        }
+        other => panic!("expected NotCertified, got {other:?}"),
+    }
+}
