@@ -81,29 +81,36 @@ impl Monomials {
         self.vars.contains(&i)
     }
 
-    /// `phi_j(x)`. `x` must have `n_states` entries (the caller checks).
+    /// `phi_j(x)`. `x` should have `n_states` entries; a missing entry (or `j >= len`)
+    /// gives NaN rather than a panic.
     pub fn value(&self, j: usize, x: &[f64]) -> f64 {
-        let e = &self.exponents[j];
+        let Some(e) = self.exponents.get(j) else {
+            return f64::NAN;
+        };
         let mut v = 1.0;
-        for (a, &var) in self.vars.iter().enumerate() {
-            v *= powu(x[var], e[a]);
+        for (&var, &p) in self.vars.iter().zip(e) {
+            v *= powu(entry(x, var), p);
         }
         v
     }
 
-    /// `d phi_j / d x_i` at `x`.
+    /// `d phi_j / d x_i` at `x` (NaN for a short `x` or `j >= len`, as
+    /// [`Monomials::value`]).
     pub fn partial(&self, j: usize, i: usize, x: &[f64]) -> f64 {
+        let Some(e) = self.exponents.get(j) else {
+            return f64::NAN;
+        };
         let Some(ai) = self.vars.iter().position(|&v| v == i) else {
             return 0.0;
         };
-        let e = &self.exponents[j];
-        if e[ai] == 0 {
+        let ei = e.get(ai).copied().unwrap_or(0);
+        if ei == 0 {
             return 0.0;
         }
-        let mut v = e[ai] as f64;
-        for (a, &var) in self.vars.iter().enumerate() {
-            let p = if a == ai { e[a] - 1 } else { e[a] };
-            v *= powu(x[var], p);
+        let mut v = ei as f64;
+        for (a, (&var, &p)) in self.vars.iter().zip(e).enumerate() {
+            let p = if a == ai { p - 1 } else { p };
+            v *= powu(entry(x, var), p);
         }
         v
     }
@@ -116,7 +123,12 @@ impl Monomials {
         ) else {
             return 0.0;
         };
-        let e = &self.exponents[j];
+        let Some(e) = self.exponents.get(j) else {
+            return f64::NAN;
+        };
+        if e.len() != self.vars.len() {
+            return f64::NAN;
+        }
         let mut reduced: [u32; 2] = [0, 0];
         let mut coef = 1.0;
         if ai == al {
@@ -145,10 +157,22 @@ impl Monomials {
             } else {
                 e[a]
             };
-            v *= powu(x[var], p);
+            v *= powu(entry(x, var), p);
         }
         v
     }
+
+    /// Whether the exponent table is the one [`Monomials::new`] builds for these
+    /// variables and degree (a check for deserialised bases).
+    pub fn is_consistent(&self) -> bool {
+        Monomials::new(self.n_states, &self.vars, self.degree).is_ok_and(|b| b == *self)
+    }
+}
+
+/// `x[i]`, or NaN when `x` is too short.
+#[inline]
+fn entry(x: &[f64], i: usize) -> f64 {
+    x.get(i).copied().unwrap_or(f64::NAN)
 }
 
 fn push_compositions(remaining: u32, pos: usize, current: &mut Vec<u32>, out: &mut Vec<Vec<u32>>) {

@@ -104,6 +104,13 @@ impl<const N: usize, const M: usize> Metric<N, M> {
             });
         }
         // Re-validate the parts (a hand-edited file may be inconsistent).
+        for (what, b) in [("W", m.w.basis()), ("L", m.l.basis())] {
+            if !b.is_consistent() {
+                return Err(MetricError::InvalidSettings(format!(
+                    "the basis of {what} in the metric file is inconsistent (exponents do not match vars and degree); re-run the synthesis"
+                )));
+            }
+        }
         let w = PolyMatrix::new(m.w.basis().clone(), m.w.coeffs().to_vec())?;
         let l = PolyMatrix::new(m.l.basis().clone(), m.l.coeffs().to_vec())?;
         Metric::new(w, l, m.beta, m.domain, m.w_lo, m.w_hi)?;

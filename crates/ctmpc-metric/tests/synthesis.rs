@@ -577,3 +577,18 @@ fn grid_margin_alone_is_not_a_certificate() {
         other => panic!("expected NotCertified, got {other:?}"),
     }
 }
+
+/// A hand-edited file whose basis exponents do not match its degree is rejected, not
+/// evaluated.
+#[test]
+fn json_with_an_inconsistent_basis_is_rejected() {
+    let mut v: serde_json::Value = serde_json::from_str(&lv_metric().to_json().unwrap()).unwrap();
+    v["w"]["basis"]["degree"] = serde_json::json!(7);
+    assert!(matches!(
+        Metric::<2, 1>::from_json(&v.to_string()),
+        Err(MetricError::InvalidSettings(_))
+    ));
+    let mut v: serde_json::Value = serde_json::from_str(&lv_metric().to_json().unwrap()).unwrap();
+    v["l"]["basis"]["exponents"][1] = serde_json::json!([1]);
+    assert!(Metric::<2, 1>::from_json(&v.to_string()).is_err());
+}
