@@ -333,20 +333,6 @@ pub fn text_table(rows: &[Row]) -> String {
     s
 }
 
-#[cfg(test)]
-mod tests {
-    use super::Stat;
-
-    #[test]
-    fn stat_is_mean_and_sample_std() {
-        let s = Stat::of(&[1.0, 2.0, 3.0, 4.0]);
-        assert_eq!(s.mean, 2.5);
-        assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
-        assert_eq!(Stat::of(&[7.0]).std, 0.0);
-        assert!(Stat::of(&[]).mean.is_nan());
-    }
-}
-
 /// Sentences that read the table: per scenario, the input energy of CCMPC against the
 /// contracting feedback with feedforward and against CCMPC holding `nu_k` (generated, so
 /// the text never disagrees with the numbers).
@@ -388,4 +374,18 @@ pub fn findings(rows: &[Row]) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Stat;
+
+    #[test]
+    fn stat_is_mean_and_sample_std() {
+        let s = Stat::of(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(s.mean, 2.5);
+        assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+        assert_eq!(Stat::of(&[7.0]).std, 0.0);
+        assert!(Stat::of(&[]).mean.is_nan());
+    }
 }
