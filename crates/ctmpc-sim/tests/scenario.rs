@@ -348,3 +348,12 @@ fn reference_leaving_the_box_is_an_error() {
     let s = parse(&text).unwrap();
     assert!(matches!(s.reference(300).unwrap_err(), SimError::Model(_)));
 }
+
+#[test]
+fn shipped_cstr_scenario_loads() {
+    let s = Scenario::load(&scenarios_dir().join("cstr.toml")).unwrap();
+    assert_eq!(s.plant.kind, ctmpc_sim::scenario::PlantKind::Cstr);
+    let r = s.reference(10).unwrap();
+    assert_eq!(r.inputs[3][0], 300.0);
+    assert_eq!(s.metric.settings(s.plant.kind).beta, 0.05);
+}
