@@ -42,6 +42,19 @@
 //! verification margin is negative is an error, never a result. The returned [`Metric`]
 //! carries a [`SynthesisReport`] and round-trips through JSON bit for bit.
 //!
+//! # API for the layers above
+//! - [`synthesize`]`(&plant, &settings) -> Result<Metric<N, M>, MetricError>` for any
+//!   [`ctmpc_model::Plant`]; [`synthesize_lotka_volterra`]`()` for the paper's example;
+//!   settings presets [`SynthesisSettings::lotka_volterra`] and
+//!   [`SynthesisSettings::with_l2_gain`].
+//! - [`Metric::to_json`] / [`Metric::from_json`] to store and load the artifact;
+//!   `metric.report` ([`SynthesisReport`]) holds `w_lo, w_hi, condition_number, alpha,
+//!   margin, rounds, ...`.
+//! - Evaluation, allocation-free: [`RiemannianMetric::w`], [`RiemannianMetric::dw`],
+//!   [`RiemannianMetric::d2w`], [`RiemannianMetric::m`], [`RiemannianMetric::bounds`],
+//!   [`RiemannianMetric::domain`], [`ContractionMetric::gain`] (`K = L W^{-1}`),
+//!   [`ContractionMetric::beta`].
+//!
 //! The online layers see a metric through the traits [`RiemannianMetric`] and
 //! [`ContractionMetric`]; [`Metric`] is the synthesised polynomial artifact and
 //! [`ConstantMetric`] the constant one of a linear design.
