@@ -108,12 +108,65 @@ pub(crate) fn check_sample<const N: usize, const M: usize, const P: usize>(
     }
 }
 
-/// The smallest `gamma = alpha^2` for which eq. LMI_dd holds (`>= 0`) at one sample with
-/// `W, L` scaled by `t > 0`; `+inf` when no `gamma` works at that scale.
-///
-/// By Schur complements on the identity and `gamma I` blocks, eq. LMI_dd with `(t W, t L)`
-/// holds iff `Q = (1 - beta) W - t W^2 > 0`, `Z = W_+ - X Q^{-1} X^T > 0`
-/// (`X = A W + B_u L`) and `gamma I >= B_nu^T Z^{-1} B_nu / t`.
+/// The parts of eq. LMI_dd at one sample that do not depend on the scale `t`:
+/// `W(x)`, `W(x_+)`, `X = A W + B_u L` and `B_nu`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct L2Parts<const N: usize, const P: usize> {
+    wx: SMatrix<f64, N, N>,
+    wn: SMatrix<f64, N, N>,
+    x: SMatrix<f64, N, N>,
+    b_nu: SMatrix<f64, N, P>,
+}
+
+impl<const N: usize, const P: usize> L2Parts<N, P> {
+    pub(crate) fn new<const M: usize>(
+        w: &PolyMatrix<N, N>,
+        l: &PolyMatrix<M, N>,
+        s: &Sample<N, M, P>,
+    ) -> Self {
+        let wx = w.eval(s.x.as_slice());
+        Self {
+            wx,
+            wn: w.eval(s.x_next.as_slice()),
+            x: s.jac.a * wx + s.jac.b_u * l.eval(s.x.as_slice()),
+            b_nu: s.jac.b_nu,
+        }
+    }
+
+    /// The smallest `gamma = alpha^2` for which eq. LMI_dd holds (`>= 0`) with `W, L`
+    /// scaled by `t > 0`; `+inf` when no `gamma` works at that scale.
+    ///
+    /// By Schur complements on the identity and `gamma I` blocks, eq. LMI_dd with
+    /// `(t W, t L)` holds iff `Q = (1 - beta) W - t W^2 > 0`, `Z = W_+ - X Q^{-1} X^T > 0`
+    /// (`X = A W + B_u L`) and `gamma I >= B_nu^T Z^{-1} B_nu / t`.
+    pub(crate) fn gamma(&self, beta: f64, t: f64) -> f64 {
+        if t.is_nan() || t <= 0.0 {
+            return f64::INFINITY;
+        }
+        let q = self.wx * (1.0 - beta) - self.wx * self.wx * t;
+        let Some(qc) = q.cholesky() else {
+            return f64::INFINITY;
+        };
+        let z = self.wn - self.x * qc.solve(&self.x.transpose());
+        let z = (z + z.transpose()) * 0.5;
+        let Some(zc) = z.cholesky() else {
+            return f64::INFINITY;
+        };
+        if P == 0 {
+            return 0.0;
+        }
+        let g = self.b_nu.transpose() * zc.solve(&self.b_nu) / t;
+        if P == 1 {
+            return g[(0, 0)];
+        }
+        let g = DMatrix::from_column_slice(P, P, g.as_slice());
+        let g = (&g + g.transpose()) * 0.5;
+        g.symmetric_eigenvalues().max()
+    }
+}
+
+/// [`L2Parts::gamma`] at one sample.
+#[cfg(test)]
 pub(crate) fn l2_gamma<const N: usize, const M: usize, const P: usize>(
     w: &PolyMatrix<N, N>,
     l: &PolyMatrix<M, N>,
@@ -121,41 +174,14 @@ pub(crate) fn l2_gamma<const N: usize, const M: usize, const P: usize>(
     t: f64,
     s: &Sample<N, M, P>,
 ) -> f64 {
-    if t.is_nan() || t <= 0.0 {
-        return f64::INFINITY;
-    }
-    let wx = w.eval(s.x.as_slice());
-    let wn = w.eval(s.x_next.as_slice());
-    let x = s.jac.a * wx + s.jac.b_u * l.eval(s.x.as_slice());
-    let q = wx * (1.0 - beta) - wx * wx * t;
-    let Some(qc) = q.cholesky() else {
-        return f64::INFINITY;
-    };
-    let z = wn - x * qc.solve(&x.transpose());
-    let z = (z + z.transpose()) * 0.5;
-    let Some(zc) = z.cholesky() else {
-        return f64::INFINITY;
-    };
-    let g = s.jac.b_nu.transpose() * zc.solve(&s.jac.b_nu) / t;
-    let g = DMatrix::from_column_slice(P, P, g.as_slice());
-    if P == 0 {
-        return 0.0;
-    }
-    let g = (&g + g.transpose()) * 0.5;
-    g.symmetric_eigenvalues().max()
+    L2Parts::new(w, l, s).gamma(beta, t)
 }
 
 /// `max_i gamma_i(t)` over the samples.
-fn worst_gamma<const N: usize, const M: usize, const P: usize>(
-    w: &PolyMatrix<N, N>,
-    l: &PolyMatrix<M, N>,
-    beta: f64,
-    t: f64,
-    samples: &[Sample<N, M, P>],
-) -> f64 {
+fn worst_gamma<const N: usize, const P: usize>(parts: &[L2Parts<N, P>], beta: f64, t: f64) -> f64 {
     let mut worst: f64 = 0.0;
-    for s in samples {
-        let g = l2_gamma(w, l, beta, t, s);
+    for p in parts {
+        let g = p.gamma(beta, t);
         if !g.is_finite() {
             return f64::INFINITY;
         }
@@ -175,10 +201,11 @@ pub(crate) fn best_alpha<const N: usize, const M: usize, const P: usize>(
     beta: f64,
     samples: &[Sample<N, M, P>],
 ) -> Option<(f64, f64)> {
+    let parts: Vec<L2Parts<N, P>> = samples.iter().map(|s| L2Parts::new(w, l, s)).collect();
     // Largest scale with Q > 0 everywhere: t < (1 - beta) / lambda_max(W).
     let mut t_hi = f64::INFINITY;
-    for s in samples {
-        let (_, hi) = eig_range(&w.eval(s.x.as_slice()));
+    for p in &parts {
+        let (_, hi) = eig_range(&p.wx);
         if hi.is_nan() || hi <= 0.0 {
             return None;
         }
@@ -188,15 +215,15 @@ pub(crate) fn best_alpha<const N: usize, const M: usize, const P: usize>(
         return None;
     }
     // Feasibility is an interval (0, t_max): bisect in log scale.
-    let feasible = |t: f64| worst_gamma(w, l, beta, t, samples) < f64::INFINITY;
+    let f = |t: f64| worst_gamma(&parts, beta, t);
     let mut lo = t_hi * 1e-12;
-    if !feasible(lo) {
+    if !f(lo).is_finite() {
         return None;
     }
     let mut hi = t_hi;
-    for _ in 0..60 {
+    for _ in 0..50 {
         let mid = (lo * hi).sqrt();
-        if feasible(mid) {
+        if f(mid).is_finite() {
             lo = mid;
         } else {
             hi = mid;
@@ -204,13 +231,12 @@ pub(crate) fn best_alpha<const N: usize, const M: usize, const P: usize>(
     }
     let t_max = lo;
     // Golden section on (0, t_max] for the convex max_i gamma_i(t).
-    let f = |t: f64| worst_gamma(w, l, beta, t, samples);
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut a, mut b) = (0.0, t_max);
     let mut c = b - phi * (b - a);
     let mut d = a + phi * (b - a);
     let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..80 {
+    for _ in 0..64 {
         if fc <= fd {
             b = d;
             d = c;
