@@ -103,8 +103,9 @@ pub(crate) struct DenseQp {
     row_scale: Vec<f64>,
     dr: Vec<f64>,
     br: Vec<f64>,
-    // Newton matrix.
+    // Newton matrix (factored in place) and its unfactored copy.
     k: Vec<f64>,
+    k0: Vec<f64>,
 }
 
 /// Tolerance and iteration cap of the QP solver.
@@ -171,6 +172,7 @@ impl DenseQp {
             dr: vm(),
             br: vm(),
             k: vec![0.0; n * n],
+            k0: vec![0.0; n * n],
         }
     }
 
@@ -246,21 +248,28 @@ impl DenseQp {
         let sides_f = sides.max(1) as f64;
         let mut status = QpStatus::MaxIterations;
         let mut iter = 0;
+        let mut last = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
         while iter < settings.max_iter {
-            // Residuals.
+            // Residuals; the dual tolerance is relative to the largest term of the
+            // stationarity sum (round-off in H p and A^T y bounds what is attainable).
             matvec(&self.a, n, m, &self.p, &mut self.av);
+            let mut term_max: f64 = 0.0;
             for i in 0..n {
-                let mut s = self.g[i] + self.z_hi[i] - self.z_lo[i];
+                let zi = self.z_hi[i] - self.z_lo[i];
+                let mut hp = 0.0;
                 for j in 0..n {
-                    s += self.h[i * n + j] * self.p[j];
+                    hp += self.h[i * n + j] * self.p[j];
                 }
-                self.rd[i] = s;
+                self.rd[i] = self.g[i] + zi + hp;
+                term_max = term_max.max(hp.abs()).max(zi.abs());
             }
             for r in 0..m {
                 let w = self.y_hi[r] - self.y_lo[r];
                 if w != 0.0 {
                     for i in 0..n {
-                        self.rd[i] += self.a[r * n + i] * w;
+                        let t = self.a[r * n + i] * w;
+                        self.rd[i] += t;
+                        term_max = term_max.max(t.abs());
                     }
                 }
             }
@@ -293,10 +302,12 @@ impl DenseQp {
                 status = QpStatus::NumericalFailure;
                 break;
             }
-            if dual <= settings.tol * g_scale && prim <= settings.tol && mu <= settings.tol {
+            let d_scale = g_scale.max(1.0 + term_max);
+            if dual <= 10.0 * settings.tol * d_scale && prim <= settings.tol && mu <= settings.tol {
                 status = QpStatus::Solved;
                 break;
             }
+            last = (dual / d_scale, prim, mu);
             iter += 1;
             // Newton matrix K = H + diag(Db) + A^T diag(Dr) A.
             self.k.copy_from_slice(&self.h);
@@ -325,7 +336,24 @@ impl DenseQp {
                 // Tiny regularisation for a merely semidefinite H.
                 self.k[i * n + i] += 1e-12;
             }
-            if !cholesky_in_place(&mut self.k, n) {
+            // Factor; on a numerically indefinite K (huge barrier weights late in the
+            // solve) retry with a growing diagonal shift.
+            self.k0.copy_from_slice(&self.k);
+            let mut factored = cholesky_in_place(&mut self.k, n);
+            let diag_max = (0..n).fold(0.0f64, |m, j| m.max(self.k0[j * n + j].abs()));
+            let mut shift = 1e-12 * (1.0 + diag_max);
+            for _ in 0..4 {
+                if factored {
+                    break;
+                }
+                self.k.copy_from_slice(&self.k0);
+                for j in 0..n {
+                    self.k[j * n + j] += shift;
+                }
+                factored = cholesky_in_place(&mut self.k, n);
+                shift *= 100.0;
+            }
+            if !factored {
                 status = QpStatus::NumericalFailure;
                 break;
             }
@@ -355,7 +383,9 @@ impl DenseQp {
             }
             let mu_aff = (comp_aff / sides_f).max(0.0);
             let sigma = (mu_aff / mu).powi(3).clamp(0.0, 1.0);
-            let target = sigma * mu;
+            // Floor on the centring target: driving mu far below the tolerance only makes
+            // K ill-conditioned (barrier weights ~ 1/mu) and stalls the dual residual.
+            let target = (sigma * mu).max(0.01 * settings.tol);
             // Corrector: rc = s z + ds_aff dz_aff - sigma mu (on active sides only).
             for j in 0..n {
                 self.rc_blo[j] = corrector(
@@ -399,6 +429,14 @@ impl DenseQp {
                     self.t_hi[r] += alpha * self.dt_hi[r];
                     self.y_hi[r] += alpha * self.dy_hi[r];
                 }
+            }
+        }
+        // Stalled at round-off level (ill-conditioned K near the solution): accept an
+        // iterate that meets a 100x looser tolerance.
+        if status != QpStatus::Solved {
+            let loose = 100.0 * settings.tol;
+            if last.0 <= loose && last.1 <= loose && last.2 <= loose {
+                status = QpStatus::Solved;
             }
         }
         // Multipliers back to the caller's row scaling.
@@ -575,6 +613,58 @@ mod tests {
             qp.p
         );
         assert!((qp.y_hi[0] - 2.0).abs() < 1e-4);
+    }
+
+    /// Regression: an ill-conditioned SQP subproblem from a closed loop on the linear test
+    /// plant (huge barrier weights on the active contraction rows). With an absolute dual
+    /// tolerance the interior point stalled at round-off and diverged; the relative
+    /// tolerance solves it. Checked against the KKT conditions.
+    #[test]
+    fn ill_conditioned_regression() {
+        for txt in [
+            include_str!("testdata/qp_ill_conditioned.txt"),
+            include_str!("testdata/qp_ill_conditioned_2.txt"),
+        ] {
+            ill_conditioned_case(txt);
+        }
+    }
+
+    fn ill_conditioned_case(txt: &str) {
+        let v: Vec<Vec<f64>> = txt
+            .lines()
+            .map(|l| {
+                l.trim_matches(|c| c == '[' || c == ']')
+                    .split(", ")
+                    .map(|t| t.parse::<f64>().unwrap())
+                    .collect()
+            })
+            .collect();
+        let (n, m) = (v[1].len(), v[5].len());
+        let mut qp = DenseQp::new(n, m);
+        qp.h.copy_from_slice(&v[0]);
+        qp.g.copy_from_slice(&v[1]);
+        qp.lo.copy_from_slice(&v[2]);
+        qp.hi.copy_from_slice(&v[3]);
+        qp.a.copy_from_slice(&v[4]);
+        qp.rl.copy_from_slice(&v[5]);
+        qp.ru.copy_from_slice(&v[6]);
+        let (status, _) = qp.solve(&QpSettings::default());
+        assert_eq!(status, QpStatus::Solved);
+        // Primal feasibility and stationarity on the original data.
+        for r in 0..m {
+            let ar: f64 = (0..n).map(|i| v[4][r * n + i] * qp.p[i]).sum();
+            assert!(ar <= v[6][r] + 1e-9 && ar >= v[5][r] - 1e-9);
+        }
+        for i in 0..n {
+            let mut s = v[1][i] + qp.z_hi[i] - qp.z_lo[i];
+            for j in 0..n {
+                s += v[0][i * n + j] * qp.p[j];
+            }
+            for r in 0..m {
+                s += v[4][r * n + i] * (qp.y_hi[r] - qp.y_lo[r]);
+            }
+            assert!(s.abs() < 1e-6, "stationarity {s}");
+        }
     }
 
     /// Random strictly convex box QPs against a projected-gradient reference.

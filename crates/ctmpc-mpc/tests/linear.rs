@@ -429,7 +429,8 @@ proptest! {
             // Cross-check the first constraint independently.
             let x1n = Linear.step(&x, &u, &vector![nus[0]]).unwrap();
             let d0 = dist(&m, &x, &reference[0]);
-            prop_assert!(dist(&m, &x1n, &reference[1]) <= (1.0 - BETA).sqrt() * d0 + 1e-7);
+            // KKT feasibility 1e-6 on E / r - 1 allows a relative excess of 5e-7 in d.
+            prop_assert!(dist(&m, &x1n, &reference[1]) <= (1.0 - BETA).sqrt() * d0 * (1.0 + 1e-6) + 1e-12);
         } else {
             prop_assert!(rep.applied == Applied::Fallback || rep.applied == Applied::ClosedForm, "{:?}", rep);
         }
