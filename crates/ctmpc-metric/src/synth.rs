@@ -379,7 +379,6 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
     let mut margin = f64::INFINITY;
     let mut worst_point = Vec::new();
     let mut l2_margin: Option<f64> = None;
-    let mut l2_point = Vec::new();
     let mut w_min = f64::INFINITY;
     let mut w_min_point = Vec::new();
     let mut w_max: f64 = 0.0;
@@ -397,7 +396,6 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
             let v = if v.is_nan() { f64::NEG_INFINITY } else { v };
             if l2_margin.is_none_or(|m| v < m) {
                 l2_margin = Some(v);
-                l2_point = s.x.iter().copied().collect();
             }
         }
         let wm = if c.w_min.is_nan() {
@@ -426,7 +424,6 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
     if margin.is_nan() || margin < 0.0 {
         return Err(fail("contraction LMI (tractable_con)", margin, worst_point));
     }
-    let _ = l2_point;
 
     let w_lo_cert = settings.w_lo.min(w_min);
     let w_hi_cert = w_hi_sdp.max(w_max);
