@@ -6,8 +6,9 @@ use ctmpc_model::ModelError;
 
 /// Everything that can go wrong when a scenario is read, a closed loop is run or its
 /// outputs are written. A controller that fails at a step is *not* an error of the run
-/// by itself: it is recorded in the step's record and ends the run with
-/// [`SimError::ControllerFailed`] only when the controller offers no fallback input.
+/// by itself: it is recorded in the step's record and ends the run
+/// ([`crate::Outcome::Stopped`], reported by the command as [`SimError::Stopped`]) only
+/// when the controller offers no fallback input.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SimError {
@@ -72,17 +73,6 @@ pub enum SimError {
         needed: usize,
         /// The number available.
         got: usize,
-    },
-    /// A controller failed at a step and had no fallback input; the run stopped there.
-    /// The steps before it are in the run's record.
-    #[error("controller `{controller}` failed at step {step}: {message}")]
-    ControllerFailed {
-        /// The controller's name.
-        controller: String,
-        /// The step index `k`.
-        step: usize,
-        /// The controller's message.
-        message: String,
     },
     /// A run stopped before its last step (a controller failure without fallback, or a
     /// plant step that was not finite); the record up to that step was written.

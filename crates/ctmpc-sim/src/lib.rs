@@ -24,7 +24,34 @@
 //! response).
 //!
 //! Scenarios are TOML files ([`Scenario`]); any controller implements the small
-//! [`Controller`] trait; plots are drawn with plotters ([`plot`]).
+//! [`Controller`] trait (the MPC layer's controllers through [`MpcController`]); plots are
+//! drawn with plotters ([`plot`]); the commands of the `ctmpc` binary are library functions
+//! in [`app`]; the comparison table and its Monte Carlo are in [`compare`].
+//!
+//! # Example
+//! ```
+//! use ctmpc_model::{Disturbance, ForecastModel, LotkaVolterra, Trajectory};
+//! use ctmpc_sim::{simulate, Euclidean, OpenLoop, RunSetup, Summary};
+//! use nalgebra::{vector, SVector};
+//!
+//! let plant = LotkaVolterra::default();
+//! let (steps, horizon) = (50, 5);
+//! let reference = Trajectory::generate(
+//!     &plant, &vector![0.99, 0.99], steps + horizon,
+//!     |_| SVector::zeros(), |_| SVector::zeros(), true,
+//! )?;
+//! let realisation = Disturbance::paper(1).realise::<1>(steps + horizon)?;
+//! let setup = RunSetup {
+//!     scenario: "doc", plant: &plant, x0: vector![1.2, 0.9], steps,
+//!     reference: &reference, realisation: &realisation,
+//!     forecast_model: ForecastModel::Deterministic,
+//! };
+//! let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None)?;
+//! assert_eq!(run.steps.len(), 50);
+//! assert_eq!(run.forecast_at(0).map(|f| f[0]), Some(realisation.actual[0]));
+//! println!("open loop: sum |x - x*| = {:.3}", Summary::of(&run).tracking);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![deny(missing_docs)]
 
 pub mod app;

@@ -495,9 +495,9 @@ impl Scenario {
             }
             _ => {}
         }
-        let plant = self.plant()?;
+        // Both plant kinds are Plant<2, 1, 1>; the parameters are checked here.
+        self.plant()?;
         let (n, m, p) = (2usize, 1usize, 1usize);
-        let _ = &plant;
         dim("initial.state", n, self.initial.state.len())?;
         dim("reference.start", n, self.reference.start.len())?;
         if !self.reference.input.is_empty() {
@@ -656,8 +656,19 @@ impl Scenario {
             .first()
             .cloned()
             .unwrap_or(Signal::Zero);
-        // Signals are validated; a series that ends early reads as NaN and is reported by
-        // the reference generator as a non-finite input.
+        for (key, s) in [("reference.input", &input), ("reference.exogenous", &exo)] {
+            if let Signal::Series { values } = s {
+                if values.len() < len {
+                    return Err(SimError::TooShort {
+                        what: format!("recorded series `{key}`"),
+                        needed: len,
+                        got: values.len(),
+                    });
+                }
+            }
+        }
+        // Signals are validated and series are long enough: `value` cannot fail here (a
+        // NaN would be reported by the reference generator as a non-finite input).
         let value = |s: &Signal, k: usize| s.value(k).unwrap_or(f64::NAN);
         let traj = Trajectory::generate(
             &plant,

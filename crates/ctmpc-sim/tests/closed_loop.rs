@@ -439,3 +439,40 @@ fn csv_and_json_of_a_run() {
     assert_eq!(back.steps.len(), 15);
     assert_eq!(back.steps[3].state, r.run.steps[3].state);
 }
+
+#[test]
+fn the_two_feedback_implementations_agree() {
+    // The MPC layer's FeedbackController and this crate's FeedbackFf implement the same
+    // law (eq. pre ctl int with least-squares feedforward, saturated to U) with separate
+    // feedforward code: same inputs to round-off.
+    let p = prepared("lotka_volterra_offset.toml", 40);
+    let theirs = p.run(ControllerKind::FeedbackFf, Some(5), None).unwrap();
+    let real = p.realise(Some(5)).unwrap();
+    let mut ours = ctmpc_sim::FeedbackFf::new(
+        p.plant,
+        metric().clone(),
+        ctmpc_geodesic::GeodesicSettings::default(),
+        true,
+        true,
+    )
+    .unwrap();
+    let setup = RunSetup {
+        scenario: "same",
+        plant: &p.plant,
+        x0: p.x0,
+        steps: 40,
+        reference: &p.reference,
+        realisation: &real,
+        forecast_model: ForecastModel::Deterministic,
+    };
+    let run = simulate(&setup, &mut ours, &mut Euclidean, None).unwrap();
+    for (a, b) in run.steps.iter().zip(&theirs.run.steps) {
+        assert!(
+            (a.input[0] - b.input[0]).abs() < 1e-10,
+            "k = {}: {} vs {}",
+            a.k,
+            a.input[0],
+            b.input[0]
+        );
+    }
+}
