@@ -199,7 +199,10 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
     }
 
     // Verification points: the fine grid and random points.
-    let fine = settings.verify_refinement * (settings.grid_per_dim - 1) + 1;
+    let fine = settings
+        .verify_refinement
+        .saturating_mul(settings.grid_per_dim - 1)
+        .saturating_add(1);
     let mut verify_points = tensor_grid(&x_box, fine)?;
     verify_points.extend(random_points(
         &x_box,

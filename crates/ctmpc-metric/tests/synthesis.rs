@@ -397,6 +397,14 @@ fn bad_settings_are_typed_errors() {
             input_grid_per_dim: 1,
             ..SynthesisSettings::default()
         },
+        SynthesisSettings {
+            grid_per_dim: 100_000,
+            ..SynthesisSettings::default()
+        },
+        SynthesisSettings {
+            verify_refinement: usize::MAX,
+            ..SynthesisSettings::default()
+        },
     ];
     for s in cases {
         assert!(matches!(
