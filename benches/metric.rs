@@ -1,7 +1,8 @@
 //! Metric synthesis and evaluation timings (criterion):
 //!
-//! - `metric/lv/synthesis`: [`ctmpc::metric::synthesize_lotka_volterra`] (condition-number
-//!   objective, 12 x 12 grid, verification and cutting planes included);
+//! - `metric/lv/synthesis`: the synthesis of [`ctmpc::metric::synthesize_lotka_volterra`]
+//!   (condition-number objective, 12 x 12 grid, verification and cutting planes included;
+//!   called through `synthesize`, since the preset function caches its result);
 //! - `metric/lv/synthesis_l2`: the same with the L2-gain objective (eq. LMI_dd);
 //! - `metric/lv/w`, `metric/lv/dw`, `metric/lv/gain`: one evaluation of `W(x)`, `dW/dx_2`
 //!   and `K(x) = L(x) W(x)^{-1}` (the calls of the geodesic and MPC inner loops).
@@ -13,8 +14,7 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ctmpc::metric::{
-    synthesize, synthesize_lotka_volterra, ContractionMetric, RiemannianMetric,
-    SynthesisSettings,
+    synthesize, synthesize_lotka_volterra, ContractionMetric, RiemannianMetric, SynthesisSettings,
 };
 use ctmpc::model::LotkaVolterra;
 use nalgebra::vector;
@@ -22,11 +22,13 @@ use nalgebra::vector;
 fn synthesis(c: &mut Criterion) {
     let mut g = c.benchmark_group("metric/lv");
     g.sample_size(10);
+    let plant = LotkaVolterra::default();
+    // `synthesize_lotka_volterra` caches its result; time the synthesis itself.
+    let preset = SynthesisSettings::lotka_volterra();
     g.bench_function("synthesis", |b| {
-        b.iter(|| black_box(synthesize_lotka_volterra().expect("LV synthesis")))
+        b.iter(|| black_box(synthesize(&plant, &preset).expect("LV synthesis")))
     });
     let l2 = SynthesisSettings::lotka_volterra().with_l2_gain();
-    let plant = LotkaVolterra::default();
     g.bench_function("synthesis_l2", |b| {
         b.iter(|| black_box(synthesize(&plant, &l2).expect("LV L2 synthesis")))
     });

@@ -1,5 +1,6 @@
 //! The synthesis driver: grid, SDP, verification, cutting planes, artifact.
 
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use ctmpc_model::{BoxSet, LotkaVolterra, Plant};
@@ -475,11 +476,20 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
 /// [`SynthesisSettings::lotka_volterra`] (condition-number objective, `beta = 0.1`,
 /// `W(x_2)` of degree 4, `L(x)` of degree 2, 12 x 12 grid).
 ///
+/// The synthesis is deterministic, so the first successful result is cached for the life
+/// of the process and later calls return a clone (about 1.5 s for the first call, a copy
+/// afterwards). Call [`synthesize`] with the same arguments to force a fresh synthesis.
+///
 /// # Errors
 /// As [`synthesize`].
 pub fn synthesize_lotka_volterra() -> Result<Metric<2, 1>, MetricError> {
-    synthesize(
+    static CACHE: OnceLock<Metric<2, 1>> = OnceLock::new();
+    if let Some(m) = CACHE.get() {
+        return Ok(m.clone());
+    }
+    let m = synthesize(
         &LotkaVolterra::default(),
         &SynthesisSettings::lotka_volterra(),
-    )
+    )?;
+    Ok(CACHE.get_or_init(|| m).clone())
 }
