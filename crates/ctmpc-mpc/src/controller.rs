@@ -14,6 +14,9 @@ use crate::{
     Applied, ForecastUse, MpcError, MpcSettings, PathOracle, StageCost, Status, StepReport,
 };
 
+/// Fraction of the state box's width within which a state bound enters the QP.
+const STATE_SCREEN: f64 = 0.25;
+
 /// The contraction-constrained MPC of the paper (eqs. EMPCini, cc_predH, EMPCu).
 ///
 /// At each step, given `x_k`, `nu_k`, the forecast and the reference window
@@ -785,6 +788,7 @@ where
         }
         for i in 0..h {
             qp.a[i * n..(i + 1) * n].copy_from_slice(&ws.cgrad[i * n..(i + 1) * n]);
+            qp.row_len[i] = (i + 1) * M;
             qp.rl[i] = f64::NEG_INFINITY;
             qp.ru[i] = if self.settings.contraction {
                 -ws.c[i]
@@ -797,13 +801,18 @@ where
                 let row = h + i * N + r;
                 let off = ((i + 1) * N + r) * n;
                 qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sens[off..off + n]);
-                if self.settings.state_constraints {
-                    qp.rl[row] = self.x_box.lo()[r] - ws.x[i + 1][r];
-                    qp.ru[row] = self.x_box.hi()[r] - ws.x[i + 1][r];
-                } else {
-                    qp.rl[row] = f64::NEG_INFINITY;
-                    qp.ru[row] = f64::INFINITY;
-                }
+                qp.row_len[row] = (i + 1) * M;
+                let (lo, hi) = (self.x_box.lo()[r], self.x_box.hi()[r]);
+                let xv = ws.x[i + 1][r];
+                // Screening: a side of the state box enters the QP only when the
+                // prediction is within a quarter of the box width of it (the KKT test and
+                // the merit function still see every bound, so a screened bound that is
+                // approached enters at the next iteration).
+                let margin = STATE_SCREEN * (hi - lo);
+                let use_lo = self.settings.state_constraints && xv - lo <= margin;
+                let use_hi = self.settings.state_constraints && hi - xv <= margin;
+                qp.rl[row] = if use_lo { lo - xv } else { f64::NEG_INFINITY };
+                qp.ru[row] = if use_hi { hi - xv } else { f64::INFINITY };
             }
         }
     }
@@ -966,8 +975,12 @@ where
                         let row = h + i * N + r;
                         let off = ((i + 1) * N + r) * n;
                         let sp = dot(&ws.sens[off..off + n], &ws.step);
-                        ws.qp.rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
-                        ws.qp.ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
+                        if ws.qp.rl[row].is_finite() {
+                            ws.qp.rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
+                        }
+                        if ws.qp.ru[row].is_finite() {
+                            ws.qp.ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
+                        }
                     }
                 }
             }

@@ -61,6 +61,9 @@ pub(crate) struct DenseQp {
     pub rl: Vec<f64>,
     /// See `rl`.
     pub ru: Vec<f64>,
+    /// Row `r` is zero beyond its first `row_len[r]` entries (the rollout structure:
+    /// a stage-`i` row depends on the first `i M` inputs only); `n` by default.
+    pub row_len: Vec<usize>,
     /// Primal solution.
     pub p: Vec<f64>,
     /// Multipliers of the lower / upper bounds (nonnegative).
@@ -139,6 +142,7 @@ impl DenseQp {
             a: vec![0.0; m * n],
             rl: vec![f64::NEG_INFINITY; m],
             ru: vec![f64::INFINITY; m],
+            row_len: vec![n; m],
             p: vn(),
             z_lo: vn(),
             z_hi: vn(),
@@ -227,7 +231,7 @@ impl DenseQp {
                 &mut sides,
             );
         }
-        matvec(&self.a, n, m, &self.p, &mut self.av);
+        matvec(&self.a, n, m, &self.row_len, &self.p, &mut self.av);
         for r in 0..m {
             let v = self.av[r];
             init_side(
@@ -252,7 +256,7 @@ impl DenseQp {
         while iter < settings.max_iter {
             // Residuals; the dual tolerance is relative to the largest term of the
             // stationarity sum (round-off in H p and A^T y bounds what is attainable).
-            matvec(&self.a, n, m, &self.p, &mut self.av);
+            matvec(&self.a, n, m, &self.row_len, &self.p, &mut self.av);
             let mut term_max: f64 = 0.0;
             for i in 0..n {
                 let zi = self.z_hi[i] - self.z_lo[i];
@@ -266,7 +270,7 @@ impl DenseQp {
             for r in 0..m {
                 let w = self.y_hi[r] - self.y_lo[r];
                 if w != 0.0 {
-                    for i in 0..n {
+                    for i in 0..self.row_len[r].min(n) {
                         let t = self.a[r * n + i] * w;
                         self.rd[i] += t;
                         term_max = term_max.max(t.abs());
@@ -319,7 +323,7 @@ impl DenseQp {
                 let d = self.dr[r];
                 if d != 0.0 {
                     let row = &self.a[r * n..(r + 1) * n];
-                    for i in 0..n {
+                    for i in 0..self.row_len[r].min(n) {
                         let ai = row[i] * d;
                         if ai != 0.0 {
                             for j in 0..=i {
@@ -472,7 +476,7 @@ impl DenseQp {
             }
             self.br[r] = b;
             if b != 0.0 {
-                for i in 0..n {
+                for i in 0..self.row_len[r].min(n) {
                     self.dp[i] -= self.a[r * n + i] * b;
                 }
             }
@@ -494,7 +498,7 @@ impl DenseQp {
                 self.dz_hi[j] = 0.0;
             }
         }
-        matvec(&self.a, n, m, &self.dp, &mut self.adv);
+        matvec(&self.a, n, m, &self.row_len, &self.dp, &mut self.adv);
         for r in 0..m {
             if self.rl[r].is_finite() {
                 self.dt_lo[r] = self.adv[r] + self.rr_lo[r];
@@ -567,9 +571,10 @@ fn corrector(active: bool, rc: f64) -> f64 {
 }
 
 /// `out = A v` for the `m x n` row-major `A`.
-fn matvec(a: &[f64], n: usize, m: usize, v: &[f64], out: &mut [f64]) {
+fn matvec(a: &[f64], n: usize, m: usize, len: &[usize], v: &[f64], out: &mut [f64]) {
     for r in 0..m {
-        out[r] = crate::linalg::dot(&a[r * n..(r + 1) * n], v);
+        let l = len[r].min(n);
+        out[r] = crate::linalg::dot(&a[r * n..r * n + l], &v[..l]);
     }
 }
 

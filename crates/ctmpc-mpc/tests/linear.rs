@@ -437,3 +437,34 @@ proptest! {
         let _: SVector<f64, 1> = u;
     }
 }
+
+/// The linearised state box: without contraction, a disturbance that would push the
+/// state out of X is countered by the least input that keeps it in (closed form for
+/// N = 1: u_0 = hi - (A x_0)_0 - nu); for N = 5 every predicted state stays in X.
+#[test]
+fn state_box_is_enforced() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let x0 = vector![4.8, 0.0];
+    let s1 = MpcSettings {
+        contraction: false,
+        ..settings(1)
+    };
+    let mut mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s1).unwrap();
+    let (u, rep) = mpc.step(0, &x0, &vector![1.0], &forecast(&[1.0]), &reference).unwrap();
+    assert_eq!(rep.status, Status::Solved, "{rep:?}");
+    let expect = 5.0 - (common::A * x0)[0] - 1.0;
+    assert!((u[0] - expect).abs() < 1e-7, "{u} vs {expect}");
+    let s5 = MpcSettings {
+        contraction: false,
+        ..settings(5)
+    };
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s5).unwrap();
+    let (_, rep) = mpc.step(0, &x0, &vector![1.0], &forecast(&[1.0; 5]), &reference).unwrap();
+    assert_eq!(rep.status, Status::Solved, "{rep:?}");
+    let xb = Linear.state_box();
+    for x in mpc.predicted_states() {
+        assert!(x.iter().zip(xb.hi().iter()).all(|(v, h)| *v <= h + 1e-7), "{x}");
+    }
+    assert!(mpc.predicted_inputs().iter().any(|u| u.norm() > 0.1));
+}
