@@ -25,7 +25,7 @@ pub struct FeedbackReport<const N: usize, const M: usize> {
 /// u = u* + int_0^1 K(gamma(s)) gamma_s(s) ds,   gamma(0) = x*, gamma(1) = x,
 /// ```
 ///
-/// with the integral evaluated on the geodesic solver's Clenshaw-Curtis nodes, and each
+/// with the integral evaluated by the geodesic solver's quadrature, and each
 /// geodesic warm-started from the previous one. With `K = L W^{-1}` from a control
 /// contraction metric, the closed loop contracts at rate `beta`:
 /// `d(x_{k+1}, x*_{k+1}) <= sqrt(1 - beta) d(x_k, x*_k)` (Theorem pre ctr con).

@@ -12,7 +12,7 @@ use crate::GeodesicError;
 #[serde(deny_unknown_fields, default)]
 pub struct GeodesicSettings {
     /// Polynomial degree `D` of each coordinate of the path (`D >= 2`). The path has
-    /// `(D - 1) N` free values (its values at the interior Chebyshev-Gauss-Lobatto points).
+    /// `(D - 1) N` free values (its values at the interior Legendre-Gauss-Lobatto points).
     pub degree: usize,
     /// Number `K` of Legendre-Gauss-Lobatto quadrature nodes for the energy, `K >= D + 1`.
     /// The default `K = D + 1` makes them the interpolation nodes (Legendre pseudospectral

@@ -95,13 +95,13 @@ impl<const N: usize> GeodesicReport<N> {
 
 /// Pseudospectral geodesic solver for an `N`-dimensional state (eq. geodesic).
 ///
-/// Each coordinate of the path `c(s)`, `s in [0, 1]`, is a polynomial of degree `D`
-/// (a Chebyshev series), represented by its values `p_0, ..., p_D` at the `D + 1`
-/// Chebyshev-Gauss-Lobatto points; `p_0 = x*` and `p_D = x` are fixed, the `(D - 1) N`
-/// interior values are the unknowns. The energy is integrated by Clenshaw-Curtis
-/// quadrature on `K` Chebyshev-Gauss-Lobatto nodes and minimised by projected Newton
+/// Each coordinate of the path `c(s)`, `s in [0, 1]`, is a polynomial of degree `D`,
+/// represented by its values `p_0, ..., p_D` at the `D + 1` Legendre-Gauss-Lobatto
+/// points; `p_0 = x*` and `p_D = x` are fixed, the `(D - 1) N` interior values are the
+/// unknowns. The energy is integrated by the Legendre-Gauss-Lobatto quadrature on
+/// `K` nodes (default `K = D + 1`: the same nodes) and minimised by projected Newton
 /// (exact Hessian from `W`, `dW`, `d^2W`), the interior values kept inside the metric's
-/// domain.
+/// domain. See the crate documentation for why this discretisation.
 ///
 /// # Workspace
 /// Allocated once in [`GeodesicSolver::new`], reused by every solve (a solve does not touch
@@ -123,6 +123,7 @@ pub struct GeodesicSolver<const N: usize> {
     weights: Vec<f64>,
     phi: DMatrix<f64>,
     psi: DMatrix<f64>,
+    psi_t: DMatrix<f64>,
     identity: bool,
     nodes: Vec<SVector<f64, N>>,
     trial: Vec<SVector<f64, N>>,
@@ -183,6 +184,7 @@ impl<const N: usize> GeodesicSolver<N> {
             quad_s,
             weights,
             phi,
+            psi_t: psi.transpose(),
             psi,
             identity,
             nodes: vec![SVector::zeros(); degree + 1],
@@ -228,12 +230,12 @@ impl<const N: usize> GeodesicSolver<N> {
         &self.quad_s
     }
 
-    /// The Clenshaw-Curtis weights `w_k` on `[0, 1]` (they sum to 1).
+    /// The Legendre-Gauss-Lobatto weights `w_k` on `[0, 1]` (they sum to 1).
     pub fn quadrature_weights(&self) -> &[f64] {
         &self.weights
     }
 
-    /// The interpolation nodes (Chebyshev-Gauss-Lobatto points of `[0, 1]`, `D + 1`).
+    /// The interpolation nodes (Legendre-Gauss-Lobatto points of `[0, 1]`, `D + 1`).
     pub fn interpolation_nodes(&self) -> &[f64] {
         &self.interp_s
     }
@@ -416,10 +418,12 @@ impl<const N: usize> GeodesicSolver<N> {
         for q in 0..k {
             let mut cq = SVector::<f64, N>::zeros();
             let mut vq = SVector::<f64, N>::zeros();
-            for j in 0..dp1 {
-                let ps = self.psi[(q, j)];
-                vq += self.trial[j] * ps;
-                if !self.identity {
+            // Row q of psi is column q of its transpose: contiguous.
+            for (p, &ps) in self.trial.iter().zip(self.psi_t.column(q).iter()) {
+                vq += p * ps;
+            }
+            if !self.identity {
+                for j in 0..dp1 {
                     cq += self.trial[j] * self.phi[(q, j)];
                 }
             }
@@ -490,10 +494,12 @@ impl<const N: usize> GeodesicSolver<N> {
         // Gradient over interior nodes j = 1..D-1.
         for j in 1..d {
             let mut gj = SVector::<f64, N>::zeros();
-            for q in 0..k {
-                gj += self.vgrad[q] * self.psi[(q, j)];
-                if !self.identity {
-                    gj += self.cgrad[q] * self.phi[(q, j)];
+            for (g, &p) in self.vgrad.iter().zip(self.psi.column(j).iter()) {
+                gj += g * p;
+            }
+            if !self.identity {
+                for (g, &p) in self.cgrad.iter().zip(self.phi.column(j).iter()) {
+                    gj += g * p;
                 }
             }
             if self.identity {
@@ -538,11 +544,13 @@ impl<const N: usize> GeodesicSolver<N> {
         for j in 1..d {
             for l in j..d {
                 let mut h = SMatrix::<f64, N, N>::zeros();
+                let (cj, cl) = (self.psi.column(j), self.psi.column(l));
+                for ((a, &pj), &pl) in self.blk_a.iter().zip(cj.iter()).zip(cl.iter()) {
+                    h += a * (pj * pl);
+                }
                 for q in 0..k {
-                    let pj = self.psi[(q, j)];
-                    let pl = self.psi[(q, l)];
-                    h += self.blk_a[q] * (pj * pl);
                     if !self.identity {
+                        let (pj, pl) = (self.psi[(q, j)], self.psi[(q, l)]);
                         let fj = self.phi[(q, j)];
                         let fl = self.phi[(q, l)];
                         h += self.blk_b[q] * (pj * fl);

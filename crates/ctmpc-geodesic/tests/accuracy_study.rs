@@ -66,3 +66,33 @@ fn accuracy_study() {
           r.iterations, (near.distance - near_ref) / near_ref, near.status, near.iterations, (far.distance - far_ref) / far_ref, far.status, far.iterations, far.active_bounds);
     }
 }
+
+/// Cycle-count harness for profiling under load (`perf stat -e cycles:u` on this test):
+/// 20000 warm solves of the bench's tracking sequence at the default degree.
+#[test]
+#[ignore]
+fn warm_loop_for_profiling() {
+    use nalgebra::SVector;
+    let lv = lv_fixture();
+    let xs: Vec<SVector<f64, 2>> = (0..64)
+        .map(|k| {
+            let t = 0.1 * k as f64;
+            vector![1.0 + 0.3 * t.sin(), 1.0 + 0.3 * t.cos()]
+        })
+        .collect();
+    let x: Vec<SVector<f64, 2>> = xs
+        .iter()
+        .enumerate()
+        .map(|(k, p)| p + vector![0.3, -0.2] * 0.97f64.powi(k as i32))
+        .collect();
+    let mut s = GeodesicSolver::<2>::new(GeodesicSettings::default()).unwrap();
+    let mut total = 0.0;
+    for i in 0..20000 {
+        let j = i % 64;
+        total += s
+            .solve(&lv, &xs[j], &x[j], WarmStart::Previous)
+            .unwrap()
+            .distance;
+    }
+    println!("{total}");
+}
