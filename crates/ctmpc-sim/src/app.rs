@@ -302,6 +302,21 @@ pub fn compare_command(
             report.push_str(&run_report(f));
             write_result(scenario, f, beta)?;
         }
+        let o = &scenario.output;
+        if o.svg || o.png {
+            let runs: Vec<&crate::Run<2, 1, 1>> = firsts.iter().map(|f| &f.run).collect();
+            crate::plot::write_comparison(
+                &runs,
+                &PlotOptions {
+                    dir: o.dir.clone(),
+                    prefix: scenario.name.clone(),
+                    svg: o.svg,
+                    png: o.png,
+                    beta,
+                    size: (900, 420),
+                },
+            )?;
+        }
         rows.extend(r);
     }
     report.push('\n');

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
@@ -174,7 +175,9 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .draw_series(DashedLineSeries::new(rs, 6, 4, BLACK.stroke_width(1)))
             .map_err(err)?
             .label(format!("{label}: reference x*_k"))
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+            .legend(|(x, y)| {
+                DashedPathElement::new([(x, y), (x + 20, y)], 5, 3, BLACK.stroke_width(1))
+            });
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -261,8 +264,9 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
                 ))
                 .map_err(err)?;
             if j == 0 && first {
-                s.label("input bounds")
-                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], bound));
+                s.label("input bounds").legend(move |(x, y)| {
+                    DashedPathElement::new([(x, y), (x + 20, y)], 5, 3, bound.stroke_width(1))
+                });
             }
         }
     }
@@ -449,7 +453,9 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
             ))
             .map_err(err)?
             .label(format!("bound (1-beta)^(k/2) d_0, beta = {b}"))
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
+            .legend(|(x, y)| {
+                DashedPathElement::new([(x, y), (x + 20, y)], 5, 3, BLACK.stroke_width(1))
+            });
     }
     chart
         .configure_series_labels()
@@ -555,4 +561,157 @@ fn plot_err(path: &Path, message: String) -> SimError {
         path: path.to_path_buf(),
         message,
     }
+}
+
+/// The controllers of a comparison side by side: `|x_k - x*_k|` on a log scale and the
+/// inputs `u_k` (first input component), one colour per run. Runs that did not complete
+/// are left out (a diverged run would flatten every other curve).
+pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: &DrawingArea<DB, Shift>,
+    runs: &[&Run<N, M, P>],
+) -> PlotResult {
+    let runs: Vec<&&Run<N, M, P>> = runs.iter().filter(|r| r.completed()).collect();
+    let panels = area.split_evenly((2, 1));
+    let t = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1) as f64;
+    let scenario = runs.first().map_or("", |r| r.scenario.as_str());
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for r in &runs {
+        for s in &r.steps {
+            if s.error_norm.is_finite() && s.error_norm > 0.0 {
+                lo = lo.min(s.error_norm);
+                hi = hi.max(s.error_norm);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (1e-12, 1.0);
+    }
+    lo = lo.max(hi * 1e-14) / 2.0;
+    hi *= 20.0;
+    let mut chart = ChartBuilder::on(&panels[0])
+        .caption(
+            format!("{scenario}: tracking error by controller"),
+            caption_style(),
+        )
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("|x_k - x*_k| (log scale)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(245, 245, 245))
+        .draw()
+        .map_err(err)?;
+    for (i, r) in runs.iter().enumerate() {
+        let c = colour(i);
+        chart
+            .draw_series(LineSeries::new(
+                r.steps
+                    .iter()
+                    .filter(|s| s.error_norm.is_finite())
+                    .map(|s| (s.k as f64, s.error_norm.max(lo))),
+                c.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(r.controller.clone())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)?;
+
+    let (ulo, uhi) = range_with_headroom(
+        runs.iter()
+            .flat_map(|r| r.steps.iter().map(|s| s.input[0]))
+            .chain(runs.iter().flat_map(|r| [r.input_lo[0], r.input_hi[0]])),
+        0.25,
+    );
+    let mut chart = ChartBuilder::on(&panels[1])
+        .caption("input u_k by controller", caption_style())
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t.max(1.0), ulo..uhi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("u")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| tidy(*v))
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(245, 245, 245))
+        .draw()
+        .map_err(err)?;
+    for (i, r) in runs.iter().enumerate() {
+        let c = colour(i);
+        chart
+            .draw_series(LineSeries::new(
+                r.steps.iter().map(|s| (s.k as f64, s.input[0])),
+                c.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(r.controller.clone())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// Write `{dir}/{prefix}_compare.{svg,png}` ([`draw_comparison`]); returns the files.
+///
+/// # Errors
+/// [`SimError::Io`], [`SimError::Plot`].
+pub fn write_comparison<const N: usize, const M: usize, const P: usize>(
+    runs: &[&Run<N, M, P>],
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, SimError> {
+    register_fonts();
+    std::fs::create_dir_all(&opts.dir)
+        .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
+    let size = (opts.size.0, opts.size.1 * 2);
+    let mut written = Vec::new();
+    let stem = format!("{}_compare", opts.prefix);
+    if opts.svg {
+        let path = opts.dir.join(format!("{stem}.svg"));
+        comparison_on(SVGBackend::new(&path, size).into_drawing_area(), runs)
+            .map_err(|m| plot_err(&path, m))?;
+        written.push(path);
+    }
+    if opts.png {
+        let path = opts.dir.join(format!("{stem}.png"));
+        comparison_on(BitMapBackend::new(&path, size).into_drawing_area(), runs)
+            .map_err(|m| plot_err(&path, m))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+fn comparison_on<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(
+    area: DrawingArea<DB, Shift>,
+    runs: &[&Run<N, M, P>],
+) -> PlotResult {
+    area.fill(&WHITE).map_err(err)?;
+    draw_comparison(&area, runs)?;
+    area.present().map_err(err)
 }
