@@ -164,7 +164,7 @@ impl SynthesisSettings {
     /// scale eq. LMI_dd needs for Lotka-Volterra) and a small weight on `w_hi`.
     pub fn with_l2_gain(self) -> Self {
         Self {
-            objective: Objective::L2Gain { w_hi_weight: 1e-6 },
+            objective: Objective::L2Gain { w_hi_weight: 1e-8 },
             w_lo: 1e-6,
             ..self
         }
