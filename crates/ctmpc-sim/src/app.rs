@@ -175,8 +175,15 @@ pub fn run_report(result: &RunResult) -> String {
     );
     let _ = writeln!(
         out,
-        "  inputs in U: {}, states in X: {}",
-        s.inputs_in_box, s.states_in_box
+        "  inputs in U: {}, states in X: {}; forecast: {}",
+        s.inputs_in_box,
+        s.states_in_box,
+        match result.run.forecast_model {
+            ctmpc_model::ForecastModel::Deterministic =>
+                "deterministic part (w = 0: wrong by the noise)",
+            ctmpc_model::ForecastModel::Perfect => "perfect (exact)",
+            ctmpc_model::ForecastModel::HoldLast => "hold the measurement nu_k",
+        }
     );
     if let crate::Outcome::Stopped { message, .. } = &result.run.outcome {
         let _ = writeln!(out, "  stopped: {message}");

@@ -296,6 +296,10 @@ where
             }
         }
     }
+    if let (Some(p), Outcome::Stopped { .. }) = (progress, &outcome) {
+        // Complete the bar's share of this run.
+        p.inc(t.saturating_sub(steps.len()) as u64);
+    }
     let final_reference = setup.reference.states[steps.len()];
     let final_distance = if outcome == Outcome::Completed {
         distance.distance(&x, &final_reference).unwrap_or(f64::NAN)

@@ -357,3 +357,28 @@ fn shipped_cstr_scenario_loads() {
     assert_eq!(r.inputs[3][0], 300.0);
     assert_eq!(s.metric.settings(s.plant.kind).beta, 0.05);
 }
+
+#[test]
+fn shipped_perfect_forecast_scenario_differs_only_in_the_forecast() {
+    let a = Scenario::load(&scenarios_dir().join("lotka_volterra_offset.toml")).unwrap();
+    let b = Scenario::load(&scenarios_dir().join("lotka_volterra_offset_perfect.toml")).unwrap();
+    assert_eq!(b.forecast.model, ForecastModel::Perfect);
+    assert_eq!(
+        (
+            a.initial,
+            a.reference,
+            a.controller,
+            a.disturbance,
+            a.metric,
+            a.steps
+        ),
+        (
+            b.initial,
+            b.reference,
+            b.controller,
+            b.disturbance,
+            b.metric,
+            b.steps
+        )
+    );
+}
