@@ -139,7 +139,7 @@ mod tests {
 
     #[test]
     fn legendre_lobatto_is_exact_to_degree_2n_minus_1() {
-        for n in 1..40 {
+        for n in 1..=64 {
             let (s, w) = legendre_lobatto(n);
             assert_eq!(s[0], 0.0);
             assert_eq!(s[n], 1.0);

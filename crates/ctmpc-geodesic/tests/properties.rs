@@ -301,3 +301,27 @@ fn iteration_cap_is_a_status_with_the_best_path() {
     assert!(r.energy < line_energy, "{} vs {line_energy}", r.energy);
     assert!(r.gradient_norm > 0.0);
 }
+
+#[test]
+fn over_integration_and_high_degree_work() {
+    let h = hyperbolic();
+    let (a, b) = (vector![-1.0, 0.5], vector![1.5, 3.0]);
+    let exact = hyperbolic_distance(&a, &b);
+    let over = GeodesicSettings {
+        nodes: 25,
+        ..GeodesicSettings::with_degree(12)
+    };
+    let r = GeodesicSolver::<2>::new(over)
+        .unwrap()
+        .solve(&h, &a, &b, WarmStart::Cold)
+        .unwrap();
+    assert_eq!(r.status, GeodesicStatus::Converged);
+    assert!((r.distance - exact).abs() < 1e-9, "{}", r.distance - exact);
+    assert_eq!(r.domain_excursion, 0.0);
+    let high = GeodesicSolver::<2>::new(GeodesicSettings::with_degree(64))
+        .unwrap()
+        .solve(&h, &a, &b, WarmStart::Cold)
+        .unwrap();
+    assert_eq!(high.status, GeodesicStatus::Converged);
+    assert!((high.distance - exact).abs() < 1e-12);
+}
