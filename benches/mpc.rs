@@ -1,15 +1,22 @@
 //! Criterion benches of the contraction-constrained MPC on the paper's Lotka-Volterra
-//! example (Section V): one warm step inside a closed loop, every geodesic solve
-//! (per-stage energies, E_0, warm-start feedback, cold verification) included.
+//! example (Section V): one warm step inside a closed loop (the paper's disturbance and
+//! forecast, episodes of 60 steps from the offset state (1.4, 0.6)), every geodesic solve
+//! of the controller included (E_0, one warm solve per stage and SQP trial, the
+//! warm-start feedback).
 //!
-//! `cargo bench --bench mpc` ; names `mpc/lv/step/N{5,10,20,40}`. After each group the
-//! bench prints the mean SQP iterations and the status counts of an untimed closed loop.
+//! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 8), no verification;
+//! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
+//! - `mpc/lv/step_d6/N5`: geodesic degree 6.
+//!
+//! `cargo bench --bench mpc -- --warm-up-time 1 --measurement-time 3`. After each bench an
+//! untimed episode prints the mean SQP iterations and the statuses.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::GeodesicSettings;
 use ctmpc::metric::{synthesize_lotka_volterra, Metric};
 use ctmpc::model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Trajectory};
-use ctmpc::mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status};
+use ctmpc::mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status, StepReport};
 use nalgebra::{vector, SVector};
 
 type Lv = CcMpc<LotkaVolterra, Metric<2, 1>, InputEnergy, GeodesicOracle<2, 1>, 2, 1, 1>;
@@ -29,20 +36,28 @@ struct Loop {
 }
 
 impl Loop {
-    fn new(metric: &Metric<2, 1>, h: usize) -> Self {
+    fn new(metric: &Metric<2, 1>, h: usize, degree: usize, verify: bool) -> Self {
         let plant = LotkaVolterra::default();
         let settings = MpcSettings {
             horizon: h,
             time_budget: None,
+            verify,
             ..MpcSettings::default()
         };
-        let oracle = GeodesicOracle::new(GeodesicSettings::default()).expect("geodesic settings");
-        let mpc = CcMpc::new(plant, metric.clone(), InputEnergy, oracle, settings).expect("controller");
+        let oracle = GeodesicOracle::new(GeodesicSettings::with_degree(degree)).unwrap();
+        let mpc = CcMpc::new(plant, metric.clone(), InputEnergy, oracle, settings).unwrap();
         let len = EPISODE + h + 2;
-        let reference = Trajectory::generate(&plant, &vector![0.99, 0.99], len, |_| SVector::zeros(), |_| SVector::zeros(), true)
-            .expect("reference")
-            .states;
-        let realisation = Disturbance::paper(1).realise::<1>(len).expect("disturbance");
+        let reference = Trajectory::generate(
+            &plant,
+            &vector![0.99, 0.99],
+            len,
+            |_| SVector::zeros(),
+            |_| SVector::zeros(),
+            true,
+        )
+        .unwrap()
+        .states;
+        let realisation = Disturbance::paper(1).realise::<1>(len).unwrap();
         Self {
             mpc,
             plant,
@@ -55,8 +70,8 @@ impl Loop {
         }
     }
 
-    /// One closed-loop step (the paper's forecast: deterministic part, noise set to 0).
-    fn step(&mut self) -> Status {
+    /// One closed-loop step with the paper's forecast (deterministic part, noise 0).
+    fn step(&mut self) -> StepReport {
         if self.k == EPISODE {
             self.k = 0;
             self.x = vector![1.4, 0.6];
@@ -65,56 +80,49 @@ impl Loop {
         let k = self.k;
         ForecastModel::Deterministic
             .forecast(k, self.h, &self.realisation, &mut self.forecast)
-            .expect("forecast");
+            .unwrap();
         let nu = self.realisation.actual[k];
         let (u, rep) = self
             .mpc
             .step(k, &self.x, &nu, &self.forecast, &self.reference[k..])
-            .expect("step");
+            .unwrap();
         self.x = self.plant.step_unchecked(&self.x, &u, &nu);
         self.k += 1;
-        rep.status
+        rep
     }
 }
 
-fn bench_step(c: &mut Criterion) {
-    let metric = synthesize_lotka_volterra().expect("LV metric synthesis");
-    let mut group = c.benchmark_group("mpc/lv/step");
-    for h in [5usize, 10, 20, 40] {
-        let mut lp = Loop::new(&metric, h);
-        // Warm up past the cold first step.
-        lp.step();
-        group.bench_function(BenchmarkId::from_parameter(format!("N{h}")), |b| b.iter(|| lp.step()));
-        let (mut iters, mut solved, mut other, mut time) = (0usize, 0usize, 0usize, 0.0f64);
-        // One untimed episode, recording the reports.
-        let mut rec = Loop::new(&metric, h);
-        for _ in 0..EPISODE {
-            let k = rec.k;
-            ForecastModel::Deterministic
-                .forecast(k, h, &rec.realisation, &mut rec.forecast)
-                .expect("forecast");
-            let nu = rec.realisation.actual[k];
-            let (u, rep) = rec
-                .mpc
-                .step(k, &rec.x, &nu, &rec.forecast, &rec.reference[k..])
-                .expect("step");
-            rec.x = rec.plant.step_unchecked(&rec.x, &u, &nu);
-            rec.k += 1;
-            time += rep.solve_time;
-            if rep.status == Status::Solved {
-                solved += 1;
-                iters += rep.iterations;
-            } else {
-                other += 1;
-            }
+fn run(c: &mut Criterion, metric: &Metric<2, 1>, name: &str, h: usize, degree: usize, verify: bool) {
+    let mut lp = Loop::new(metric, h, degree, verify);
+    lp.step(); // past the cold first step
+    c.bench_function(name, |b| b.iter(|| lp.step()));
+    let mut rec = Loop::new(metric, h, degree, verify);
+    let (mut iters, mut solved, mut time) = (0usize, 0usize, 0.0f64);
+    let mut other = Vec::new();
+    for _ in 0..EPISODE {
+        let rep = rec.step();
+        time += rep.solve_time;
+        if rep.status == Status::Solved {
+            solved += 1;
+            iters += rep.iterations;
+        } else {
+            other.push(rep.status);
         }
-        eprintln!(
-            "mpc/lv/step/N{h}: episode of {EPISODE} steps: {solved} solved (mean {:.2} SQP iterations), {other} other, mean step {:.1} us",
-            iters as f64 / solved.max(1) as f64,
-            1e6 * time / EPISODE as f64
-        );
     }
-    group.finish();
+    eprintln!(
+        "{name}: untimed episode of {EPISODE} steps: {solved} solved, mean {:.2} SQP iterations, others {other:?}, mean reported step {:.1} us",
+        iters as f64 / solved.max(1) as f64,
+        1e6 * time / EPISODE as f64
+    );
+}
+
+fn bench_step(c: &mut Criterion) {
+    let metric = synthesize_lotka_volterra().unwrap();
+    for h in [5usize, 10, 20, 40] {
+        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, 8, false);
+    }
+    run(c, &metric, "mpc/lv/step_verified/N5", 5, 8, true);
+    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false);
 }
 
 criterion_group!(benches, bench_step);

@@ -55,7 +55,8 @@ pub(crate) struct DenseQp {
     pub lo: Vec<f64>,
     /// See `lo`.
     pub hi: Vec<f64>,
-    /// Rows, `m x n` row-major (scaled in place by [`DenseQp::solve`]).
+    /// Rows, `m x n` row-major (compacted and scaled in place by [`DenseQp::solve`]:
+    /// refill before the next solve).
     pub a: Vec<f64>,
     /// Row bounds, `m` each (infinite sides are ignored; scaled in place).
     pub rl: Vec<f64>,
@@ -64,6 +65,9 @@ pub(crate) struct DenseQp {
     /// Row `r` is zero beyond its first `row_len[r]` entries (the rollout structure:
     /// a stage-`i` row depends on the first `i M` inputs only); `n` by default.
     pub row_len: Vec<usize>,
+    // Rows with a finite side, compacted to the front: count and original indices.
+    m_active: usize,
+    perm: Vec<usize>,
     /// Primal solution.
     pub p: Vec<f64>,
     /// Multipliers of the lower / upper bounds (nonnegative).
@@ -143,6 +147,8 @@ impl DenseQp {
             rl: vec![f64::NEG_INFINITY; m],
             ru: vec![f64::INFINITY; m],
             row_len: vec![n; m],
+            m_active: m,
+            perm: (0..m).collect(),
             p: vn(),
             z_lo: vn(),
             z_hi: vn(),
@@ -183,7 +189,22 @@ impl DenseQp {
     /// Solve the QP held in the data fields; returns the status and the iteration count.
     /// The solution is in `p`, the multipliers in `z_lo, z_hi, y_lo, y_hi`.
     pub fn solve(&mut self, settings: &QpSettings) -> (QpStatus, usize) {
-        let (n, m) = (self.n, self.m);
+        let n = self.n;
+        // Compact the rows with a finite side to the front (screened rows cost nothing).
+        let mut m = 0;
+        for r in 0..self.m {
+            if self.rl[r].is_finite() || self.ru[r].is_finite() {
+                if m != r {
+                    self.a.copy_within(r * n..(r + 1) * n, m * n);
+                    self.rl[m] = self.rl[r];
+                    self.ru[m] = self.ru[r];
+                    self.row_len[m] = self.row_len[r];
+                }
+                self.perm[m] = r;
+                m += 1;
+            }
+        }
+        self.m_active = m;
         // Row scaling to unit norm; zero rows are dropped (or flag infeasibility).
         for r in 0..m {
             let row = &mut self.a[r * n..(r + 1) * n];
@@ -443,10 +464,17 @@ impl DenseQp {
                 status = QpStatus::Solved;
             }
         }
-        // Multipliers back to the caller's row scaling.
+        // Multipliers back to the caller's row scaling and row order.
         for r in 0..m {
-            self.y_lo[r] *= self.row_scale[r];
-            self.y_hi[r] *= self.row_scale[r];
+            self.dr[r] = self.y_lo[r] * self.row_scale[r];
+            self.br[r] = self.y_hi[r] * self.row_scale[r];
+        }
+        self.y_lo.iter_mut().for_each(|v| *v = 0.0);
+        self.y_hi.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..m {
+            let r = self.perm[i];
+            self.y_lo[r] = self.dr[i];
+            self.y_hi[r] = self.br[i];
         }
         (status, iter)
     }
@@ -454,7 +482,7 @@ impl DenseQp {
     /// The Newton direction for the current complementarity right-hand sides
     /// (`rc_*`), with the factor of `K` in `self.k`.
     fn direction(&mut self) {
-        let (n, m) = (self.n, self.m);
+        let (n, m) = (self.n, self.m_active);
         // rhs = -r_d - b_bounds - A^T b_rows.
         for j in 0..n {
             let mut b = 0.0;
@@ -531,7 +559,7 @@ impl DenseQp {
             limit(self.s_hi[j], self.ds_hi[j]);
             limit(self.z_hi[j], self.dz_hi[j]);
         }
-        for r in 0..self.m {
+        for r in 0..self.m_active {
             limit(self.t_lo[r], self.dt_lo[r]);
             limit(self.y_lo[r], self.dy_lo[r]);
             limit(self.t_hi[r], self.dt_hi[r]);

@@ -109,7 +109,7 @@ impl MpcSettings {
             return bad("max_iterations", 0.0, "must be at least 1");
         }
         if let Some(t) = self.time_budget {
-            if !(t > 0.0) || t.is_nan() {
+            if t.is_nan() || t <= 0.0 {
                 return bad("time_budget", t, "must be positive (or None for no limit)");
             }
         }

@@ -2,6 +2,8 @@
 //! straight-line oracle is then the exact Riemannian distance, so every result can be
 //! checked against closed forms and brute force.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use common::{dist, forecast, linear_metric, linear_reference, Linear};
@@ -451,7 +453,9 @@ fn state_box_is_enforced() {
         ..settings(1)
     };
     let mut mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s1).unwrap();
-    let (u, rep) = mpc.step(0, &x0, &vector![1.0], &forecast(&[1.0]), &reference).unwrap();
+    let (u, rep) = mpc
+        .step(0, &x0, &vector![1.0], &forecast(&[1.0]), &reference)
+        .unwrap();
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     let expect = 5.0 - (common::A * x0)[0] - 1.0;
     assert!((u[0] - expect).abs() < 1e-7, "{u} vs {expect}");
@@ -460,11 +464,16 @@ fn state_box_is_enforced() {
         ..settings(5)
     };
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s5).unwrap();
-    let (_, rep) = mpc.step(0, &x0, &vector![1.0], &forecast(&[1.0; 5]), &reference).unwrap();
+    let (_, rep) = mpc
+        .step(0, &x0, &vector![1.0], &forecast(&[1.0; 5]), &reference)
+        .unwrap();
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     let xb = Linear.state_box();
     for x in mpc.predicted_states() {
-        assert!(x.iter().zip(xb.hi().iter()).all(|(v, h)| *v <= h + 1e-7), "{x}");
+        assert!(
+            x.iter().zip(xb.hi().iter()).all(|(v, h)| *v <= h + 1e-7),
+            "{x}"
+        );
     }
     assert!(mpc.predicted_inputs().iter().any(|u| u.norm() > 0.1));
 }

@@ -1,6 +1,8 @@
 //! The paper's Lotka-Volterra example (Section V) with the synthesised DCCM and the
 //! pseudospectral geodesic oracle: the production configuration.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use ctmpc_geodesic::{GeodesicSettings, GeodesicSolver, WarmStart};
 use ctmpc_metric::{synthesize_lotka_volterra, ContractionMetric, Metric};
 use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Trajectory};

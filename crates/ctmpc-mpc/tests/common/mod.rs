@@ -1,5 +1,7 @@
 //! Shared test fixtures: a linear plant with a constant DCCM certified by a discrete
 //! Lyapunov equation, and helpers.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(dead_code)]
 
 use ctmpc_metric::ConstantMetric;
