@@ -477,3 +477,47 @@ fn state_box_is_enforced() {
     }
     assert!(mpc.predicted_inputs().iter().any(|u| u.norm() > 0.1));
 }
+
+/// An economic cost that depends on the state, `l = u^2 + 0.5 (x_1 - 1)^2 + 0.3 x_1 x_2 u`
+/// (derivatives by AD, a nonconvex cross term), against brute force on N = 1 (terminal
+/// cost `l(x_1, 0)` included).
+#[test]
+fn economic_cost_brute_force() {
+    use ctmpc_model::Real;
+    use ctmpc_mpc::StageCost;
+    struct Economic;
+    impl StageCost<2, 1> for Economic {
+        fn eval<T: Real>(&self, x: &SVector<T, 2>, u: &SVector<T, 1>) -> T {
+            u[0] * u[0] + (x[0] - 1.0) * (x[0] - 1.0) * 0.5 + x[0] * x[1] * u[0] * 0.3
+        }
+    }
+    let (metric, m) = linear_metric(BETA);
+    let reference = linear_reference(4);
+    let plant = Linear;
+    for (x0, nu) in [(vector![2.5, -1.0], -0.4), (vector![0.5, 0.5], 0.2)] {
+        let mut mpc =
+            CcMpc::new(Linear, metric.clone(), Economic, StraightLine, settings(1)).unwrap();
+        let (u, rep) = mpc
+            .step(0, &x0, &vector![nu], &forecast(&[nu]), &reference)
+            .unwrap();
+        assert_eq!(rep.status, Status::Solved, "{rep:?}");
+        let d0 = dist(&m, &x0, &reference[0]);
+        let cost = |uu: f64| {
+            let x1 = plant.step_unchecked(&x0, &vector![uu], &vector![nu]);
+            Economic.eval(&x0, &vector![uu]) + Economic.terminal(&x1)
+        };
+        let (mut best, mut best_u) = (f64::INFINITY, f64::NAN);
+        let n = 600_001;
+        for j in 0..n {
+            let uu = -3.0 + 6.0 * j as f64 / (n - 1) as f64;
+            let x1 = plant.step_unchecked(&x0, &vector![uu], &vector![nu]);
+            if dist(&m, &x1, &reference[1]) <= (1.0 - BETA).sqrt() * d0 && cost(uu) < best {
+                best = cost(uu);
+                best_u = uu;
+            }
+        }
+        assert!((u[0] - best_u).abs() < 1e-4, "sqp {u} grid {best_u}");
+        assert!(cost(u[0]) <= best + 1e-8);
+        assert!((rep.cost - cost(u[0])).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,61 @@
+//! The per-step hot path does not touch the heap: a counting global allocator sees no
+//! allocation during warm steps of the production configuration (geodesic oracle).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use common::{forecast, linear_metric, linear_reference, Linear};
+use ctmpc_model::Plant;
+use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status};
+use nalgebra::vector;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn warm_steps_do_not_allocate() {
+    let (metric, _) = linear_metric(0.3);
+    let reference = linear_reference(40);
+    let settings = MpcSettings {
+        horizon: 5,
+        time_budget: None,
+        ..MpcSettings::default()
+    };
+    let oracle = GeodesicOracle::new(Default::default()).unwrap();
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, oracle, settings).unwrap();
+    let nus: Vec<f64> = (0..40).map(|k| 0.2 * (0.3 * k as f64).sin()).collect();
+    let forecasts: Vec<_> = (0..30).map(|k| forecast(&nus[k..k + 5])).collect();
+    let mut x = vector![-1.0, 2.5];
+    let mut solved = 0;
+    for k in 0..30 {
+        let nu = vector![nus[k]];
+        let before = ALLOCS.load(Ordering::Relaxed);
+        let (u, rep) = mpc
+            .step(k, &x, &nu, &forecasts[k], &reference[k..])
+            .unwrap();
+        let during = ALLOCS.load(Ordering::Relaxed) - before;
+        if rep.status == Status::Solved {
+            solved += 1;
+        }
+        assert_eq!(during, 0, "step {k} allocated {during} times ({rep:?})");
+        x = Linear.step_unchecked(&x, &u, &nu);
+    }
+    assert!(solved > 25);
+}
