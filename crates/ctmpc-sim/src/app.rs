@@ -273,6 +273,9 @@ pub fn compare_command(
     let mut report = String::new();
     let mut rows = Vec::new();
     let mut metric_lines = String::new();
+    let mut checks = String::from(
+        "| scenario | controller | forecast | max_k \\|x_k - x*_k\\| / bound | violations | max_k d_k / ((1-beta)^(k/2) d_0) | violations | sum\\|x - x*\\| / sum\\|nu - nu_hat\\| | alpha |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n",
+    );
     for scenario in scenarios {
         let needs = kinds.iter().any(|k| k.needs_metric());
         let metric = if needs {
@@ -308,6 +311,28 @@ pub fn compare_command(
         for f in &firsts {
             report.push_str(&run_report(f));
             write_result(scenario, f, beta)?;
+            if let (Some(t), true) = (&f.theory, f.kind.needs_metric()) {
+                let num = |v: f64| {
+                    if v.is_nan() {
+                        "n/a".to_string()
+                    } else {
+                        format!("{v:.3}")
+                    }
+                };
+                let _ = writeln!(
+                    checks,
+                    "| {} | {} | {:?} | {} | {} | {} | {} | {} | {} |",
+                    scenario.name,
+                    f.kind.as_str(),
+                    f.run.forecast_model,
+                    num(t.euclidean_bound_ratio),
+                    t.euclidean_violations,
+                    num(t.distance_bound_ratio),
+                    t.distance_violations,
+                    num(t.l2_ratio),
+                    t.alpha.map_or("n/a".into(), |a| format!("{a:.4}")),
+                );
+            }
         }
         let o = &scenario.output;
         if o.svg || o.png {
@@ -352,6 +377,16 @@ pub fn compare_command(
         );
         md.push_str("\nReading the table (generated from the numbers above):\n\n");
         md.push_str(&crate::compare::findings(&rows));
+        md.push_str(
+            "\nChecks of the theory on the scenario's own seed (Cor. cccontroller: \
+             `|x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0|`; eq. shrinking_Rdist: \
+             `d_k <= (1-beta)^(k/2) d_0`; Prop. dd_cc: the L2 ratio against `alpha`). Ratios are \
+             maxima over `k >= 1` of the value over its bound (`<= 1` when the bound holds); \
+             deviations below an absolute 1e-6 are not counted (the MPC applies the closed-form \
+             feedforward once `d_0 < 1e-7`). `n/a`: the bound is 0 (exact start) or the \
+             forecasts were exact.\n\n",
+        );
+        md.push_str(&checks);
         md.push_str("\nMetrics:\n\n");
         for l in metric_lines.lines() {
             let _ = writeln!(md, "- {l}");

@@ -84,10 +84,11 @@ pub struct TheoryCheck {
     pub overshoot: f64,
     /// `max_{k >= 1} |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the
     /// steps with a positive bound and an error above [`TheoryCheck::abs_tol`] (the bound
-    /// of Cor. cccontroller holds when this is `<= 1`).
-    /// `NaN` when `x_0 = x*_0`.
+    /// of Cor. cccontroller holds when this is `<= 1`). `NaN` when `x_0 = x*_0` or no
+    /// error exceeds the tolerance.
     pub euclidean_bound_ratio: f64,
-    /// Steps where the Euclidean bound is violated (by more than `1e-9` relative).
+    /// Steps where the Euclidean bound is violated by more than `1e-9` relative plus
+    /// [`TheoryCheck::abs_tol`] absolute.
     pub euclidean_violations: usize,
     /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` over the steps with `d_k` above
     /// [`TheoryCheck::abs_tol`] (eq. shrinking_Rdist; `<= 1` when it holds).
@@ -141,10 +142,10 @@ impl TheoryCheck {
         }
         let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
         if e0 > 0.0 {
-            e_ratio = 0.0;
             for (k, e) in errors.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * overshoot * e0;
                 if bound > 0.0 && *e > abs_tol {
+                    // f64::max ignores the initial NaN.
                     e_ratio = f64::max(e_ratio, e / bound);
                 }
                 if *e > bound * (1.0 + 1e-9) + abs_tol {
@@ -156,7 +157,6 @@ impl TheoryCheck {
         let d0 = d.first().copied().unwrap_or(0.0);
         let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
         if d0 > 0.0 {
-            d_ratio = 0.0;
             for (k, dk) in d.iter().enumerate().skip(1) {
                 let bound = rate.powi(k as i32) * d0;
                 if bound > 0.0 && *dk > abs_tol {

@@ -388,7 +388,10 @@ fn shipped_l2_gain_scenario_selects_the_l2_objective() {
     let s = Scenario::load(&scenarios_dir().join("lotka_volterra_offset_l2.toml")).unwrap();
     assert!(s.metric.l2_gain);
     let settings = s.metric.settings(s.plant.kind);
-    assert!(matches!(settings.objective, ctmpc_metric::Objective::L2Gain { .. }));
+    assert!(matches!(
+        settings.objective,
+        ctmpc_metric::Objective::L2Gain { .. }
+    ));
     assert_eq!(settings.beta, 0.1);
     assert_eq!(s.initial.state, vec![1.4, 0.6]);
 }
