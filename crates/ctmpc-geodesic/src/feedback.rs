@@ -34,6 +34,25 @@ pub struct FeedbackReport<const N: usize, const M: usize> {
 /// `gamma(1) = x`, so that for a linear plant with constant `K` the law is
 /// `u = u* + K (x - x*)`, the usual sign of a differential feedback
 /// `delta u = K delta x` (eq. pre dif fed).
+///
+/// # Example
+/// ```
+/// use ctmpc_geodesic::{ContractingFeedback, GeodesicSettings};
+/// use ctmpc_metric::ConstantMetric;
+/// use ctmpc_model::BoxSet;
+/// use nalgebra::{matrix, vector};
+/// // A linear design: constant W and K. The geodesic is the straight line and the law
+/// // reduces to u = u* + K (x - x*).
+/// let domain = BoxSet::cube("X", -2.0, 2.0).unwrap();
+/// let k = matrix![-0.5, -0.2];
+/// let metric = ConstantMetric::<2, 1>::new(matrix![1.0, 0.0; 0.0, 2.0], k, 0.3, domain).unwrap();
+/// let mut feedback = ContractingFeedback::<2, 1>::new(GeodesicSettings::default()).unwrap();
+/// let (x, x_star, u_star) = (vector![1.0, -0.5], vector![0.2, 0.1], vector![0.05]);
+/// let (u, report) = feedback.control(&metric, &x, &x_star, &u_star, None).unwrap();
+/// let expected = u_star + k * (x - x_star);
+/// assert!((u - expected).norm() < 1e-12);
+/// assert!(!report.saturated);
+/// ```
 #[derive(Debug, Clone)]
 pub struct ContractingFeedback<const N: usize, const M: usize> {
     solver: GeodesicSolver<N>,

@@ -325,3 +325,51 @@ fn over_integration_and_high_degree_work() {
     assert_eq!(high.status, GeodesicStatus::Converged);
     assert!((high.distance - exact).abs() < 1e-12);
 }
+
+#[test]
+fn feedback_integral_matches_fine_quadrature_along_the_path() {
+    // eq. pre ctl int: u - u* = int_0^1 K(gamma) gamma_s ds, recomputed independently by
+    // composite 5-point Gauss on 200 panels along the solver's interpolated path.
+    use ctmpc_geodesic::ContractingFeedback;
+    use ctmpc_metric::ContractionMetric;
+    let lv = lv_fixture();
+    let mut fb = ContractingFeedback::<2, 1>::new(GeodesicSettings::with_degree(14)).unwrap();
+    for (x, xs) in [
+        (vector![1.3, 0.8], vector![1.0, 1.0]),
+        (vector![0.6, 1.5], vector![0.9, 1.1]),
+    ] {
+        let (u, _) = fb.control(&lv, &x, &xs, &Vector1::new(0.25), None).unwrap();
+        let path = |t: f64| fb.solver().path_at(t);
+        let gl_x = [
+            -0.906_179_845_938_664,
+            -0.538_469_310_105_683,
+            0.0,
+            0.538_469_310_105_683,
+            0.906_179_845_938_664,
+        ];
+        let gl_w = [
+            0.236_926_885_056_189,
+            0.478_628_670_499_366,
+            0.568_888_888_888_889,
+            0.478_628_670_499_366,
+            0.236_926_885_056_189,
+        ];
+        let panels = 200;
+        let h = 1.0 / panels as f64;
+        let mut integral = 0.0;
+        for p in 0..panels {
+            for (gx, gw) in gl_x.iter().zip(gl_w) {
+                let t = h * (p as f64 + 0.5 * (gx + 1.0));
+                let e = 1e-6;
+                let v = (path((t + e).min(1.0)) - path((t - e).max(0.0)))
+                    / ((t + e).min(1.0) - (t - e).max(0.0));
+                integral += 0.5 * h * gw * (lv.gain(&path(t)).unwrap() * v)[0];
+            }
+        }
+        assert!(
+            (u[0] - 0.25 - integral).abs() < 1e-7,
+            "{} vs {integral}",
+            u[0] - 0.25
+        );
+    }
+}
