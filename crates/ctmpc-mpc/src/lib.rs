@@ -61,6 +61,64 @@
 //! [`CcMpc`] with `contraction = false` (economic MPC of eq. EMPCini without `r <= 0`),
 //! with [`ForecastUse::HoldMeasurement`] (no forecasts), and [`FeedbackController`]: the
 //! contracting feedback with feedforward compensation (Cor. tracking offset).
+//!
+//! ## Details that matter for speed and robustness
+//! - **Warm start**: the previous solution shifted by one step and corrected by the change
+//!   of the least-squares feedforward (`u_i = u^prev_{i+1} + u*_i - u*^prev_{i+1}`), which
+//!   for a matched disturbance cancels the previous plan's forecast error; the new last
+//!   input is the feedback at the predicted `x_{N-1}`. The stage oracles are rotated with
+//!   the shift, so each geodesic warm-starts from the path of the same absolute time.
+//! - **Second-order correction** when the full step is rejected (Maratos effect on the
+//!   strongly curved constraint `E <= r` near a small `d_0`), and the l1 penalty taken from
+//!   the multipliers (`rho = 1.5 max lambda`), not a fixed constant.
+//! - **QP**: rows carry their rollout support (a stage-`i` row involves only the first
+//!   `i M` inputs); a side of the state box enters the QP only when the prediction is
+//!   within a quarter of the box width of it (the merit function and the KKT test see
+//!   every bound). Relative dual tolerance and a floor on the centring target keep the
+//!   interior point stable when barrier weights grow.
+//! - **Time budget** is checked between SQP iterations.
+//!
+//! ## Public API for the closed-loop layer
+//! ```text
+//! CcMpc::new(plant, metric, cost, oracle, MpcSettings) -> Result<CcMpc, MpcError>
+//!   oracle = GeodesicOracle::new(GeodesicSettings)         (production)
+//!   cost   = InputEnergy (l = ||u||^2) or any StageCost
+//! FeedbackController::new(plant, metric, oracle, compensate, verify)
+//! Controller::step(&mut self, k, &x_k, &nu_k, &forecast, &reference_window)
+//!     -> Result<(u, StepReport), MpcError>      reference_window = x*_k..x*_{k+N}
+//! Controller::{name, horizon, reset}
+//! CcMpc::{verified_constraints, predicted_inputs, predicted_states}
+//! ```
+//!
+//! # Example
+//! ```
+//! use ctmpc_geodesic::GeodesicSettings;
+//! use ctmpc_metric::ConstantMetric;
+//! use ctmpc_model::{BoxSet, Forecast, LotkaVolterra, Plant};
+//! use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status};
+//! use nalgebra::{matrix, vector, SVector};
+//! // A constant metric on the LV box (a stand-in here; use the synthesised DCCM).
+//! let domain = BoxSet::cube("X", 0.1, 2.0).unwrap();
+//! let metric = ConstantMetric::<2, 1>::new(
+//!     matrix![1.0, 0.0; 0.0, 1.0], matrix![-0.5, 0.0], 0.01, domain,
+//! ).unwrap();
+//! let plant = LotkaVolterra::default();
+//! let oracle = GeodesicOracle::new(GeodesicSettings::default()).unwrap();
+//! let mut mpc = CcMpc::new(plant, metric, InputEnergy, oracle, MpcSettings::default()).unwrap();
+//! let xs = plant.fixed_point(); // a feasible (constant) reference
+//! let reference: Vec<SVector<f64, 2>> = vec![xs; 6];
+//! let forecast = Forecast::new(vec![vector![0.05]; 5]).unwrap();
+//! // On the reference the feasible set is a point: u_0 = -nu_k (B_u = B_nu).
+//! let (u, report) = mpc.step(0, &xs, &vector![0.05], &forecast, &reference).unwrap();
+//! assert_eq!(report.status, Status::OnReference);
+//! assert!((u[0] + 0.05).abs() < 1e-9);
+//! // From an offset start the horizon problem is solved and verified.
+//! let x = xs + vector![0.1, -0.05];
+//! let (u, report) = mpc.step(1, &x, &vector![0.05], &forecast, &reference).unwrap();
+//! assert_eq!(report.status, Status::Solved);
+//! assert!(report.max_contraction_residual <= 1e-6 * report.d0);
+//! assert!(plant.input_box().contains(&u));
+//! ```
 #![deny(missing_docs)]
 
 mod baselines;

@@ -122,3 +122,63 @@ impl MpcSettings {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_round_trip() {
+        let s = MpcSettings::default();
+        s.validate().unwrap();
+        let json = serde_json::to_string(&s).unwrap();
+        let back: MpcSettings = serde_json::from_str(&json).unwrap();
+        assert_eq!(s, back);
+        // Partial files take defaults; unknown keys are rejected.
+        let partial: MpcSettings =
+            serde_json::from_str(r#"{"horizon": 10, "forecast_use": "hold_measurement"}"#).unwrap();
+        assert_eq!(partial.horizon, 10);
+        assert_eq!(partial.forecast_use, ForecastUse::HoldMeasurement);
+        assert!(serde_json::from_str::<MpcSettings>(r#"{"horizn": 10}"#).is_err());
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let cases = [
+            (
+                MpcSettings {
+                    armijo: 0.7,
+                    ..MpcSettings::default()
+                },
+                "armijo",
+            ),
+            (
+                MpcSettings {
+                    e0_floor: -1.0,
+                    ..MpcSettings::default()
+                },
+                "e0_floor",
+            ),
+            (
+                MpcSettings {
+                    max_iterations: 0,
+                    ..MpcSettings::default()
+                },
+                "max_iterations",
+            ),
+            (
+                MpcSettings {
+                    time_budget: Some(0.0),
+                    ..MpcSettings::default()
+                },
+                "time_budget",
+            ),
+        ];
+        for (s, field) in cases {
+            match s.validate() {
+                Err(MpcError::InvalidSettings { name, .. }) => assert_eq!(name, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+}
