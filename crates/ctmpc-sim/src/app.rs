@@ -185,6 +185,13 @@ pub fn run_report(result: &RunResult) -> String {
             ctmpc_model::ForecastModel::HoldLast => "hold the measurement nu_k",
         }
     );
+    if !s.max_contraction_residual.is_nan() {
+        let _ = writeln!(
+            out,
+            "  verified contraction constraints (eq. cc_predH, fresh geodesic solves): max residual {:.2e}",
+            s.max_contraction_residual
+        );
+    }
     if let crate::Outcome::Stopped { message, .. } = &result.run.outcome {
         let _ = writeln!(out, "  stopped: {message}");
     }

@@ -55,6 +55,12 @@ pub struct Decision<const M: usize> {
     pub fallback: bool,
     /// Solver iterations (0 for closed-form controllers).
     pub iterations: usize,
+    /// The solver's final KKT residual (`NaN` when there is no optimisation problem).
+    pub kkt_residual: f64,
+    /// The largest contraction-constraint residual of eq. cc_predH over the horizon,
+    /// `max_i d(x_hat_{i+1}, x*_{i+1}) - (1-beta)^{(i+1)/2} d_0`, as verified by the
+    /// controller (`<= 0`: every constraint holds; `NaN` when not verified).
+    pub contraction_residual: f64,
     /// A note for the record (why the fallback was taken, ...); `None` on the normal path
     /// so that the loop does not allocate.
     pub note: Option<String>,
@@ -68,6 +74,8 @@ impl<const M: usize> Decision<M> {
             status,
             fallback: false,
             iterations,
+            kkt_residual: f64::NAN,
+            contraction_residual: f64::NAN,
             note: None,
         }
     }

@@ -72,6 +72,8 @@ where
                 status: status_name(report.status),
                 fallback: report.applied == Applied::Fallback,
                 iterations: report.iterations,
+                kkt_residual: report.kkt_residual,
+                contraction_residual: report.max_contraction_residual,
                 note: None,
             }),
             Err(e) => Err(ControllerFailure {

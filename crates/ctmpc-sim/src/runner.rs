@@ -75,6 +75,11 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub fallback: bool,
     /// Solver iterations.
     pub iterations: usize,
+    /// The controller's KKT residual (`NaN` when none).
+    pub kkt_residual: f64,
+    /// The controller's verified contraction residual (eq. cc_predH; `<= 0` holds, `NaN`
+    /// when not verified).
+    pub contraction_residual: f64,
     /// Wall time of the controller's step, in seconds.
     pub step_time: f64,
     /// A note (why a fallback was taken, a distance failure, ...).
@@ -232,10 +237,26 @@ where
         let t0 = Instant::now();
         let result = controller.step(&ctx);
         let step_time = t0.elapsed().as_secs_f64();
-        let (u, status, fallback, iterations, mut note) = match result {
-            Ok(d) => (d.u, d.status, d.fallback, d.iterations, d.note),
+        let (u, status, fallback, iterations, kkt, contraction, mut note) = match result {
+            Ok(d) => (
+                d.u,
+                d.status,
+                d.fallback,
+                d.iterations,
+                d.kkt_residual,
+                d.contraction_residual,
+                d.note,
+            ),
             Err(failure) => match failure.fallback {
-                Some(u) => (u, "failed_fallback", true, 0, Some(failure.message)),
+                Some(u) => (
+                    u,
+                    "failed_fallback",
+                    true,
+                    0,
+                    f64::NAN,
+                    f64::NAN,
+                    Some(failure.message),
+                ),
                 None => {
                     outcome = Outcome::Stopped {
                         step: k,
@@ -276,6 +297,8 @@ where
             status: Cow::Borrowed(status),
             fallback,
             iterations,
+            kkt_residual: kkt,
+            contraction_residual: contraction,
             step_time,
             note,
         });

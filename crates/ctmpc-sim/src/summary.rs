@@ -30,6 +30,10 @@ pub struct Summary {
     pub inputs_in_box: bool,
     /// Whether every state was in the state box.
     pub states_in_box: bool,
+    /// The largest contraction-constraint residual the controller verified (eq. cc_predH,
+    /// distance units; `<= 0` means every constraint held at every step; `NaN` when the
+    /// controller verifies none).
+    pub max_contraction_residual: f64,
 }
 
 /// The `q`-quantile (`0 <= q <= 1`) of `values` by linear interpolation; `NaN` if empty.
@@ -71,6 +75,10 @@ impl Summary {
             final_error,
             inputs_in_box: s.iter().all(|r| r.input_in_box),
             states_in_box: s.iter().all(|r| r.state_in_box),
+            max_contraction_residual: s
+                .iter()
+                .map(|r| r.contraction_residual)
+                .fold(f64::NAN, f64::max),
         }
     }
 }
