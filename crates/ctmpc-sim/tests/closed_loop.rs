@@ -358,6 +358,11 @@ fn divergence_stops_the_run_with_a_message() {
     let last = r.run.steps.last().unwrap();
     assert!(last.distance.is_nan());
     assert!(last.note.as_deref().unwrap_or("").contains("distance"));
+    // NaN and infinite values survive the JSON record as null.
+    let json = serde_json::to_string(&r.run).unwrap();
+    let back: ctmpc_sim::Run<2, 1, 1> = serde_json::from_str(&json).unwrap();
+    assert!(back.steps.last().unwrap().distance.is_nan());
+    assert_eq!(back.outcome, r.run.outcome);
 }
 
 fn temp_dir(name: &str) -> PathBuf {
