@@ -321,11 +321,24 @@ where
         };
         self.ws.verified.iter_mut().for_each(|v| *v = f64::NAN);
 
-        // On the reference: the feasible set is the reference itself (closed form).
+        // On the reference: the feasible set is the reference itself. The predictions use
+        // the closed-form feasible inputs (least-squares feedforward); the applied input is
+        // the contracting feedback at u*_0, which equals u*_0 at d_0 = 0 and keeps
+        // contracting for a d_0 below the floor but not exactly zero.
         if self.settings.contraction && e0 <= self.settings.e0_floor {
             for i in 0..h {
                 self.ws.u[i] = self.u_box.project(&self.ws.u_ff[i]);
             }
+            self.ws.u[0] = self
+                .feedback
+                .feedback(
+                    &self.metric,
+                    x_k,
+                    &self.ws.xref[0],
+                    &self.ws.u_ff[0],
+                    Some(&self.u_box),
+                )?
+                .0;
             rollout(&self.plant, &self.ws.u, &self.ws.nu, &mut self.ws.x);
             report.status = Status::OnReference;
             report.applied = Applied::ClosedForm;
@@ -833,6 +846,7 @@ where
             Err(_) => return Status::OracleFailed,
         };
         let mut rho = 0.0f64;
+        let mut small_steps = 0usize;
         let mut status = Status::MaxIterations;
         let mut iter = 0;
         loop {
@@ -912,6 +926,14 @@ where
                 alpha *= 0.5;
             }
             if !accepted {
+                status = Status::LineSearchFailed;
+                break;
+            }
+            // Stall detection: three consecutive steps below 1% of the QP step mean the
+            // merit function is flat at round-off level (d_0 just above the floor, where
+            // the energies are ~1e-12) or the problem is infeasible; stop early.
+            small_steps = if alpha < 0.01 { small_steps + 1 } else { 0 };
+            if small_steps >= 3 {
                 status = Status::LineSearchFailed;
                 break;
             }

@@ -8,15 +8,17 @@ use serde::{Deserialize, Serialize};
 pub enum Status {
     /// The SQP converged: KKT residual below the tolerance.
     Solved,
-    /// `E_0` at or below the floor: the state is on the reference and the closed-form
-    /// feasible input was applied.
+    /// `E_0` at or below the floor: the state is on the reference; the predictions are the
+    /// closed-form feasible inputs and the applied input is the contracting feedback at
+    /// the feedforward (the feedforward itself at `d_0 = 0`).
     OnReference,
     /// The iteration cap was reached.
     MaxIterations,
     /// The time budget ran out.
     TimeBudget,
-    /// The line search could not decrease the merit function (typically an infeasible
-    /// horizon problem).
+    /// The line search could not decrease the merit function, or stalled (three
+    /// consecutive steps below 1% of the QP step): an infeasible horizon problem, or a
+    /// `d_0` just above the floor where the merit is flat at round-off level.
     LineSearchFailed,
     /// A QP subproblem could not be solved (infeasible linearisation or numerical
     /// failure).
@@ -34,7 +36,8 @@ pub enum Status {
 pub enum Applied {
     /// `u_hat_0` of the converged NLP (eq. EMPCu).
     Optimal,
-    /// The closed-form feasible input on the reference (least-squares feedforward).
+    /// On the reference: the contracting feedback at the least-squares feedforward
+    /// (exactly the feedforward at `d_0 = 0`).
     ClosedForm,
     /// The contracting feedback with feedforward (Cor. cccontroller), because the NLP
     /// did not converge; the reason is the [`Status`].

@@ -37,15 +37,18 @@ pub struct MpcSettings {
     /// feasibility, infinity norms; the contraction constraints in the scaled form
     /// `E_{i+1} / ((1-beta)^{i+1} E_0) - 1 <= 0`). Default `1e-6`.
     pub kkt_tolerance: f64,
-    /// SQP iteration cap. Default 50.
+    /// SQP iteration cap. Default 25 (warm steps need about 5).
     pub max_iterations: usize,
     /// Wall-clock budget of one step's NLP solve in seconds (`None`: unlimited).
     /// Default `Some(0.05)`.
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses
-    /// to the reference itself and the closed-form feasible input (the least-squares
-    /// feedforward) is applied instead of an NLP solve. Default `1e-14`.
+    /// to the reference itself: no NLP is solved, the predictions use the closed-form
+    /// feasible inputs (least-squares feedforward) and the applied input is the
+    /// contracting feedback at the feedforward (equal to it at `d_0 = 0`). Default `1e-10`
+    /// (`d_0 <= 1e-5`, for states of order one): below it the energies are too small for the NLP to be solved to
+    /// the KKT tolerance in double precision.
     pub e0_floor: f64,
     /// Armijo constant of the backtracking line search on the l1 merit function.
     pub armijo: f64,
@@ -65,9 +68,9 @@ impl Default for MpcSettings {
             state_constraints: true,
             forecast_use: ForecastUse::Forecast,
             kkt_tolerance: 1e-6,
-            max_iterations: 50,
+            max_iterations: 25,
             time_budget: Some(0.05),
-            e0_floor: 1e-14,
+            e0_floor: 1e-10,
             armijo: 1e-4,
             max_backtracks: 20,
             verify: true,

@@ -521,3 +521,24 @@ fn economic_cost_brute_force() {
         assert!((rep.cost - cost(u[0])).abs() < 1e-12);
     }
 }
+
+/// Below the floor but not exactly on the reference: no NLP, the applied input is the
+/// contracting feedback at the feedforward, so the distance still contracts.
+#[test]
+fn below_the_floor_the_feedback_still_contracts() {
+    let (metric, m) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
+    let x0 = reference[0] + vector![1e-7, -2e-7];
+    let nu = 0.2;
+    let (u, rep) = mpc
+        .step(0, &x0, &vector![nu], &forecast(&[nu; 5]), &reference)
+        .unwrap();
+    assert_eq!(rep.status, Status::OnReference);
+    let expect = -nu + (common::K * (x0 - reference[0]))[0];
+    assert!((u[0] - expect).abs() < 1e-15);
+    let x1 = Linear.step(&x0, &u, &vector![nu]).unwrap();
+    let d0 = dist(&m, &x0, &reference[0]);
+    assert!(d0 > 0.0);
+    assert!(dist(&m, &x1, &reference[1]) <= (1.0 - BETA).sqrt() * d0);
+}
