@@ -27,9 +27,9 @@ pub enum CstrDisturbance {
 ///           + UA/(V rho C_p) (T_c - T)
 /// ```
 ///
-/// States `x = (C_A [mol/L], T [K])`, input `u = T_c [K]`, one measured disturbance
+/// States `x = (C_A (mol/L), T (K))`, input `u = T_c (K)`, one measured disturbance
 /// (feed concentration or feed temperature deviation, [`CstrDisturbance`]). Discretised by
-/// explicit Euler with sampling time `tau` [min], which keeps the control-affine form of
+/// explicit Euler with sampling time `tau` (min), which keeps the control-affine form of
 /// eq. sys_dist_nom with constant `B_u = (0, tau UA/(V rho C_p))` and constant `B_nu`.
 ///
 /// Default parameters are the textbook non-isothermal CSTR of Seborg, Edgar, Mellichamp and
@@ -45,27 +45,27 @@ pub enum CstrDisturbance {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Cstr {
-    /// Volumetric flow rate `q` [L/min].
+    /// Volumetric flow rate `q` (L/min).
     pub q: f64,
-    /// Reactor volume `V` [L].
+    /// Reactor volume `V` (L).
     pub volume: f64,
-    /// Density `rho` [g/L].
+    /// Density `rho` (g/L).
     pub rho: f64,
-    /// Heat capacity `C_p` [J/(g K)].
+    /// Heat capacity `C_p` (J/(g K)).
     pub cp: f64,
-    /// Heat of reaction `dH` [J/mol] (negative: exothermic).
+    /// Heat of reaction `dH` (J/mol) (negative: exothermic).
     pub delta_h: f64,
-    /// Activation temperature `E/R` [K].
+    /// Activation temperature `E/R` (K).
     pub e_over_r: f64,
-    /// Pre-exponential factor `k0` [1/min].
+    /// Pre-exponential factor `k0` (1/min).
     pub k0: f64,
-    /// Heat transfer coefficient times area `UA` [J/(min K)].
+    /// Heat transfer coefficient times area `UA` (J/(min K)).
     pub ua: f64,
-    /// Nominal feed concentration `C_Af` [mol/L].
+    /// Nominal feed concentration `C_Af` (mol/L).
     pub c_af: f64,
-    /// Nominal feed temperature `T_f` [K].
+    /// Nominal feed temperature `T_f` (K).
     pub t_f: f64,
-    /// Sampling time `tau` [min].
+    /// Sampling time `tau` (min).
     pub tau: f64,
     /// Which disturbance is the exogenous input.
     pub disturbance: CstrDisturbance,
@@ -73,7 +73,7 @@ pub struct Cstr {
     pub x_lo: [f64; 2],
     /// State box upper corner `(C_A, T)`.
     pub x_hi: [f64; 2],
-    /// Coolant temperature range `[T_c_lo, T_c_hi]` [K].
+    /// Coolant temperature range `[T_c_lo, T_c_hi]` (K).
     pub u_range: [f64; 2],
     /// Range of the disturbance deviation.
     pub nu_range: [f64; 2],
@@ -151,7 +151,7 @@ impl Cstr {
         Ok(())
     }
 
-    /// The reaction rate constant `k(T) = k0 exp(-E/(R T))` [1/min].
+    /// The reaction rate constant `k(T) = k0 exp(-E/(R T))` (1/min).
     pub fn rate<T: Real>(&self, temperature: T) -> T {
         (-(temperature.recip() * self.e_over_r)).exp() * self.k0
     }
