@@ -33,20 +33,37 @@
 //! | 24 | 0 | -1.3e-15 | +3.6e-15 | -1.1e-14 | -1.1e-3 (28 it, 5) |
 //! | 32 | +1.3e-15 | -4.4e-16 | +4.4e-15 | -8.4e-15 | -3.2e-4 (32 it, 6) |
 //!
-//! **Reading.** Geodesics in the interior converge spectrally (about one digit per degree;
-//! `D = 12` is below `1e-8` everywhere, `D = 16` at round-off except the 1-D exp case).
+//! More Lotka-Volterra pairs (relative error against `D = 48`; `active` = node components
+//! on the box boundary at `D = 48`):
+//!
+//! | pair `x* -> x` | d | active | D = 6 | D = 8 | D = 10 | D = 12 |
+//! |---|---|---|---|---|---|---|
+//! | (0.7, 1.3) -> (1.2, 0.9) | 0.0524 | 0 | +1.4e-12 | -1.7e-15 | -7.9e-16 | -1.1e-15 |
+//! | (0.5, 1.0) -> (1.0, 0.5) | 0.1487 | 0 | +5.9e-8 | +1.2e-9 | +9.7e-12 | +3.7e-15 |
+//! | (0.99, 0.99) -> (1.8, 0.3) | 0.2071 | 0 | +2.1e-5 | +2.4e-7 | +3.3e-9 | +4.0e-10 |
+//! | (1.0, 1.0) -> (1.5, 1.4) | 0.2519 | 0 | +1.9e-3 | +1.9e-4 | +1.3e-5 | +6.6e-7 |
+//! | (1.0, 1.0) -> (1.9, 1.9) | 0.3062 | 10 | +4.3e-3 | +5.4e-4 | +1.8e-4 | +6.6e-5 |
+//! | (1.0, 1.0) -> (0.4, 0.4) | 0.4398 | 7 | +3.4e-3 | -2.1e-3 | -6.4e-4 | -1.8e-4 |
+//!
+//! **Reading.** Geodesics in the interior converge spectrally, at a rate set by how
+//! sharply the path bends (one digit per degree for the closed forms; `D = 12` is below
+//! `1e-8` for them, `D = 16` at round-off except the 1-D exp case). Under the synthesised
+//! LV metric, short pairs are exact to round-off from `D = 8`, while some interior pairs
+//! of length about 0.25 bend hard (`(1, 1) -> (1.5, 1.4)`: `1e-5` at `D = 10`).
 //! A geodesic that runs along the box boundary (the LV far pair) has a kink in its
 //! curvature where it meets the boundary, so a polynomial path converges only
 //! algebraically and not monotonically: `5e-2` at `D = 8`, `3e-3` at `D = 10`, `3e-4` at
 //! `D = 32`. (The issue quotes about `1e-2` at `D = 6` for this pair; we measure `9e-2`
 //! against the `D = 48` reference, which is itself only good to about `1e-4`.)
 //!
-//! **Default `D = 10`.** Interior pairs (the tracking regime of the MPC and of the
-//! contracting feedback) are then accurate to `1e-9` or better, far boundary-constrained
-//! pairs to a few `1e-3`, and the cost stays within the targets on this machine
-//! (`geodesic/lv/warm/d10` about 5 us, `geodesic/lv/cold/d10` about 8 us for tracking
-//! pairs; see `benches/geodesic.rs`). `D = 8` would save about 25 % of the time at
-//! `5e-2` error on far pairs; `D = 12` buys two more digits on interior pairs for about
+//! **Default `D = 10`.** Short pairs (the tracking regime of the MPC and of the
+//! contracting feedback) are then exact to round-off, the closed forms to `2e-9`, bending
+//! interior LV pairs to about `1e-5`, and far boundary-constrained pairs to a few `1e-3`.
+//! Cost (`benches/geodesic.rs`, medians on this shared 2-core machine, which varied by up
+//! to 2x with the other engineers' load): `geodesic/lv/warm/d10` 5.4-7.4 us,
+//! `geodesic/lv/cold/d10` 7.5-9.1 us for tracking pairs, 52-75 us for random far pairs.
+//! `D = 8` costs about 4 us warm (within the 5 us target) at `2e-4` error on bending
+//! interior pairs and `5e-2` on the far pair; `D = 12` buys one to two digits for about
 //! 40 % more time. Use [`crate::GeodesicSettings::with_degree`] to change it.
 //!
 //! **Rejected discretisations (measured with earlier versions of this crate).**
