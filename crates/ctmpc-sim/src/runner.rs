@@ -207,15 +207,28 @@ where
             got: setup.reference.states.len(),
         });
     }
+    let r = setup.reference;
+    if r.inputs.len() < t + h || r.exogenous.len() < t + h {
+        return Err(SimError::TooShort {
+            what: "reference inputs / exogenous inputs".into(),
+            needed: t + h,
+            got: r.inputs.len().min(r.exogenous.len()),
+        });
+    }
     let needed = match setup.forecast_model {
         ForecastModel::HoldLast => t,
         _ => t + h - 1,
     };
-    if setup.realisation.len() < needed {
+    let got = setup
+        .realisation
+        .actual
+        .len()
+        .min(setup.realisation.deterministic.len());
+    if got < needed.max(1) {
         return Err(SimError::TooShort {
             what: "disturbance realisation".into(),
-            needed,
-            got: setup.realisation.len(),
+            needed: needed.max(1),
+            got,
         });
     }
     controller.reset();
