@@ -24,6 +24,9 @@ use crate::{Run, SimError};
 static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
+/// Distances at or below this are round-off: the run starts on the reference.
+const ON_REFERENCE: f64 = 1e-12;
+
 /// The font family name every plot uses.
 pub const FONT: &str = "sans-serif";
 
@@ -369,7 +372,8 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         errors.push((run.final_state - run.final_reference).norm());
     }
     let bound: Vec<(f64, f64)> = match beta {
-        Some(b) if d0 > 0.0 => (0..d.len())
+        // No bound for a start on the reference (d_0 at round-off): it would be noise.
+        Some(b) if d0 > ON_REFERENCE => (0..d.len())
             .map(|k| (k as f64, (1.0 - b).sqrt().powi(k as i32) * d0))
             .collect(),
         _ => Vec::new(),
@@ -391,12 +395,19 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     // Floor: values at machine precision make the log axis unreadable.
     let floor = (hi * 1e-12).max(1e-16);
     lo = lo.max(floor) / 2.0;
+    // At least three decades, so that the axis has several labels.
+    lo = lo.min(hi * 1e-3);
     hi *= 2.0 * (hi / lo).powf(0.12);
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("distance to the reference ({})", run.controller),
-            caption_style(),
+    let caption = if d0 <= ON_REFERENCE {
+        format!(
+            "distance to the reference ({}; starts on it: round-off level)",
+            run.controller
         )
+    } else {
+        format!("distance to the reference ({})", run.controller)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, caption_style())
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
@@ -406,6 +417,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         .configure_mesh()
         .x_desc("step k")
         .y_desc("distance (log scale)")
+        .y_labels(12)
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style(label_style())
