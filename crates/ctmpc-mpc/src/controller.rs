@@ -1115,3 +1115,79 @@ fn in_domain<const N: usize>(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{GeodesicOracle, InputEnergy};
+    use ctmpc_geodesic::GeodesicSettings;
+    use ctmpc_metric::synthesize_lotka_volterra;
+    use ctmpc_model::LotkaVolterra;
+    use nalgebra::vector;
+
+    /// The constraint gradients `S_{i+1}^T dE/dx / r_i` (rollout sensitivities chained with
+    /// the geodesic first variation) and the cost gradient against central finite
+    /// differences of independently re-evaluated energies, on the Lotka-Volterra DCCM
+    /// (state-dependent metric, nonlinear plant).
+    #[test]
+    fn constraint_gradients_match_finite_differences() {
+        let metric = synthesize_lotka_volterra().unwrap();
+        let lv = LotkaVolterra::default();
+        let oracle = GeodesicOracle::new(GeodesicSettings::default()).unwrap();
+        let settings = MpcSettings {
+            horizon: 4,
+            time_budget: None,
+            ..MpcSettings::default()
+        };
+        let mut mpc = CcMpc::new(lv, metric, InputEnergy, oracle, settings).unwrap();
+        let reference: Vec<_> = (0..6)
+            .map(|k| vector![0.99 + 0.01 * k as f64, 0.99])
+            .collect();
+        let forecast = Forecast::new(vec![
+            vector![0.05],
+            vector![0.02],
+            vector![-0.03],
+            vector![0.0],
+        ])
+        .unwrap();
+        mpc.step(0, &vector![1.3, 0.8], &vector![0.05], &forecast, &reference)
+            .unwrap();
+        // A point that is not the optimum, inside U.
+        let (h, n) = (mpc.ws.h, mpc.ws.n);
+        for i in 0..h {
+            mpc.ws.u[i] = vector![0.1 * (i as f64) - 0.12];
+        }
+        rollout(&mpc.plant, &mpc.ws.u, &mpc.ws.nu, &mut mpc.ws.x);
+        mpc.energies(false).unwrap();
+        mpc.ws.lam.iter_mut().for_each(|l| *l = 0.0);
+        mpc.derivatives().unwrap();
+        let base = mpc.ws.u.clone();
+        let eps = 1e-6;
+        for j in 0..n {
+            let mut cp = vec![0.0; h];
+            let mut cm = vec![0.0; h];
+            let mut fp = 0.0;
+            let mut fm = 0.0;
+            for (sign, c, f) in [(1.0, &mut cp, &mut fp), (-1.0, &mut cm, &mut fm)] {
+                mpc.ws.u_trial.copy_from_slice(&base);
+                mpc.ws.u_trial[j][0] += sign * eps; // M = 1
+                rollout(&mpc.plant, &mpc.ws.u_trial, &mpc.ws.nu, &mut mpc.ws.x_trial);
+                mpc.energies(true).unwrap();
+                for i in 0..h {
+                    c[i] = mpc.ws.e_trial[i] / mpc.ws.bound[i] - 1.0;
+                }
+                *f = horizon_cost(&mpc.cost, &mpc.ws.u_trial, &mpc.ws.x_trial);
+            }
+            for i in 0..h {
+                let fd = (cp[i] - cm[i]) / (2.0 * eps);
+                let an = mpc.ws.cgrad[i * n + j];
+                assert!(
+                    (fd - an).abs() <= 1e-5 * (1.0 + an.abs()),
+                    "dc_{i}/du_{j}: fd {fd}, analytic {an}"
+                );
+            }
+            let fd = (fp - fm) / (2.0 * eps);
+            assert!((fd - mpc.ws.grad[j]).abs() < 1e-7);
+        }
+    }
+}
