@@ -369,9 +369,10 @@ pub fn compare_command(
         if n > 1 {
             let _ = writeln!(
                 md,
-                "Mean ± standard deviation over {n} noise realisations (seeds {}..{}); step times are wall-clock per controller call on this machine (2 cores, runs in parallel).\n",
+                "Mean ± standard deviation over {n} noise realisations (seeds {}..{}); step times are wall-clock per controller call on this machine ({} worker thread(s)).\n",
                 scenarios.first().map_or(0, |s| s.disturbance.seed),
-                scenarios.first().map_or(0, |s| s.disturbance.seed) + n as u64 - 1
+                scenarios.first().map_or(0, |s| s.disturbance.seed) + n as u64 - 1,
+                rayon::current_num_threads()
             );
         } else {
             md.push_str("One noise realisation (the scenario's seed); step times are wall-clock per controller call.\n\n");

@@ -32,6 +32,10 @@ struct Cli {
     /// No progress bars.
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Worker threads for Monte Carlo runs (default: one per core). `--threads 1` gives
+    /// step times without contention between runs.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
     /// More log messages on standard error (-v: info, -vv: debug; default: warnings).
     #[arg(long, short, global = true, action = clap::ArgAction::Count)]
     verbose: u8,
@@ -181,6 +185,14 @@ static LOGGER: StderrLogger = StderrLogger;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build_global()
+        {
+            eprintln!("warning: --threads {n} ignored: {e}");
+        }
+    }
     if log::set_logger(&LOGGER).is_ok() {
         log::set_max_level(match cli.verbose {
             0 => log::LevelFilter::Warn,
