@@ -67,7 +67,12 @@ fn pairs<const N: usize>(lo: f64, hi: f64, count: usize, seed: u64) -> Vec<[SVec
         lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
     };
     (0..count)
-        .map(|_| [SVector::from_fn(|_, _| next()), SVector::from_fn(|_, _| next())])
+        .map(|_| {
+            [
+                SVector::from_fn(|_, _| next()),
+                SVector::from_fn(|_, _| next()),
+            ]
+        })
         .collect()
 }
 
@@ -130,29 +135,37 @@ fn bench(c: &mut Criterion) {
     let mut feedback = ContractingFeedback::<2, 1>::new(settings).expect("settings");
     let u_box = BoxSet::cube("U", -1.0, 1.0).expect("box");
     let mut k = 0;
-    c.bench_function(
-        &format!("geodesic/lv/feedback/d{}", settings.degree),
-        |b| {
-            b.iter(|| {
-                let j = k % x_path.len();
-                k += 1;
-                black_box(
-                    feedback
-                        .control(&lv, &x_path[j], &x_star_path[j], &vector![0.0], Some(&u_box))
-                        .expect("control"),
-                )
-            })
-        },
-    );
+    c.bench_function(&format!("geodesic/lv/feedback/d{}", settings.degree), |b| {
+        b.iter(|| {
+            let j = k % x_path.len();
+            k += 1;
+            black_box(
+                feedback
+                    .control(
+                        &lv,
+                        &x_path[j],
+                        &x_star_path[j],
+                        &vector![0.0],
+                        Some(&u_box),
+                    )
+                    .expect("control"),
+            )
+        })
+    });
     let syn_pairs = pairs::<6>(-0.9, 0.9, 64, 11);
     for d in [4usize, 6, 8] {
-        let mut solver = GeodesicSolver::<6>::new(GeodesicSettings::with_degree(d)).expect("settings");
+        let mut solver =
+            GeodesicSolver::<6>::new(GeodesicSettings::with_degree(d)).expect("settings");
         let mut i = 0;
         c.bench_function(&format!("geodesic/n6/cold/d{d}"), |b| {
             b.iter(|| {
                 let [a, bb] = &syn_pairs[i % syn_pairs.len()];
                 i += 1;
-                black_box(solver.solve(&Synthetic6, a, bb, WarmStart::Cold).expect("solve"))
+                black_box(
+                    solver
+                        .solve(&Synthetic6, a, bb, WarmStart::Cold)
+                        .expect("solve"),
+                )
             })
         });
         let mut i = 0;
@@ -164,7 +177,12 @@ fn bench(c: &mut Criterion) {
                 let shift = SVector::<f64, 6>::repeat(t);
                 black_box(
                     solver
-                        .solve(&Synthetic6, a, &(bb * (1.0 - t) + shift * 0.1), WarmStart::Previous)
+                        .solve(
+                            &Synthetic6,
+                            a,
+                            &(bb * (1.0 - t) + shift * 0.1),
+                            WarmStart::Previous,
+                        )
                         .expect("solve"),
                 )
             })

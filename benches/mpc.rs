@@ -15,7 +15,9 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::GeodesicSettings;
 use ctmpc::metric::{synthesize_lotka_volterra, Metric};
-use ctmpc::model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Trajectory};
+use ctmpc::model::{
+    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Trajectory,
+};
 use ctmpc::mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status, StepReport};
 use nalgebra::{vector, SVector};
 
@@ -92,7 +94,14 @@ impl Loop {
     }
 }
 
-fn run(c: &mut Criterion, metric: &Metric<2, 1>, name: &str, h: usize, degree: usize, verify: bool) {
+fn run(
+    c: &mut Criterion,
+    metric: &Metric<2, 1>,
+    name: &str,
+    h: usize,
+    degree: usize,
+    verify: bool,
+) {
     let mut lp = Loop::new(metric, h, degree, verify);
     lp.step(); // past the cold first step
     c.bench_function(name, |b| b.iter(|| lp.step()));
