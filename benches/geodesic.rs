@@ -5,7 +5,8 @@
 //!
 //! `cargo bench --bench geodesic -- --warm-up-time 1 --measurement-time 3`
 
-#![allow(clippy::unwrap_used, clippy::expect_used)]
+// `criterion_group!` generates an undocumented `pub fn`.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::{ContractingFeedback, GeodesicSettings, GeodesicSolver, WarmStart};

@@ -10,7 +10,7 @@
 //! `cargo bench --bench metric -- --warm-up-time 1 --measurement-time 10`
 
 // `criterion_group!` generates an undocumented `pub fn`.
-#![allow(missing_docs)]
+#![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ctmpc::metric::{

@@ -4,7 +4,7 @@
 //! of the controller included (E_0, one warm solve per stage and SQP trial, the
 //! warm-start feedback).
 //!
-//! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 8), no verification;
+//! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 10), no verification;
 //! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
 //! - `mpc/lv/step_d6/N5`: geodesic degree 6.
 //!
