@@ -144,6 +144,11 @@ pub struct GeodesicSolver<const N: usize> {
     active: Vec<bool>,
     hess: DMatrix<f64>,
     chol: DMatrix<f64>,
+    /// `chol` holds the unshifted factor of the full Hessian (no active bound) at an
+    /// earlier iterate of the current solve, usable for a simplified-Newton step.
+    chol_reusable: bool,
+    /// The diagonal shift of the last factorisation.
+    last_shift: f64,
     has_previous: bool,
 }
 
@@ -206,6 +211,8 @@ impl<const N: usize> GeodesicSolver<N> {
             active: vec![false; nv],
             hess: DMatrix::zeros(nv, nv),
             chol: DMatrix::zeros(nv, nv),
+            chol_reusable: false,
+            last_shift: 0.0,
             has_previous: false,
         })
     }
@@ -284,6 +291,8 @@ impl<const N: usize> GeodesicSolver<N> {
     /// repeat
     ///     g, H <- gradient and exact Hessian of E(p) (dM = -M dW M, d2M likewise)
     ///     stop if |p - P(p - g)|_inf <= tol max(1, E)        (P: projection on the box)
+    ///     (simplified Newton: once a step has cut |g| by 100x with no bound active, the
+    ///      next step reuses that Hessian's factor; if it fails, an exact step follows)
     ///     A <- free values at a bound with g pointing outward
     ///     solve (H_FF + tau I) d_F = g_F (tau = 0 unless H_FF is not PD), d_A = g_A / H_AA
     ///     backtrack alpha = 1, 1/2, ... until E(P(p - alpha d)) satisfies Armijo and
@@ -360,6 +369,9 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut iterations = 0;
         let status;
         let mut pg_norm;
+        // Projected gradient norm where the reusable factor was formed.
+        let mut pg_at_factor = f64::INFINITY;
+        self.chol_reusable = false;
         loop {
             iterations += 1;
             self.gradient(metric);
@@ -372,9 +384,22 @@ impl<const N: usize> GeodesicSolver<N> {
                 status = GeodesicStatus::MaxIterations;
                 break;
             }
+            // In the quadratic regime (the last exact step cut the gradient 100x), the
+            // Hessian has barely moved: a simplified-Newton step with its factor saves
+            // the assembly and the factorisation. The stopping test is unchanged.
+            if self.chol_reusable && pg_norm <= 1e-2 * pg_at_factor {
+                if let Some(e) = self.newton_step(metric, &domain, energy, pg_norm, true) {
+                    energy = e;
+                    self.chol_reusable = false;
+                    continue;
+                }
+            }
             self.hessian(metric);
-            match self.newton_step(metric, &domain, energy, pg_norm) {
-                Some(e) => energy = e,
+            match self.newton_step(metric, &domain, energy, pg_norm, false) {
+                Some(e) => {
+                    energy = e;
+                    pg_at_factor = pg_norm;
+                }
                 None => {
                     status = GeodesicStatus::Stalled;
                     break;
@@ -618,13 +643,17 @@ impl<const N: usize> GeodesicSolver<N> {
     }
 
     /// One projected Newton step with backtracking. Returns the new energy, or `None`
-    /// when no step decreases the energy.
+    /// when no step decreases the energy. With `reuse`, the step solves with the factor
+    /// kept in `chol` (a simplified-Newton step) and is refused (`None`) when a bound is
+    /// active; otherwise the current `hess` is factored, and `chol_reusable` records
+    /// whether that factor is of the full, unshifted Hessian.
     fn newton_step<Mt: RiemannianMetric<N> + ?Sized>(
         &mut self,
         metric: &Mt,
         domain: &BoxSet<N>,
         energy: f64,
         pg_norm: f64,
+        reuse: bool,
     ) -> Option<f64> {
         let d = self.degree;
         let nv = (d - 1) * N;
@@ -639,6 +668,23 @@ impl<const N: usize> GeodesicSolver<N> {
                 self.active[i] = (z <= lo + eps && g > 0.0) || (z >= hi - eps && g < 0.0);
             }
         }
+        let any_active = self.active.iter().any(|&a| a);
+        if reuse && any_active {
+            return None;
+        }
+        if !reuse {
+            let factored = self.factor(nv);
+            self.chol_reusable = factored && !any_active && self.last_shift == 0.0;
+            if !factored {
+                return None;
+            }
+        }
+        self.line_search(metric, domain, energy)
+    }
+
+    /// Factor the reduced Hessian (active variables decoupled) into `chol`, with the
+    /// smallest diagonal shift that makes it positive definite (kept in `last_shift`).
+    fn factor(&mut self, nv: usize) -> bool {
         // Reduced Hessian: decouple active variables.
         let mut max_diag: f64 = 0.0;
         for i in 0..nv {
@@ -670,9 +716,19 @@ impl<const N: usize> GeodesicSolver<N> {
                 shift * 10.0
             };
         }
-        if !factored {
-            return None;
-        }
+        self.last_shift = shift;
+        factored
+    }
+
+    /// Solve for the step with `chol` and backtrack (Armijo on the projected path).
+    fn line_search<Mt: RiemannianMetric<N> + ?Sized>(
+        &mut self,
+        metric: &Mt,
+        domain: &BoxSet<N>,
+        energy: f64,
+    ) -> Option<f64> {
+        let d = self.degree;
+        let nv = (d - 1) * N;
         self.step.copy_from(&self.grad);
         cholesky_solve(&self.chol, &mut self.step);
         let mut slope = 0.0;
