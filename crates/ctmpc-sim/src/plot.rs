@@ -111,6 +111,20 @@ fn label_style() -> TextStyle<'static> {
     (FONT, 15).into_font().into()
 }
 
+/// The series legend every chart uses: upper right, on a translucent white box.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> PlotResult {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(legend_style())
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(err)
+}
+
 fn legend_style() -> TextStyle<'static> {
     (FONT, 14).into_font().into()
 }
@@ -181,14 +195,7 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .legend(|(x, y)| {
                 DashedPathElement::new([(x, y), (x + 20, y)], 5, 3, BLACK.stroke_width(1))
             });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(legend_style())
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart)?;
     }
     Ok(())
 }
@@ -273,14 +280,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(legend_style())
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart)?;
     Ok(())
 }
 
@@ -347,14 +347,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
             .label(format!("forecast nu_hat_k{sfx} (made at k-1)"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], fc.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(legend_style())
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart)?;
     Ok(())
 }
 
@@ -469,14 +462,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
                 DashedPathElement::new([(x, y), (x + 20, y)], 5, 3, BLACK.stroke_width(1))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(legend_style())
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart)?;
     Ok(())
 }
 
@@ -635,14 +621,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
             .label(r.controller.clone())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(legend_style())
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart)?;
 
     let (ulo, uhi) = range_with_headroom(
         runs.iter()
@@ -679,14 +658,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
             .label(r.controller.clone())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(legend_style())
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart)?;
     Ok(())
 }
 
