@@ -14,6 +14,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -111,6 +112,37 @@ fn label_style() -> TextStyle<'static> {
     (FONT, 15).into_font().into()
 }
 
+/// A chart over the step axis `0..t` with a linear `y` range `lo..hi`, its mesh drawn in
+/// the style every time plot uses.
+fn time_chart<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: impl AsRef<str>,
+    t: f64,
+    (lo, hi): (f64, f64),
+    y_desc: impl Into<String>,
+    y_labels: usize,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption.as_ref(), caption_style())
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| tidy(*v))
+        .y_labels(y_labels)
+        .label_style(label_style())
+        .axis_desc_style(label_style())
+        .light_line_style(RGBColor(245, 245, 245))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
 /// The series legend every chart uses: upper right, on a translucent white box.
 fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -163,25 +195,7 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
         } else {
             String::new()
         };
-        let mut chart = ChartBuilder::on(panel)
-            .caption(caption, caption_style())
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("step k")
-            .y_desc(label.clone())
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| tidy(*v))
-            .y_labels(6)
-            .label_style(label_style())
-            .axis_desc_style(label_style())
-            .light_line_style(RGBColor(245, 245, 245))
-            .draw()
-            .map_err(err)?;
+        let mut chart = time_chart(panel, caption, t, (lo, hi), label.clone(), 6)?;
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(xs, c.stroke_width(2)))
@@ -214,25 +228,14 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
             .chain(run.input_hi.iter().copied()),
         0.2,
     );
-    let mut chart = ChartBuilder::on(area)
-        .caption(format!("input u_k ({})", run.controller), caption_style())
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("step k")
-        .y_desc("u")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| tidy(*v))
-        .y_labels(8)
-        .label_style(label_style())
-        .axis_desc_style(label_style())
-        .light_line_style(RGBColor(245, 245, 245))
-        .draw()
-        .map_err(err)?;
+    let mut chart = time_chart(
+        area,
+        format!("input u_k ({})", run.controller),
+        t,
+        (lo, hi),
+        "u",
+        8,
+    )?;
     for j in 0..M {
         let c = colour(j);
         let pts: Vec<(f64, f64)> = run.steps.iter().map(|r| (r.k as f64, r.input[j])).collect();
@@ -296,28 +299,8 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
         }),
         0.3,
     );
-    let mut chart = ChartBuilder::on(area)
-        .caption(
-            format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase(),
-            caption_style(),
-        )
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("step k")
-        .y_desc("nu")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| tidy(*v))
-        .y_labels(8)
-        .label_style(label_style())
-        .axis_desc_style(label_style())
-        .light_line_style(RGBColor(245, 245, 245))
-        .draw()
-        .map_err(err)?;
+    let caption = format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase();
+    let mut chart = time_chart(area, caption, t, (lo, hi), "nu", 8)?;
     for j in 0..P {
         let sfx = if P == 1 {
             String::new()
