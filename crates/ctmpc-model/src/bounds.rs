@@ -154,3 +154,10 @@ pub fn vector_from_slice<const D: usize>(
     check_finite(what, &z)?;
     Ok(z)
 }
+
+/// A box from parameters that the plants' `validate` checks have passed. For
+/// parameters that were not validated the box may be empty (`lo > hi`); every
+/// [`BoxSet::check`] against it then fails with a typed error instead of panicking.
+pub(crate) fn box_or_degenerate<const D: usize>(b: Result<BoxSet<D>, ModelError>) -> BoxSet<D> {
+    b.unwrap_or_else(|_| BoxSet::empty())
+}

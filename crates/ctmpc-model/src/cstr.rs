@@ -3,7 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::lotka_volterra::box_or_degenerate;
+use crate::bounds::box_or_degenerate;
 use crate::{BoxSet, ModelError, Plant, Real};
 
 /// Which measured disturbance enters the CSTR as the exogenous input `nu`.

@@ -3,6 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+use crate::bounds::box_or_degenerate;
 use crate::{BoxSet, ModelError, Plant, Real};
 
 /// The paper's discrete Lotka-Volterra predator-prey model (Section V, eq. sim:sys):
@@ -129,11 +130,4 @@ impl Plant<2, 1, 1> for LotkaVolterra {
     fn state_labels(&self) -> Vec<String> {
         vec!["x1 (predator)".into(), "x2 (prey)".into()]
     }
-}
-
-/// A box from parameters that [`LotkaVolterra::validate`]-style checks have passed. For
-/// parameters that were not validated the box may be empty (`lo > hi`); every
-/// [`BoxSet::check`] against it then fails with a typed error instead of panicking.
-pub(crate) fn box_or_degenerate<const D: usize>(b: Result<BoxSet<D>, ModelError>) -> BoxSet<D> {
-    b.unwrap_or_else(|_| BoxSet::empty())
 }
