@@ -3,10 +3,10 @@
 
 use ctmpc_metric::RiemannianMetric;
 use ctmpc_model::BoxSet;
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{DMatrix, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::linalg::{cholesky_into, cholesky_solve};
+use crate::linalg::{block_cholesky, block_cholesky_solve};
 use crate::nodes::{barycentric_weights, lagrange_matrices, legendre_lobatto};
 use crate::{Endpoint, GeodesicError, GeodesicSettings};
 
@@ -110,8 +110,9 @@ impl<const N: usize> GeodesicReport<N> {
 /// - the `K x (D + 1)` interpolation and differentiation matrices;
 /// - node values of the current and trial paths, the path and its `s`-derivative at the
 ///   quadrature nodes, `M` and the per-node Hessian blocks (`K` small fixed-size matrices);
-/// - the `(D - 1) N` gradient, step and active-set vectors and the dense Hessian and its
-///   Cholesky factor;
+/// - the gradient and step (one `N`-vector per interior node), the `(D - 1) N` active-set
+///   flags, and the dense Hessian and its Cholesky factor as `(D - 1) x (D - 1)` arrays of
+///   `N x N` blocks (see [`crate::linalg`]);
 /// - the last path, for [`WarmStart::Previous`].
 #[derive(Debug, Clone)]
 pub struct GeodesicSolver<const N: usize> {
@@ -124,6 +125,8 @@ pub struct GeodesicSolver<const N: usize> {
     phi: DMatrix<f64>,
     psi: DMatrix<f64>,
     psi_t: DMatrix<f64>,
+    /// The interior columns `1..D` of `psi`, row-major (`K x (D - 1)`), for the Hessian.
+    psi_int: Vec<f64>,
     identity: bool,
     nodes: Vec<SVector<f64, N>>,
     trial: Vec<SVector<f64, N>>,
@@ -139,11 +142,12 @@ pub struct GeodesicSolver<const N: usize> {
     blk_a: Vec<SMatrix<f64, N, N>>,
     blk_b: Vec<SMatrix<f64, N, N>>,
     blk_c: Vec<SMatrix<f64, N, N>>,
-    grad: DVector<f64>,
-    step: DVector<f64>,
+    grad: Vec<SVector<f64, N>>,
+    step: Vec<SVector<f64, N>>,
     active: Vec<bool>,
-    hess: DMatrix<f64>,
-    chol: DMatrix<f64>,
+    hess: Vec<SMatrix<f64, N, N>>,
+    chol: Vec<SMatrix<f64, N, N>>,
+    chol_dinv: Vec<SMatrix<f64, N, N>>,
     /// `chol` holds the unshifted factor of the full Hessian (no active bound) at an
     /// earlier iterate of the current solve, usable for a simplified-Newton step.
     chol_reusable: bool,
@@ -181,6 +185,13 @@ impl<const N: usize> GeodesicSolver<N> {
         let (phi, psi) = lagrange_matrices(&interp_s, &lambda, &quad_s);
         let identity = k == degree + 1;
         let nv = (degree - 1) * N;
+        let nd = degree - 1;
+        let mut psi_int = Vec::with_capacity(k * nd);
+        for q in 0..k {
+            for j in 1..degree {
+                psi_int.push(psi[(q, j)]);
+            }
+        }
         Ok(Self {
             settings,
             degree,
@@ -191,6 +202,7 @@ impl<const N: usize> GeodesicSolver<N> {
             phi,
             psi_t: psi.transpose(),
             psi,
+            psi_int,
             identity,
             nodes: vec![SVector::zeros(); degree + 1],
             trial: vec![SVector::zeros(); degree + 1],
@@ -206,11 +218,12 @@ impl<const N: usize> GeodesicSolver<N> {
             blk_a: vec![SMatrix::zeros(); k],
             blk_b: vec![SMatrix::zeros(); k],
             blk_c: vec![SMatrix::zeros(); k],
-            grad: DVector::zeros(nv),
-            step: DVector::zeros(nv),
+            grad: vec![SVector::zeros(); nd],
+            step: vec![SVector::zeros(); nd],
             active: vec![false; nv],
-            hess: DMatrix::zeros(nv, nv),
-            chol: DMatrix::zeros(nv, nv),
+            hess: vec![SMatrix::zeros(); nd * nd],
+            chol: vec![SMatrix::zeros(); nd * nd],
+            chol_dinv: vec![SMatrix::zeros(); nd],
             chol_reusable: false,
             last_shift: 0.0,
             has_previous: false,
@@ -530,9 +543,7 @@ impl<const N: usize> GeodesicSolver<N> {
             if self.identity {
                 gj += self.cgrad[j];
             }
-            for a in 0..N {
-                self.grad[(j - 1) * N + a] = gj[a];
-            }
+            self.grad[j - 1] = gj;
         }
     }
 
@@ -565,38 +576,50 @@ impl<const N: usize> GeodesicSolver<N> {
             self.blk_c[q] = s * w;
         }
         let d = self.degree;
-        // Hessian blocks (j, l), j <= l, interior.
-        for j in 1..d {
-            for l in j..d {
-                let mut h = SMatrix::<f64, N, N>::zeros();
-                let (cj, cl) = (self.psi.column(j), self.psi.column(l));
-                for ((a, &pj), &pl) in self.blk_a.iter().zip(cj.iter()).zip(cl.iter()) {
-                    h += a * (pj * pl);
+        let nd = d - 1;
+        // Lower block triangle (j >= l) of the Hessian over the interior nodes:
+        // H_jl = sum_q [psi_qj psi_ql A_q + psi_qj phi_ql B_q + phi_qj psi_ql B_q^T
+        //               + phi_qj phi_ql C_q].
+        for h in self.hess.iter_mut() {
+            *h = SMatrix::zeros();
+        }
+        if self.identity {
+            // The E_vv part as K rank-one block updates over contiguous rows of psi.
+            for q in 0..k {
+                let row = &self.psi_int[q * nd..(q + 1) * nd];
+                let a = self.blk_a[q];
+                for (j, &pj) in row.iter().enumerate() {
+                    let u = a * pj;
+                    let hrow = &mut self.hess[j * nd..j * nd + j + 1];
+                    for (h, &pl) in hrow.iter_mut().zip(row) {
+                        *h += u * pl;
+                    }
                 }
-                for q in 0..k {
-                    if !self.identity {
+            }
+            // Phi = I: q = l in the E_vc term, q = j in the E_cv term, E_cc on the diagonal.
+            for j in 1..d {
+                for l in 1..=j {
+                    let h = &mut self.hess[(j - 1) * nd + (l - 1)];
+                    *h += self.blk_b[l] * self.psi[(l, j)];
+                    *h += self.blk_b[j].transpose() * self.psi[(j, l)];
+                    if j == l {
+                        *h += self.blk_c[j];
+                    }
+                }
+            }
+        } else {
+            for j in 1..d {
+                for l in 1..=j {
+                    let mut h = SMatrix::<f64, N, N>::zeros();
+                    for q in 0..k {
                         let (pj, pl) = (self.psi[(q, j)], self.psi[(q, l)]);
-                        let fj = self.phi[(q, j)];
-                        let fl = self.phi[(q, l)];
+                        let (fj, fl) = (self.phi[(q, j)], self.phi[(q, l)]);
+                        h += self.blk_a[q] * (pj * pl);
                         h += self.blk_b[q] * (pj * fl);
                         h += self.blk_b[q].transpose() * (fj * pl);
                         h += self.blk_c[q] * (fj * fl);
                     }
-                }
-                if self.identity {
-                    // Phi = I: q = l in the E_vc term, q = j in the E_cv term.
-                    h += self.blk_b[l] * self.psi[(l, j)];
-                    h += self.blk_b[j].transpose() * self.psi[(j, l)];
-                    if j == l {
-                        h += self.blk_c[j];
-                    }
-                }
-                let (r0, c0) = ((j - 1) * N, (l - 1) * N);
-                for a in 0..N {
-                    for b in 0..N {
-                        self.hess[(r0 + a, c0 + b)] = h[(a, b)];
-                        self.hess[(c0 + b, r0 + a)] = h[(a, b)];
-                    }
+                    self.hess[(j - 1) * nd + (l - 1)] = h;
                 }
             }
         }
@@ -619,9 +642,8 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut norm: f64 = 0.0;
         for j in 1..self.degree {
             for a in 0..N {
-                let i = (j - 1) * N + a;
                 let z = self.nodes[j][a];
-                let g = self.grad[i];
+                let g = self.grad[j - 1][a];
                 let p = (z - g).clamp(domain.lo()[a], domain.hi()[a]);
                 norm = norm.max((z - p).abs());
             }
@@ -656,7 +678,6 @@ impl<const N: usize> GeodesicSolver<N> {
         reuse: bool,
     ) -> Option<f64> {
         let d = self.degree;
-        let nv = (d - 1) * N;
         // Active set (Bertsekas' epsilon-active bounds).
         for j in 1..d {
             for a in 0..N {
@@ -664,7 +685,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 let (lo, hi) = (domain.lo()[a], domain.hi()[a]);
                 let eps = pg_norm.min(1e-3 * (hi - lo));
                 let z = self.nodes[j][a];
-                let g = self.grad[i];
+                let g = self.grad[j - 1][a];
                 self.active[i] = (z <= lo + eps && g > 0.0) || (z >= hi - eps && g < 0.0);
             }
         }
@@ -673,7 +694,7 @@ impl<const N: usize> GeodesicSolver<N> {
             return None;
         }
         if !reuse {
-            let factored = self.factor(nv);
+            let factored = self.factor();
             self.chol_reusable = factored && !any_active && self.last_shift == 0.0;
             if !factored {
                 return None;
@@ -684,29 +705,39 @@ impl<const N: usize> GeodesicSolver<N> {
 
     /// Factor the reduced Hessian (active variables decoupled) into `chol`, with the
     /// smallest diagonal shift that makes it positive definite (kept in `last_shift`).
-    fn factor(&mut self, nv: usize) -> bool {
-        // Reduced Hessian: decouple active variables.
+    fn factor(&mut self) -> bool {
+        let nd = self.degree - 1;
         let mut max_diag: f64 = 0.0;
-        for i in 0..nv {
-            max_diag = max_diag.max(self.hess[(i, i)].abs());
+        for j in 0..nd {
+            let h = &self.hess[j * nd + j];
+            for a in 0..N {
+                max_diag = max_diag.max(h[(a, a)].abs());
+            }
         }
         if !(max_diag > 0.0 && max_diag.is_finite()) {
             max_diag = 1.0;
         }
-        for i in 0..nv {
-            if self.active[i] {
-                let hii = self.hess[(i, i)];
-                for r in 0..nv {
-                    self.hess[(r, i)] = 0.0;
-                    self.hess[(i, r)] = 0.0;
+        // Reduced Hessian: decouple active variables (zero their row and column in the
+        // lower block triangle, keep a positive diagonal).
+        for j in 0..nd {
+            for a in 0..N {
+                if !self.active[j * N + a] {
+                    continue;
                 }
-                self.hess[(i, i)] = if hii > 0.0 { hii } else { max_diag };
+                let hii = self.hess[j * nd + j][(a, a)];
+                for l in 0..=j {
+                    self.hess[j * nd + l].row_mut(a).fill(0.0);
+                }
+                for r in j..nd {
+                    self.hess[r * nd + j].column_mut(a).fill(0.0);
+                }
+                self.hess[j * nd + j][(a, a)] = if hii > 0.0 { hii } else { max_diag };
             }
         }
         let mut shift = 0.0;
         let mut factored = false;
         for _ in 0..40 {
-            if cholesky_into(&self.hess, shift, &mut self.chol) {
+            if block_cholesky(&self.hess, nd, shift, &mut self.chol, &mut self.chol_dinv) {
                 factored = true;
                 break;
             }
@@ -728,13 +759,14 @@ impl<const N: usize> GeodesicSolver<N> {
         energy: f64,
     ) -> Option<f64> {
         let d = self.degree;
-        let nv = (d - 1) * N;
-        self.step.copy_from(&self.grad);
-        cholesky_solve(&self.chol, &mut self.step);
+        self.step.copy_from_slice(&self.grad);
+        block_cholesky_solve(&self.chol, &self.chol_dinv, &mut self.step);
         let mut slope = 0.0;
-        for i in 0..nv {
-            if !self.active[i] {
-                slope += self.grad[i] * self.step[i];
+        for (j, (g, st)) in self.grad.iter().zip(&self.step).enumerate() {
+            for a in 0..N {
+                if !self.active[j * N + a] {
+                    slope += g[a] * st[a];
+                }
             }
         }
         let sigma = self.settings.armijo;
@@ -748,9 +780,10 @@ impl<const N: usize> GeodesicSolver<N> {
                 for a in 0..N {
                     let i = (j - 1) * N + a;
                     let z = p[a];
-                    let zn = (z - alpha * self.step[i]).clamp(domain.lo()[a], domain.hi()[a]);
+                    let zn =
+                        (z - alpha * self.step[j - 1][a]).clamp(domain.lo()[a], domain.hi()[a]);
                     if self.active[i] {
-                        active_decrease += self.grad[i] * (z - zn);
+                        active_decrease += self.grad[j - 1][a] * (z - zn);
                     }
                     p[a] = zn;
                 }

@@ -194,13 +194,38 @@ fn push_compositions(remaining: u32, pos: usize, current: &mut Vec<u32>, out: &m
     current[pos] = 0;
 }
 
-/// `x^p` for a small non-negative integer power.
+/// `x^p` for a small non-negative integer power, by binary exponentiation inline (the
+/// algorithm of `f64::powi`, without its library call: this runs in the geodesic solver's
+/// innermost loop).
 #[inline]
 fn powu(x: f64, p: u32) -> f64 {
-    match p {
-        0 => 1.0,
-        1 => x,
-        2 => x * x,
-        _ => x.powi(p as i32),
+    let (mut base, mut e, mut r) = (x, p, 1.0);
+    while e > 0 {
+        if e & 1 == 1 {
+            r *= base;
+        }
+        e >>= 1;
+        if e > 0 {
+            base *= base;
+        }
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::powu;
+
+    #[test]
+    fn powu_matches_powi() {
+        for &x in &[0.0, -0.0, 1.0, -1.3, 0.37, 2.5, 1e-3, -7.0] {
+            for p in 0..12u32 {
+                let (a, b) = (powu(x, p), f64::powi(x, p as i32));
+                assert!(
+                    (a - b).abs() <= 1e-15 * b.abs(),
+                    "x = {x}, p = {p}: {a} vs {b}"
+                );
+            }
+        }
     }
 }
