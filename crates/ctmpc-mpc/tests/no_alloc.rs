@@ -6,6 +6,7 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::{forecast, linear_metric, linear_reference, Linear};
@@ -16,9 +17,17 @@ use nalgebra::vector;
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Count only on the thread under test: the test harness allocates on its own threads
+    // at any time (a global count made this test fail intermittently on a loaded machine).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -47,9 +56,11 @@ fn warm_steps_do_not_allocate() {
     for k in 0..30 {
         let nu = vector![nus[k]];
         let before = ALLOCS.load(Ordering::Relaxed);
+        COUNTING.with(|c| c.set(true));
         let (u, rep) = mpc
             .step(k, &x, &nu, &forecasts[k], &reference[k..])
             .unwrap();
+        COUNTING.with(|c| c.set(false));
         let during = ALLOCS.load(Ordering::Relaxed) - before;
         if rep.status == Status::Solved {
             solved += 1;

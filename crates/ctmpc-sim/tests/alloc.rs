@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ctmpc_model::{Disturbance, ForecastModel, LotkaVolterra, Signal, Trajectory};
@@ -12,9 +13,17 @@ use nalgebra::{vector, SVector};
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Count only on the thread under test: the test harness allocates on its own threads
+    // at any time (a global count made this test fail intermittently on a loaded machine).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -54,8 +63,11 @@ fn allocations_of_a_run(steps: usize) -> usize {
         forecast_model: ForecastModel::Deterministic,
     };
     let before = ALLOCATIONS.load(Ordering::Relaxed);
-    let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None).unwrap();
+    COUNTING.with(|c| c.set(true));
+    let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None);
+    COUNTING.with(|c| c.set(false));
     let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let run = run.unwrap();
     assert_eq!(run.steps.len(), steps);
     after - before
 }
