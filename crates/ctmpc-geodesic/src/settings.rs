@@ -22,8 +22,17 @@ pub struct GeodesicSettings {
     /// then not constrained to the domain.
     pub nodes: usize,
     /// Convergence tolerance on the infinity norm of the projected gradient of the discrete
-    /// energy with respect to the free node values, relative to `max(1, E)`.
+    /// energy with respect to the free node values, in state units, relative to
+    /// `max(1, E)`. The solve stops when the projected gradient is below
+    /// `min(tolerance max(1, E), relative_tolerance sqrt(E))`.
     pub tolerance: f64,
+    /// Tolerance relative to `sqrt(E)`, the scale of the gradient and of the first
+    /// variation `dE/dx` (both are linear in the path derivative). It binds only at small
+    /// distances (`sqrt(E) < tolerance / relative_tolerance`, i.e. `d < 1e-2` with the
+    /// defaults), where an absolute tolerance alone would let the first variation lose
+    /// its relative accuracy as `d -> 0` (it is what the MPC differentiates near the
+    /// reference).
+    pub relative_tolerance: f64,
     /// Cap on Newton iterations (each iteration evaluates the gradient once).
     pub max_iterations: usize,
     /// Cap on backtracking halvings in one line search.
@@ -38,6 +47,7 @@ impl Default for GeodesicSettings {
             degree: 10,
             nodes: 11,
             tolerance: 1e-8,
+            relative_tolerance: 1e-6,
             max_iterations: 50,
             max_line_search: 30,
             armijo: 1e-4,
@@ -64,7 +74,8 @@ impl GeodesicSettings {
     ///
     /// # Errors
     /// [`GeodesicError::InvalidSettings`] naming the field: `degree < 2` or `> 64`,
-    /// `nodes < degree + 1` or `> 512`, a tolerance that is not finite and positive,
+    /// `nodes < degree + 1` or `> 512`, a tolerance or relative tolerance that is not
+    /// finite and positive,
     /// `max_iterations == 0`, or `armijo` outside `(0, 1/2)`.
     pub fn validate(&self) -> Result<(), GeodesicError> {
         let bad = |field, value: f64, reason| {
@@ -93,6 +104,13 @@ impl GeodesicSettings {
                 "tolerance",
                 self.tolerance,
                 "must be finite and positive (e.g. 1e-8)",
+            );
+        }
+        if !(self.relative_tolerance.is_finite() && self.relative_tolerance > 0.0) {
+            return bad(
+                "relative_tolerance",
+                self.relative_tolerance,
+                "must be finite and positive (e.g. 1e-6)",
             );
         }
         if self.max_iterations == 0 {

@@ -128,8 +128,18 @@ pub struct GeodesicSolver<const N: usize> {
     /// The interior columns `1..D` of `psi`, row-major (`K x (D - 1)`), for the Hessian.
     psi_int: Vec<f64>,
     identity: bool,
+    /// `gamma(0) = x*` of the current solve: the origin of the node offsets.
+    origin: SVector<f64, N>,
+    /// The domain, absolute and as offset bounds `lo - x*`, `hi - x*` for the offsets.
+    lo_abs: SVector<f64, N>,
+    hi_abs: SVector<f64, N>,
+    lo_off: SVector<f64, N>,
+    hi_off: SVector<f64, N>,
+    /// Node offsets `p_j - x*` of the current and trial paths (the unknowns).
     nodes: Vec<SVector<f64, N>>,
     trial: Vec<SVector<f64, N>>,
+    /// Absolute node values `p_j` of the last solve (for the accessors).
+    abs_nodes: Vec<SVector<f64, N>>,
     c: Vec<SVector<f64, N>>,
     v: Vec<SVector<f64, N>>,
     m: Vec<SMatrix<f64, N, N>>,
@@ -204,8 +214,14 @@ impl<const N: usize> GeodesicSolver<N> {
             psi,
             psi_int,
             identity,
+            origin: SVector::zeros(),
+            lo_abs: SVector::zeros(),
+            hi_abs: SVector::zeros(),
+            lo_off: SVector::zeros(),
+            hi_off: SVector::zeros(),
             nodes: vec![SVector::zeros(); degree + 1],
             trial: vec![SVector::zeros(); degree + 1],
+            abs_nodes: vec![SVector::zeros(); degree + 1],
             c: vec![SVector::zeros(); k],
             v: vec![SVector::zeros(); k],
             m: vec![SMatrix::zeros(); k],
@@ -263,7 +279,7 @@ impl<const N: usize> GeodesicSolver<N> {
     /// The path's values at the interpolation nodes (`p_0 = x*`, `p_D = x`) after the
     /// last solve.
     pub fn node_values(&self) -> &[SVector<f64, N>] {
-        &self.nodes
+        &self.abs_nodes
     }
 
     /// The path `gamma(s_k)` at the quadrature nodes after the last solve.
@@ -285,10 +301,10 @@ impl<const N: usize> GeodesicSolver<N> {
         for (j, &sj) in self.interp_s.iter().enumerate() {
             let diff = s - sj;
             if diff.abs() <= 1e-15 {
-                return self.nodes[j];
+                return self.abs_nodes[j];
             }
             let r = self.lambda[j] / diff;
-            num += self.nodes[j] * r;
+            num += self.abs_nodes[j] * r;
             den += r;
         }
         num / den
@@ -300,12 +316,14 @@ impl<const N: usize> GeodesicSolver<N> {
     ///
     /// Algorithm (projected Newton, Bertsekas 1982):
     /// ```text
-    /// p <- straight line or shifted previous path
+    /// p <- straight line or shifted previous path       (unknowns: offsets p_j - x*)
     /// repeat
     ///     g, H <- gradient and exact Hessian of E(p) (dM = -M dW M, d2M likewise)
-    ///     stop if |p - P(p - g)|_inf <= tol max(1, E)        (P: projection on the box)
-    ///     (simplified Newton: once a step has cut |g| by 100x with no bound active, the
-    ///      next step reuses that Hessian's factor; if it fails, an exact step follows)
+    ///     stop if |p - P(p - g)|_inf <= min(tol max(1, E), rel_tol sqrt(E))
+    ///                                                        (P: projection on the box)
+    ///     (simplified Newton: while the last step has cut |g| by 100x and no bound is
+    ///      active, the step reuses the last Hessian factor; if it fails, an exact step
+    ///      follows)
     ///     A <- free values at a bound with g pointing outward
     ///     solve (H_FF + tau I) d_F = g_F (tau = 0 unless H_FF is not PD), d_A = g_A / H_AA
     ///     backtrack alpha = 1, 1/2, ... until E(P(p - alpha d)) satisfies Armijo and
@@ -317,6 +335,16 @@ impl<const N: usize> GeodesicSolver<N> {
     /// [`GeodesicError::OutsideDomain`] for an endpoint outside `metric.domain()`,
     /// [`GeodesicError::NotPositiveDefinite`] when `W` is not positive definite at a node
     /// of the straight line (inside the domain, so the metric is invalid there).
+    ///
+    /// # Accuracy at small distances
+    /// The unknowns are the offsets `p_j - x*` of the nodes, so the path derivative
+    /// `c_s = sum_j psi_j (p_j - x*)` carries round-off relative to `d`, not to `|x*|`, and
+    /// the stopping test tightens with `sqrt(E)`, the scale of the first variation
+    /// `dE/dx` ([`GeodesicSettings::relative_tolerance`]): distance and first variation
+    /// keep their relative accuracy down to
+    /// distances near the round-off of the endpoints themselves (`x - x*` is formed once,
+    /// in absolute coordinates). `x = x*` gives the straight (constant) path, `E = 0`, in
+    /// one iteration.
     pub fn solve<Mt: RiemannianMetric<N> + ?Sized>(
         &mut self,
         metric: &Mt,
@@ -330,21 +358,28 @@ impl<const N: usize> GeodesicSolver<N> {
         check_domain(&domain, Endpoint::Reference, x_star)?;
         check_domain(&domain, Endpoint::State, x)?;
         let d = self.degree;
+        self.origin = *x_star;
+        self.lo_abs = *domain.lo();
+        self.hi_abs = *domain.hi();
+        self.lo_off = domain.lo() - x_star;
+        self.hi_off = domain.hi() - x_star;
+        let e_new = x - x_star;
 
-        // Initial path.
+        // Initial path, in offsets from x*.
         let mut used = WarmStart::Cold;
         let mut energy = f64::NAN;
-        if start == WarmStart::Previous && self.has_previous {
-            let dx_star = x_star - self.nodes[0];
-            let dx = x - self.nodes[d];
+        let zero_length = e_new.iter().all(|&v| v == 0.0);
+        if start == WarmStart::Previous && self.has_previous && !zero_length {
+            // p'_j = p_j + (1 - s_j) dx* + s_j dx, i.e. offsets move by s_j (e_new - e_old).
+            let de = e_new - self.nodes[d];
             for j in 0..=d {
                 let s = self.interp_s[j];
-                let p = self.nodes[j] + dx_star * (1.0 - s) + dx * s;
-                self.trial[j] = domain.project(&p);
+                let p = self.nodes[j] + de * s;
+                self.trial[j] = clamp(&p, &self.lo_off, &self.hi_off);
             }
-            self.trial[0] = *x_star;
-            self.trial[d] = *x;
-            if let Ok(e) = self.evaluate_trial(metric, &domain) {
+            self.trial[0] = SVector::zeros();
+            self.trial[d] = e_new;
+            if let Ok(e) = self.evaluate_trial(metric) {
                 self.accept_trial();
                 energy = e;
                 used = WarmStart::Previous;
@@ -353,12 +388,11 @@ impl<const N: usize> GeodesicSolver<N> {
         self.has_previous = false;
         if used == WarmStart::Cold {
             for j in 0..=d {
-                let s = self.interp_s[j];
-                self.trial[j] = x_star + (x - x_star) * s;
+                self.trial[j] = e_new * self.interp_s[j];
             }
-            self.trial[0] = *x_star;
-            self.trial[d] = *x;
-            match self.evaluate_trial(metric, &domain) {
+            self.trial[0] = SVector::zeros();
+            self.trial[d] = e_new;
+            match self.evaluate_trial(metric) {
                 Ok(e) => {
                     self.accept_trial();
                     energy = e;
@@ -379,17 +413,18 @@ impl<const N: usize> GeodesicSolver<N> {
         }
 
         let tol = self.settings.tolerance;
+        let rel_tol = self.settings.relative_tolerance;
         let mut iterations = 0;
         let status;
         let mut pg_norm;
-        // Projected gradient norm where the reusable factor was formed.
-        let mut pg_at_factor = f64::INFINITY;
+        // Projected gradient norm at the previous step.
+        let mut pg_at_step = f64::INFINITY;
         self.chol_reusable = false;
         loop {
             iterations += 1;
             self.gradient(metric);
-            pg_norm = self.projected_gradient_norm(&domain);
-            if pg_norm <= tol * energy.max(1.0) {
+            pg_norm = self.projected_gradient_norm();
+            if pg_norm <= (tol * energy.max(1.0)).min(rel_tol * energy.max(0.0).sqrt()) {
                 status = GeodesicStatus::Converged;
                 break;
             }
@@ -397,22 +432,21 @@ impl<const N: usize> GeodesicSolver<N> {
                 status = GeodesicStatus::MaxIterations;
                 break;
             }
-            // In the quadratic regime (the last exact step cut the gradient 100x), the
-            // Hessian has barely moved: a simplified-Newton step with its factor saves
-            // the assembly and the factorisation. The stopping test is unchanged.
-            if self.chol_reusable && pg_norm <= 1e-2 * pg_at_factor {
-                if let Some(e) = self.newton_step(metric, &domain, energy, pg_norm, true) {
+            // In the quadratic regime (the last step cut the gradient 100x), the Hessian
+            // has barely moved: a simplified-Newton step with the kept factor saves the
+            // assembly and the factorisation, and is repeated while each such step still
+            // cuts the gradient 100x. The stopping test is unchanged.
+            let previous = pg_at_step;
+            pg_at_step = pg_norm;
+            if self.chol_reusable && pg_norm <= 1e-2 * previous {
+                if let Some(e) = self.newton_step(metric, energy, pg_norm, true) {
                     energy = e;
-                    self.chol_reusable = false;
                     continue;
                 }
             }
             self.hessian(metric);
-            match self.newton_step(metric, &domain, energy, pg_norm, false) {
-                Some(e) => {
-                    energy = e;
-                    pg_at_factor = pg_norm;
-                }
+            match self.newton_step(metric, energy, pg_norm, false) {
+                Some(e) => energy = e,
                 None => {
                     status = GeodesicStatus::Stalled;
                     break;
@@ -421,7 +455,12 @@ impl<const N: usize> GeodesicSolver<N> {
         }
 
         let (de_dx_star, de_dx) = self.endpoint_gradients();
-        let active_bounds = self.count_active(&domain);
+        let active_bounds = self.count_active();
+        for j in 0..=d {
+            self.abs_nodes[j] = clamp(&(self.origin + self.nodes[j]), &self.lo_abs, &self.hi_abs);
+        }
+        self.abs_nodes[0] = *x_star;
+        self.abs_nodes[d] = *x;
         let mut domain_excursion: f64 = 0.0;
         for c in &self.c {
             for a in 0..N {
@@ -445,11 +484,11 @@ impl<const N: usize> GeodesicSolver<N> {
         })
     }
 
-    /// Evaluate the trial node values: path at the quadrature nodes, `M` there, energy.
+    /// Evaluate the trial node offsets: path at the quadrature nodes (absolute), its
+    /// derivative (from the offsets), `M` there, energy.
     fn evaluate_trial<Mt: RiemannianMetric<N> + ?Sized>(
         &mut self,
         metric: &Mt,
-        domain: &BoxSet<N>,
     ) -> Result<f64, NodeFailure> {
         let k = self.quad_s.len();
         let dp1 = self.degree + 1;
@@ -460,13 +499,15 @@ impl<const N: usize> GeodesicSolver<N> {
             for (p, &ps) in self.trial.iter().zip(self.psi_t.column(q).iter()) {
                 vq += p * ps;
             }
-            if !self.identity {
+            if self.identity {
+                // The interpolation node itself, kept in the domain (the offset bounds
+                // hold it there up to one rounding of the sum).
+                cq = clamp(&(self.origin + self.trial[q]), &self.lo_abs, &self.hi_abs);
+            } else {
                 for j in 0..dp1 {
                     cq += self.trial[j] * self.phi[(q, j)];
                 }
-            }
-            if self.identity {
-                cq = self.trial[q];
+                cq += self.origin;
             }
             self.tc[q] = cq;
             self.tv[q] = vq;
@@ -474,7 +515,6 @@ impl<const N: usize> GeodesicSolver<N> {
         // With K = D + 1 the quadrature nodes are the interpolation nodes, which the
         // projection keeps in the domain. With K > D + 1 the nodes between them may
         // overshoot it by the interpolation error; W must be positive definite there.
-        let _ = domain;
         let mut e = 0.0;
         for q in 0..k {
             let cq = self.tc[q];
@@ -638,25 +678,25 @@ impl<const N: usize> GeodesicSolver<N> {
         (g0, gd)
     }
 
-    fn projected_gradient_norm(&self, domain: &BoxSet<N>) -> f64 {
+    fn projected_gradient_norm(&self) -> f64 {
         let mut norm: f64 = 0.0;
         for j in 1..self.degree {
             for a in 0..N {
                 let z = self.nodes[j][a];
                 let g = self.grad[j - 1][a];
-                let p = (z - g).clamp(domain.lo()[a], domain.hi()[a]);
+                let p = (z - g).clamp(self.lo_off[a], self.hi_off[a]);
                 norm = norm.max((z - p).abs());
             }
         }
         norm
     }
 
-    fn count_active(&self, domain: &BoxSet<N>) -> usize {
+    fn count_active(&self) -> usize {
         let mut n = 0;
         for j in 1..self.degree {
             for a in 0..N {
                 let z = self.nodes[j][a];
-                if z <= domain.lo()[a] || z >= domain.hi()[a] {
+                if z <= self.lo_off[a] || z >= self.hi_off[a] {
                     n += 1;
                 }
             }
@@ -672,7 +712,6 @@ impl<const N: usize> GeodesicSolver<N> {
     fn newton_step<Mt: RiemannianMetric<N> + ?Sized>(
         &mut self,
         metric: &Mt,
-        domain: &BoxSet<N>,
         energy: f64,
         pg_norm: f64,
         reuse: bool,
@@ -682,7 +721,7 @@ impl<const N: usize> GeodesicSolver<N> {
         for j in 1..d {
             for a in 0..N {
                 let i = (j - 1) * N + a;
-                let (lo, hi) = (domain.lo()[a], domain.hi()[a]);
+                let (lo, hi) = (self.lo_off[a], self.hi_off[a]);
                 let eps = pg_norm.min(1e-3 * (hi - lo));
                 let z = self.nodes[j][a];
                 let g = self.grad[j - 1][a];
@@ -700,7 +739,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 return None;
             }
         }
-        self.line_search(metric, domain, energy)
+        self.line_search(metric, energy)
     }
 
     /// Factor the reduced Hessian (active variables decoupled) into `chol`, with the
@@ -755,7 +794,6 @@ impl<const N: usize> GeodesicSolver<N> {
     fn line_search<Mt: RiemannianMetric<N> + ?Sized>(
         &mut self,
         metric: &Mt,
-        domain: &BoxSet<N>,
         energy: f64,
     ) -> Option<f64> {
         let d = self.degree;
@@ -781,7 +819,7 @@ impl<const N: usize> GeodesicSolver<N> {
                     let i = (j - 1) * N + a;
                     let z = p[a];
                     let zn =
-                        (z - alpha * self.step[j - 1][a]).clamp(domain.lo()[a], domain.hi()[a]);
+                        (z - alpha * self.step[j - 1][a]).clamp(self.lo_off[a], self.hi_off[a]);
                     if self.active[i] {
                         active_decrease += self.grad[j - 1][a] * (z - zn);
                     }
@@ -790,7 +828,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 self.trial[j] = p;
             }
             let predicted = alpha * slope + active_decrease;
-            if let Ok(e) = self.evaluate_trial(metric, domain) {
+            if let Ok(e) = self.evaluate_trial(metric) {
                 let roundoff = 1e-13 * energy.abs().max(1e-300);
                 if e <= energy - sigma * predicted
                     || (predicted <= roundoff && e <= energy + roundoff)
@@ -817,6 +855,16 @@ pub(crate) fn check_finite<const N: usize>(
             value: z[index],
         }),
     }
+}
+
+/// Componentwise clamp of `z` to `[lo, hi]`.
+#[inline]
+fn clamp<const N: usize>(
+    z: &SVector<f64, N>,
+    lo: &SVector<f64, N>,
+    hi: &SVector<f64, N>,
+) -> SVector<f64, N> {
+    SVector::from_fn(|i, _| z[i].clamp(lo[i], hi[i]))
 }
 
 fn check_domain<const N: usize>(

@@ -50,6 +50,20 @@ fn invalid_settings_name_the_field() {
         ),
         (
             GeodesicSettings {
+                relative_tolerance: -1e-6,
+                ..base
+            },
+            "relative_tolerance",
+        ),
+        (
+            GeodesicSettings {
+                relative_tolerance: f64::INFINITY,
+                ..base
+            },
+            "relative_tolerance",
+        ),
+        (
+            GeodesicSettings {
                 max_iterations: 0,
                 ..base
             },
@@ -77,6 +91,10 @@ fn settings_round_trip_through_serde_defaults() {
     let s: GeodesicSettings = serde_json::from_str(r#"{"degree": 12, "nodes": 13}"#).unwrap();
     assert_eq!(s.degree, 12);
     assert_eq!(s.tolerance, GeodesicSettings::default().tolerance);
+    assert_eq!(
+        s.relative_tolerance,
+        GeodesicSettings::default().relative_tolerance
+    );
     assert!(serde_json::from_str::<GeodesicSettings>(r#"{"degre": 12}"#).is_err());
 }
 

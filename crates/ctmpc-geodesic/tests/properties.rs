@@ -373,3 +373,90 @@ fn feedback_integral_matches_fine_quadrature_along_the_path() {
         );
     }
 }
+
+/// `int_0^1 e^T M(x* + s e) e ds` for the straight line, `e = x - x*` (composite 5-point
+/// Gauss-Legendre on 20 panels): an independent reference for nearby endpoints, where the
+/// geodesic energy is below it by a relative `O(|e|^2)`.
+fn straight_line_energy(
+    m: &impl RiemannianMetric<2>,
+    x_star: Vector2<f64>,
+    e: Vector2<f64>,
+) -> f64 {
+    let gl = [
+        (-0.906_179_845_938_664, 0.236_926_885_056_189),
+        (-0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.0, 0.568_888_888_888_889),
+        (0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.906_179_845_938_664, 0.236_926_885_056_189),
+    ];
+    let panels = 20;
+    let h = 1.0 / panels as f64;
+    let mut total = 0.0;
+    for p in 0..panels {
+        for (x, w) in gl {
+            let s = h * (p as f64 + 0.5 * (x + 1.0));
+            let mm = m.m(&(x_star + e * s)).unwrap();
+            total += 0.5 * h * w * e.dot(&(mm * e));
+        }
+    }
+    total
+}
+
+/// Nearby endpoints keep their relative accuracy: distance and first variation at
+/// `|x - x*|` from `1e-3` down to `1e-11`, cold and warm-started from a strongly bent far
+/// geodesic (whose bend the warm start carries over and Newton must remove), against the
+/// straight-line energy and `2 M(x) (x - x*)`. With an absolute gradient tolerance the
+/// warm solve stops with a leftover bend of ~1e-9 and the distance is wrong by O(1) at
+/// `1e-9`.
+#[test]
+fn nearby_endpoints_keep_relative_accuracy() {
+    let lv = lv_fixture();
+    let mut s = solver(10);
+    let x_star = vector![1.05, 1.2];
+    let h = vector![0.6, -0.8];
+    for &eps in &[1e-3, 1e-5, 1e-7, 1e-9, 1e-11] {
+        let x = x_star + h * eps;
+        let e = x - x_star;
+        let e_ref = straight_line_energy(&lv, x_star, e);
+        let g_ref = lv.m(&x).unwrap() * e * 2.0;
+        for warm in [false, true] {
+            let start = if warm {
+                // A far, bending geodesic first: the warm start inherits its shape.
+                s.solve(&lv, &vector![0.5, 0.5], &vector![1.6, 1.4], WarmStart::Cold)
+                    .unwrap();
+                WarmStart::Previous
+            } else {
+                WarmStart::Cold
+            };
+            let r = s.solve(&lv, &x_star, &x, start).unwrap();
+            assert_eq!(
+                r.status,
+                GeodesicStatus::Converged,
+                "eps {eps}, warm {warm}: {r:?}"
+            );
+            assert_eq!(r.start, start, "eps {eps}");
+            // Geodesic below the straight line by a relative O(eps^2), never above it.
+            let rel_e = (r.energy - e_ref) / e_ref;
+            assert!(
+                rel_e <= 1e-12 && rel_e > -(1e-9 + 10.0 * eps * eps),
+                "eps {eps}, warm {warm}: E {} vs straight line {e_ref} ({rel_e:e})",
+                r.energy
+            );
+            let rel_g = (r.de_dx - g_ref).norm() / g_ref.norm();
+            assert!(
+                rel_g < 1e-7 + 100.0 * eps,
+                "eps {eps}, warm {warm}: dE/dx {:?} vs {g_ref:?} ({rel_g:e})",
+                r.de_dx
+            );
+            // dE/dx* = -dE/dx to first order for nearby endpoints.
+            let rel_sym = (r.de_dx_star + r.de_dx).norm() / g_ref.norm();
+            assert!(rel_sym < 1e-7 + 100.0 * eps, "eps {eps}: {rel_sym:e}");
+        }
+    }
+    // x = x*: zero path, zero energy, one iteration, warm or cold.
+    for start in [WarmStart::Cold, WarmStart::Previous] {
+        let r = s.solve(&lv, &x_star, &x_star, start).unwrap();
+        assert_eq!((r.energy, r.iterations), (0.0, 1), "{r:?}");
+        assert_eq!(r.de_dx, Vector2::zeros());
+    }
+}

@@ -98,8 +98,9 @@ impl<const N: usize, Mt: RiemannianMetric<N>> DistanceMeasure<N> for StraightLin
 /// The Riemannian distance `d(x, x*) = sqrt(E(gamma))` of the geodesic (eqs. Riemannian
 /// distance and energy, geodesic), by the pseudospectral solver of `ctmpc-geodesic` with
 /// its own workspace (independent of any controller's), started cold (from the straight
-/// line) at every call: a warm start keeps the previous path's interior to the solver's
-/// absolute tolerance, which floors tiny distances near `1e-10`.
+/// line) at every call, so that each recorded distance depends on its pair only: far pairs
+/// can have several local geodesics, and a warm start follows the branch of the previous
+/// step's path.
 #[derive(Debug, Clone)]
 pub struct GeodesicDistance<Mt, const N: usize> {
     metric: Mt,
