@@ -496,7 +496,7 @@ impl<const N: usize> GeodesicSolver<N> {
             let mut cq = SVector::<f64, N>::zeros();
             let mut vq = SVector::<f64, N>::zeros();
             // Row q of psi is column q of its transpose: contiguous.
-            for (p, &ps) in self.trial.iter().zip(self.psi_t.column(q).iter()) {
+            for (p, &ps) in self.trial.iter().zip(column(&self.psi_t, q)) {
                 vq += p * ps;
             }
             if self.identity {
@@ -554,11 +554,7 @@ impl<const N: usize> GeodesicSolver<N> {
             let cq = self.c[q];
             let mq = self.m[q];
             let y = mq * self.v[q];
-            let mut qm = SMatrix::<f64, N, N>::zeros();
-            for i in 0..N {
-                let qi = metric.dw(&cq, i) * y;
-                qm.set_column(i, &qi);
-            }
+            let qm = metric.dw_apply(&cq, &y);
             let mut g = SVector::<f64, N>::zeros();
             for i in 0..N {
                 g[i] = -y.dot(&qm.column(i));
@@ -572,11 +568,11 @@ impl<const N: usize> GeodesicSolver<N> {
         // Gradient over interior nodes j = 1..D-1.
         for j in 1..d {
             let mut gj = SVector::<f64, N>::zeros();
-            for (g, &p) in self.vgrad.iter().zip(self.psi.column(j).iter()) {
+            for (g, &p) in self.vgrad.iter().zip(column(&self.psi, j)) {
                 gj += g * p;
             }
             if !self.identity {
-                for (g, &p) in self.cgrad.iter().zip(self.phi.column(j).iter()) {
+                for (g, &p) in self.cgrad.iter().zip(column(&self.phi, j)) {
                     gj += g * p;
                 }
             }
@@ -598,17 +594,8 @@ impl<const N: usize> GeodesicSolver<N> {
             let mut s = qm.transpose() * mqm * 2.0;
             // With K = D + 1 the end nodes are fixed: their E_cc block is never used.
             if !(self.identity && (q == 0 || q == k - 1)) {
-                let cq = self.c[q];
                 let y = mq * self.v[q];
-                for i in 0..N {
-                    for l in i..N {
-                        let h = y.dot(&(metric.d2w(&cq, i, l) * y));
-                        s[(i, l)] -= h;
-                        if l != i {
-                            s[(l, i)] -= h;
-                        }
-                    }
-                }
+                s -= metric.d2w_quadratic(&self.c[q], &y);
             }
             let w = self.weights[q];
             self.blk_a[q] = mq * (2.0 * w);
@@ -855,6 +842,14 @@ pub(crate) fn check_finite<const N: usize>(
             value: z[index],
         }),
     }
+}
+
+/// Column `j` of a column-major matrix as a contiguous slice (empty when out of range);
+/// plain slices iterate faster than nalgebra's strided column views in these inner loops.
+#[inline]
+fn column(a: &DMatrix<f64>, j: usize) -> &[f64] {
+    let r = a.nrows();
+    a.as_slice().get(j * r..(j + 1) * r).unwrap_or(&[])
 }
 
 /// Componentwise clamp of `z` to `[lo, hi]`.

@@ -460,3 +460,32 @@ fn nearby_endpoints_keep_relative_accuracy() {
         assert_eq!(r.de_dx, Vector2::zeros());
     }
 }
+
+/// The polynomial metric's batched derivative forms (`dw_apply`, `d2w_quadratic`, one
+/// pass over the basis) equal the trait defaults built from `dw` and `d2w` (the wrapper
+/// `NanGain` implements only those), and a solve gives the same geodesic either way.
+#[test]
+fn batched_metric_derivatives_match_the_defaults() {
+    let lv = lv_fixture();
+    let plain = NanGain(&lv);
+    for (a, b) in [(0.3, 0.4), (1.0, 1.2), (1.7, 0.25), (0.9, 1.85)] {
+        let x = vector![a, b];
+        let y = vector![0.7 - b, a - 0.2];
+        let (q1, q0) = (lv.dw_apply(&x, &y), plain.dw_apply(&x, &y));
+        assert!(
+            (q1 - q0).amax() <= 1e-12 * (1.0 + q0.amax()),
+            "{q1} vs {q0}"
+        );
+        let (h1, h0) = (lv.d2w_quadratic(&x, &y), plain.d2w_quadratic(&x, &y));
+        assert!(
+            (h1 - h0).amax() <= 1e-12 * (1.0 + h0.amax()),
+            "{h1} vs {h0}"
+        );
+    }
+    let (xs, x) = (vector![0.5, 0.5], vector![1.6, 1.4]);
+    let r1 = solver(10).solve(&lv, &xs, &x, WarmStart::Cold).unwrap();
+    let r0 = solver(10).solve(&plain, &xs, &x, WarmStart::Cold).unwrap();
+    assert_eq!(r1.iterations, r0.iterations);
+    assert!((r1.energy - r0.energy).abs() <= 1e-13 * r0.energy);
+    assert!((r1.de_dx - r0.de_dx).amax() <= 1e-9 * r0.de_dx.amax());
+}

@@ -162,6 +162,63 @@ impl Monomials {
         v
     }
 
+    /// Calls `f(i, d phi_j / d x_i (x))` for every state `i` with a nonzero partial of
+    /// monomial `j` (the variables it contains); nothing for `j >= len`. One pass, no
+    /// position lookups: the batched form of [`Monomials::partial`].
+    pub fn for_each_partial(&self, j: usize, x: &[f64], mut f: impl FnMut(usize, f64)) {
+        let Some(e) = self.exponents.get(j) else {
+            return;
+        };
+        for (a, (&var, &ea)) in self.vars.iter().zip(e).enumerate() {
+            if ea == 0 {
+                continue;
+            }
+            let mut v = ea as f64;
+            for (b, (&vb, &eb)) in self.vars.iter().zip(e).enumerate() {
+                v *= powu(entry(x, vb), if b == a { eb - 1 } else { eb });
+            }
+            f(var, v);
+        }
+    }
+
+    /// Calls `f(i, l, d^2 phi_j / (d x_i d x_l) (x))` for every pair of states `i <= l`
+    /// (in the order of [`Monomials::vars`]) with a nonzero second partial of monomial `j`;
+    /// the batched form of [`Monomials::second_partial`] (the caller mirrors `i != l`).
+    pub fn for_each_second_partial(
+        &self,
+        j: usize,
+        x: &[f64],
+        mut f: impl FnMut(usize, usize, f64),
+    ) {
+        let Some(e) = self.exponents.get(j) else {
+            return;
+        };
+        for (a, (&va, &ea)) in self.vars.iter().zip(e).enumerate() {
+            for (b, (&vb, &eb)) in self.vars.iter().zip(e).enumerate().skip(a) {
+                let coef = if a == b {
+                    ea * ea.saturating_sub(1)
+                } else {
+                    ea * eb
+                };
+                if coef == 0 {
+                    continue;
+                }
+                let mut v = coef as f64;
+                for (c, (&vc, &ec)) in self.vars.iter().zip(e).enumerate() {
+                    let p = if c == a && c == b {
+                        ec - 2
+                    } else if c == a || c == b {
+                        ec - 1
+                    } else {
+                        ec
+                    };
+                    v *= powu(entry(x, vc), p);
+                }
+                f(va, vb, v);
+            }
+        }
+    }
+
     /// Whether the exponent table is the one [`Monomials::new`] builds for these
     /// variables and degree (a check for deserialised bases).
     pub fn is_consistent(&self) -> bool {

@@ -33,6 +33,33 @@ pub trait RiemannianMetric<const N: usize>: Send + Sync {
     /// The second partial derivative `d^2 W / (d x_i d x_l)` at `x`.
     fn d2w(&self, x: &SVector<f64, N>, i: usize, l: usize) -> SMatrix<f64, N, N>;
 
+    /// The matrix whose column `i` is `(d W / d x_i)(x) y`: the first partials applied to
+    /// one vector, as the geodesic gradient uses them. The default makes `N` calls of
+    /// [`RiemannianMetric::dw`]; polynomial metrics override it with one pass over their
+    /// basis.
+    fn dw_apply(&self, x: &SVector<f64, N>, y: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let mut q = SMatrix::<f64, N, N>::zeros();
+        for i in 0..N {
+            q.set_column(i, &(self.dw(x, i) * y));
+        }
+        q
+    }
+
+    /// The symmetric matrix `[y^T (d^2 W / (d x_i d x_l))(x) y]_{il}`, as the geodesic
+    /// Hessian uses it. The default makes `N (N + 1) / 2` calls of
+    /// [`RiemannianMetric::d2w`]; polynomial metrics override it.
+    fn d2w_quadratic(&self, x: &SVector<f64, N>, y: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let mut h = SMatrix::<f64, N, N>::zeros();
+        for i in 0..N {
+            for l in i..N {
+                let v = y.dot(&(self.d2w(x, i, l) * y));
+                h[(i, l)] = v;
+                h[(l, i)] = v;
+            }
+        }
+        h
+    }
+
     /// The box on which the metric is certified (positive definite with
     /// [`RiemannianMetric::bounds`]). Outside it, `W` may be indefinite.
     fn domain(&self) -> BoxSet<N>;

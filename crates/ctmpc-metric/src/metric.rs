@@ -128,6 +128,17 @@ impl<const N: usize, const M: usize> RiemannianMetric<N> for Metric<N, M> {
     fn d2w(&self, x: &SVector<f64, N>, i: usize, l: usize) -> SMatrix<f64, N, N> {
         self.w.second_partial(i, l, x.as_slice())
     }
+    fn dw_apply(&self, x: &SVector<f64, N>, y: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let mut cols = [SVector::<f64, N>::zeros(); N];
+        self.w.partials_apply(x.as_slice(), y, &mut cols);
+        SMatrix::from_columns(&cols)
+    }
+    fn d2w_quadratic(&self, x: &SVector<f64, N>, y: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let mut h = SMatrix::<f64, N, N>::zeros();
+        self.w
+            .second_partials_form(x.as_slice(), y, y, N, h.as_mut_slice());
+        h
+    }
     fn domain(&self) -> BoxSet<N> {
         self.domain
     }

@@ -1,6 +1,6 @@
 //! Polynomial matrix functions `W(x) = sum_j W_j phi_j(x)` and `L(x) = sum_j L_j psi_j(x)`.
 
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::{MetricError, Monomials};
@@ -91,5 +91,55 @@ impl<const R: usize, const C: usize> PolyMatrix<R, C> {
             }
         }
         out
+    }
+
+    /// `out[i] = (d P / d x_i)(x) y` for every state `i < out.len()`, in one pass over the
+    /// basis (each coefficient is applied to `y` once). Entries for states the basis does
+    /// not contain are zero.
+    pub fn partials_apply(&self, x: &[f64], y: &SVector<f64, C>, out: &mut [SVector<f64, R>]) {
+        for o in out.iter_mut() {
+            *o = SVector::zeros();
+        }
+        for (j, c) in self.coeffs.iter().enumerate() {
+            let mut cy: Option<SVector<f64, R>> = None;
+            self.basis.for_each_partial(j, x, |i, d| {
+                if let Some(o) = out.get_mut(i) {
+                    let v = *cy.get_or_insert_with(|| c * y);
+                    *o += v * d;
+                }
+            });
+        }
+    }
+
+    /// The bilinear forms `out[i + n l] = z^T (d^2 P / (d x_i d x_l))(x) y` for all states
+    /// `i, l < n` (`out.len() >= n * n`; symmetric in `(i, l)`), in one pass over the
+    /// basis. With `n = R` the layout is that of a column-major `R x R` matrix.
+    pub fn second_partials_form(
+        &self,
+        x: &[f64],
+        z: &SVector<f64, R>,
+        y: &SVector<f64, C>,
+        n: usize,
+        out: &mut [f64],
+    ) {
+        for o in out.iter_mut() {
+            *o = 0.0;
+        }
+        for (j, c) in self.coeffs.iter().enumerate() {
+            let mut zcy: Option<f64> = None;
+            self.basis.for_each_second_partial(j, x, |i, l, d| {
+                if i < n && l < n {
+                    let v = *zcy.get_or_insert_with(|| z.dot(&(c * y)));
+                    if let Some(o) = out.get_mut(i + n * l) {
+                        *o += v * d;
+                    }
+                    if i != l {
+                        if let Some(o) = out.get_mut(l + n * i) {
+                            *o += v * d;
+                        }
+                    }
+                }
+            });
+        }
     }
 }

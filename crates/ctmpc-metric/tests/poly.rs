@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ctmpc_metric::{Monomials, PolyMatrix};
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 
 /// The number of monomials of total degree `<= d` in `k` variables is `C(k + d, d)`.
@@ -78,5 +78,39 @@ proptest! {
         }
         // State 1 is not in the basis.
         prop_assert_eq!(p.partial(1, &x), SMatrix::<f64, 3, 3>::zeros());
+    }
+
+    /// The batched forms equal the per-partial ones (which the test above checks against
+    /// finite differences), including the zero partials of a state outside the basis.
+    #[test]
+    fn batched_partials_match_single_ones(
+        seed in 1u64..1000,
+        x0 in -1.5f64..1.5, x1 in -1.5f64..1.5, x2 in -1.5f64..1.5,
+        y in proptest::array::uniform3(-2.0f64..2.0),
+        z in proptest::array::uniform3(-2.0f64..2.0),
+    ) {
+        let p = poly(seed);
+        let x = [x0, x1, x2];
+        let (y, z) = (SVector::<f64, 3>::from(y), SVector::<f64, 3>::from(z));
+        let mut cols = [SVector::<f64, 3>::zeros(); 3];
+        p.partials_apply(&x, &y, &mut cols);
+        let mut form = [0.0; 9];
+        p.second_partials_form(&x, &z, &y, 3, &mut form);
+        for i in 0..3 {
+            let single = p.partial(i, &x) * y;
+            prop_assert!((cols[i] - single).amax() <= 1e-12 * (1.0 + single.amax()), "{i}");
+            for l in 0..3 {
+                let single = z.dot(&(p.second_partial(i, l, &x) * y));
+                prop_assert!(
+                    (form[i + 3 * l] - single).abs() <= 1e-12 * (1.0 + single.abs()),
+                    "({i}, {l}): {} vs {single}", form[i + 3 * l]
+                );
+            }
+        }
+        prop_assert_eq!(cols[1], SVector::<f64, 3>::zeros());
+        // A short output only receives the states it has room for.
+        let mut short = [SVector::<f64, 3>::repeat(9.0); 1];
+        p.partials_apply(&x, &y, &mut short);
+        prop_assert_eq!(short[0], cols[0]);
     }
 }
