@@ -112,7 +112,7 @@ impl<const N: usize> GeodesicReport<N> {
 ///   quadrature nodes, `M` and the per-node Hessian blocks (`K` small fixed-size matrices);
 /// - the gradient and step (one `N`-vector per interior node), the `(D - 1) N` active-set
 ///   flags, and the dense Hessian and its Cholesky factor as `(D - 1) x (D - 1)` arrays of
-///   `N x N` blocks (see [`crate::linalg`]);
+///   `N x N` blocks, factored by block Cholesky (fixed-size block products);
 /// - the last path, for [`WarmStart::Previous`].
 #[derive(Debug, Clone)]
 pub struct GeodesicSolver<const N: usize> {
