@@ -46,9 +46,12 @@
 //!   `dM = -M dW M` and `d^2 M = M dW_l M dW_i M + M dW_i M dW_l M - M d^2W_il M`, a
 //!   Levenberg shift when the reduced Hessian is indefinite, Armijo backtracking (a trial
 //!   with `W` not positive definite at a node is rejected), and a tolerance on the
-//!   projected gradient. The `(D - 1) N` system is dense, stored and Cholesky-factored in
-//!   preallocated storage: a solve does not allocate (checked by a counting allocator in
-//!   `tests/no_alloc.rs`).
+//!   projected gradient, `min(tol max(1, E), rel_tol sqrt(E))`, which keeps the first
+//!   variation's relative accuracy as `d -> 0`. The unknowns are the node offsets
+//!   `p_j - x*`, so round-off is relative to `d` at short distances. The `(D - 1) N`
+//!   system is dense, stored as `(D - 1)^2` fixed-size `N x N` blocks and factored by block
+//!   Cholesky in preallocated storage: a solve does not allocate (checked by a counting
+//!   allocator in `tests/no_alloc.rs`).
 //! - Warm start ([`WarmStart::Previous`]): the previous node values shifted affinely onto
 //!   the new endpoints. A constant metric has the straight line as geodesic; the cold start
 //!   is that line and is returned after one iteration (one gradient evaluation).

@@ -8,7 +8,7 @@ use crate::GeodesicError;
 ///
 /// The default `D = 10`, `K = D + 1` comes from the measured accuracy study in
 /// [`crate::accuracy`]: interior geodesics to `1e-9` or better, far boundary-constrained
-/// ones to a few `1e-3`, at 5-7 us per warm-started Lotka-Volterra solve.
+/// ones to `1e-4`-`1e-2`, at about 3.6 us per warm-started Lotka-Volterra solve.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GeodesicSettings {

@@ -1,4 +1,5 @@
-//! Accuracy study (prints the table in the crate docs): `cargo test --release -p ctmpc-geodesic --test explore -- --ignored --nocapture`
+//! Accuracy study (prints the tables in the crate docs, `ctmpc_geodesic::accuracy`):
+//! `cargo test --release -p ctmpc-geodesic --test accuracy_study -- --ignored --nocapture`
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 mod common;
@@ -64,6 +65,43 @@ fn accuracy_study() {
         }
         println!("| {d:2} | {eh:+.1e} ({} it) | {es:+.1e} | {ee:+.1e} | {:+.1e} ({:?}, {} it) | {:+.1e} ({:?}, {} it, {} active) |",
           r.iterations, (near.distance - near_ref) / near_ref, near.status, near.iterations, (far.distance - far_ref) / far_ref, far.status, far.iterations, far.active_bounds);
+    }
+}
+
+/// The second table of the crate docs: more Lotka-Volterra pairs against `D = 48`.
+#[test]
+#[ignore]
+fn accuracy_study_lv_pairs() {
+    let lv = lv_fixture();
+    let pairs = [
+        ((0.7, 1.3), (1.2, 0.9)),
+        ((0.5, 1.0), (1.0, 0.5)),
+        ((0.99, 0.99), (1.8, 0.3)),
+        ((1.0, 1.0), (1.5, 1.4)),
+        ((1.0, 1.0), (1.9, 1.9)),
+        ((1.0, 1.0), (0.4, 0.4)),
+    ];
+    let solve = |d: usize, xs, x| {
+        GeodesicSolver::<2>::new(GeodesicSettings::with_degree(d))
+            .unwrap()
+            .solve(&lv, &xs, &x, WarmStart::Cold)
+            .unwrap()
+    };
+    for (a, b) in pairs {
+        let (xs, x) = (vector![a.0, a.1], vector![b.0, b.1]);
+        let reference = solve(48, xs, x);
+        let mut row = format!(
+            "| ({:?}, {:?}) -> ({:?}, {:?}) | {:.4} | {} |",
+            a.0, a.1, b.0, b.1, reference.distance, reference.active_bounds
+        );
+        for d in [6, 8, 10, 12] {
+            let r = solve(d, xs, x);
+            row += &format!(
+                " {:+.1e} |",
+                (r.distance - reference.distance) / reference.distance
+            );
+        }
+        println!("{row}");
     }
 }
 
