@@ -321,24 +321,14 @@ where
         };
         self.ws.verified.iter_mut().for_each(|v| *v = f64::NAN);
 
-        // On the reference: the feasible set is the reference itself. The predictions use
-        // the closed-form feasible inputs (least-squares feedforward); the applied input is
-        // the contracting feedback at u*_0, which equals u*_0 at d_0 = 0 and keeps
-        // contracting for a d_0 below the floor but not exactly zero.
+        // On the reference: the feasible set is (a neighbourhood of round-off size of) the
+        // reference itself. The plan is the contracting feedback at the feedforward at
+        // every stage, u_i = u*_i + int K gamma_s (eq. pre ctl int): it equals the
+        // least-squares feedforward at d_0 = 0, and for a d_0 below the floor but not
+        // exactly zero its predictions contract (Theorem pre ctr con), where pure
+        // feedforward would let them drift away on an open-loop unstable plant.
         if self.settings.contraction && e0 <= self.settings.e0_floor {
-            for i in 0..h {
-                self.ws.u[i] = self.u_box.project(&self.ws.u_ff[i]);
-            }
-            self.ws.u[0] = self
-                .feedback
-                .feedback(
-                    &self.metric,
-                    x_k,
-                    &self.ws.xref[0],
-                    &self.ws.u_ff[0],
-                    Some(&self.u_box),
-                )?
-                .0;
+            self.feedback_rollout()?;
             rollout(&self.plant, &self.ws.u, &self.ws.nu, &mut self.ws.x);
             report.status = Status::OnReference;
             report.applied = Applied::ClosedForm;

@@ -53,9 +53,12 @@
 //! ## On the reference
 //! At `d_0 = 0` the feasible set of eq. cc_predH is the single point `x_{i+1} = x*_{i+1}`
 //! and constraint qualifications fail. When `E_0 <= MpcSettings::e0_floor` the controller
-//! applies the closed-form feasible input, the least-squares feedforward
-//! `u*_i : x*_{i+1} = f(x*_i) + B_u u*_i + B_nu nu_hat_i` (with `B_u = B_nu` and an unforced
-//! reference, `u_0 = -nu_k`), status [`Status::OnReference`].
+//! applies the closed-form feasible plan: the contracting feedback (eq. pre ctl int) at the
+//! least-squares feedforward `u*_i : x*_{i+1} = f(x*_i) + B_u u*_i + B_nu nu_hat_i` at every
+//! stage. At `d_0 = 0` it is the feedforward (with `B_u = B_nu` and an unforced reference,
+//! `u_0 = -nu_k`); just off the reference its predictions contract (Theorem pre ctr con),
+//! which pure feedforward would not guarantee on an open-loop unstable plant. Status
+//! [`Status::OnReference`].
 //!
 //! ## Baselines on the same machinery ([`Controller`])
 //! [`CcMpc`] with `contraction = false` (economic MPC of eq. EMPCini without `r <= 0`),

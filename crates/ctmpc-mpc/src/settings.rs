@@ -44,9 +44,9 @@ pub struct MpcSettings {
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses
-    /// to the reference itself: no NLP is solved, the predictions use the closed-form
-    /// feasible inputs (least-squares feedforward) and the applied input is the
-    /// contracting feedback at the feedforward (equal to it at `d_0 = 0`). Default `1e-10`
+    /// to the reference itself: no NLP is solved, and the plan is the contracting feedback
+    /// at the least-squares feedforward at every stage (equal to the feedforward at
+    /// `d_0 = 0`; its predictions contract for a `d_0` below the floor). Default `1e-10`
     /// (`d_0 <= 1e-5`, for states of order one): below it the energies are too small for the NLP to be solved to
     /// the KKT tolerance in double precision.
     pub e0_floor: f64,
