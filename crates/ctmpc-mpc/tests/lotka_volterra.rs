@@ -176,47 +176,38 @@ fn baselines_run_through_the_controller_trait() {
     }
 }
 
-/// Just off the reference (E_0 below the floor, d_0 = 4e-6) on the open-loop unstable LV
-/// plant: the closed-form plan is the contracting feedback at every stage, so the
-/// predicted distances contract (checked by fresh geodesic solves, `verify`) instead of
-/// drifting away under pure feedforward as the prediction would.
-#[test]
-fn just_off_the_reference_the_closed_form_plan_contracts() {
-    let metric = metric();
-    let lv = LotkaVolterra::default();
-    let reference = reference(20);
-    let mut mpc = CcMpc::new(lv, metric, InputEnergy, oracle(), MpcSettings::default()).unwrap();
-    let nu = vector![0.07];
-    let forecast = Forecast::new(vec![nu; 5]).unwrap();
-    let x = reference[0] + vector![2e-5, -2e-5];
-    let (u, rep) = mpc.step(0, &x, &nu, &forecast, &reference).unwrap();
-    assert_eq!(rep.status, Status::OnReference);
-    assert!(rep.d0 > 1e-6 && rep.d0 < 1e-5, "{}", rep.d0);
-    assert!(
-        rep.max_contraction_residual <= 1e-3 * rep.d0,
-        "residual {:e} at d0 {:e}",
-        rep.max_contraction_residual,
-        rep.d0
-    );
-    // The applied input is the contracting feedback at the feedforward: near -nu_k.
-    assert!((u[0] + 0.07).abs() < 1e-3, "{u}");
-}
-
 /// On the reference with a matched, exactly measured disturbance (B_u = B_nu), the first
-/// constraint forces u_0 = -nu_k: CCMPC reduces to feedforward.
+/// constraint forces u_0 = -nu_k: CCMPC reduces to feedforward. Just off it (E_0 below the
+/// floor, d_0 = 4e-6) on the open-loop unstable LV plant, the closed-form plan is the
+/// contracting feedback at every stage, so the predicted distances contract (checked by
+/// fresh geodesic solves, `verify`) where pure feedforward lets them drift away (residual
+/// 6e-6, more than d_0, before the plan used the feedback).
 #[test]
-fn on_the_reference_ccmpc_is_feedforward() {
-    let metric = metric();
-    let lv = LotkaVolterra::default();
+fn on_and_just_off_the_reference_the_closed_form_plan() {
     let reference = reference(20);
-    let mut mpc = CcMpc::new(lv, metric, InputEnergy, oracle(), MpcSettings::default()).unwrap();
     let nu = vector![0.07];
     let forecast = Forecast::new(vec![nu; 5]).unwrap();
-    let (u, rep) = mpc
-        .step(0, &reference[0], &nu, &forecast, &reference)
-        .unwrap();
-    assert_eq!(rep.status, Status::OnReference);
-    assert_eq!(rep.applied, Applied::ClosedForm);
-    assert!((u[0] + 0.07).abs() < 1e-12);
-    assert!(rep.max_contraction_residual.abs() < 1e-9);
+    for offset in [0.0, 2e-5] {
+        let lv = LotkaVolterra::default();
+        let settings = MpcSettings::default();
+        let mut mpc = CcMpc::new(lv, metric(), InputEnergy, oracle(), settings).unwrap();
+        let x = reference[0] + vector![offset, -offset];
+        let (u, rep) = mpc.step(0, &x, &nu, &forecast, &reference).unwrap();
+        assert_eq!(rep.status, Status::OnReference);
+        assert_eq!(rep.applied, Applied::ClosedForm);
+        if offset == 0.0 {
+            assert!((u[0] + 0.07).abs() < 1e-12);
+            assert!(rep.max_contraction_residual.abs() < 1e-9);
+        } else {
+            assert!(rep.d0 > 1e-6 && rep.d0 < 1e-5, "{}", rep.d0);
+            assert!(
+                rep.max_contraction_residual <= 1e-3 * rep.d0,
+                "residual {:e} at d0 {:e}",
+                rep.max_contraction_residual,
+                rep.d0
+            );
+            // The contracting feedback at the feedforward: near -nu_k.
+            assert!((u[0] + 0.07).abs() < 1e-3, "{u}");
+        }
+    }
 }
