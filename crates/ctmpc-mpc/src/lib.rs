@@ -82,13 +82,14 @@
 //! - **Time budget** is checked between SQP iterations.
 //!
 //! ## Known limitations
-//! - Just above the floor (`E_0` between about `1e-10` and `1e-8`, i.e. states within
-//!   `1e-5` of the reference for the paper's metric, larger for a badly scaled metric) the
-//!   energies are so small that the merit function is flat at round-off level; the SQP
-//!   then stalls and the step falls back to the contracting feedback (status
-//!   [`Status::LineSearchFailed`] or [`Status::MaxIterations`]). On the paper's example
-//!   this is about 0.5% of the steps of a long closed loop (2.5% with the L2-gain metric,
-//!   `m_hi / m_lo ~ 1e6`), all with `d_0 < 1e-4`.
+//! - Near the reference the energies are tiny: with a floor `E_0 <= 1e-10`, states within
+//!   `1e-5` to `1e-4` of the reference made the merit function flat at round-off level and
+//!   the SQP stalled (status [`Status::LineSearchFailed`] or [`Status::MaxIterations`],
+//!   then the contracting-feedback fallback; about 0.3% of the steps of the paper's
+//!   example, 1-2% with the L2-gain metric, `m_hi / m_lo ~ 1e6`). The default floor
+//!   [`MpcSettings::e0_floor`] is therefore `1e-8`: those states get the closed-form plan
+//!   (the same feedback, now over the whole horizon) without the wasted SQP iterations.
+//!   With a badly scaled metric a larger floor may be needed.
 //! - The Hessian is Gauss-Newton (no second derivatives of the dynamics, `2 M(x)` for the
 //!   energy), so convergence is fast but not exactly quadratic on strongly curved metrics.
 //!

@@ -44,11 +44,15 @@ pub struct MpcSettings {
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses
-    /// to the reference itself: no NLP is solved, and the plan is the contracting feedback
-    /// at the least-squares feedforward at every stage (equal to the feedforward at
-    /// `d_0 = 0`; its predictions contract for a `d_0` below the floor). Default `1e-10`
-    /// (`d_0 <= 1e-5`, for states of order one): below it the energies are too small for the NLP to be solved to
-    /// the KKT tolerance in double precision.
+    /// to (a neighbourhood of) the reference itself: no NLP is solved, and the plan is the
+    /// contracting feedback at the least-squares feedforward at every stage (equal to the
+    /// feedforward at `d_0 = 0`; a feasible point of eq. cc_predH by Theorem pre ctr con,
+    /// not the economic optimum). Default `1e-8` (`d_0 <= 1e-4`): between about `1e-10`
+    /// and `1e-8` the energies are so small that the SQP's merit function is flat at
+    /// round-off level and the NLP stalls before the KKT tolerance, after which the step
+    /// fell back to the same contracting feedback anyway (0.3% of the steps of the paper's
+    /// example with a floor of `1e-10`); the economic gain available within `d_0 <= 1e-4`
+    /// is of that order too.
     pub e0_floor: f64,
     /// Armijo constant of the backtracking line search on the l1 merit function.
     pub armijo: f64,
@@ -70,7 +74,7 @@ impl Default for MpcSettings {
             kkt_tolerance: 1e-6,
             max_iterations: 25,
             time_budget: Some(0.05),
-            e0_floor: 1e-10,
+            e0_floor: 1e-8,
             armijo: 1e-4,
             max_backtracks: 20,
             verify: true,

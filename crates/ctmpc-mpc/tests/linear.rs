@@ -186,22 +186,36 @@ fn on_reference_applies_minus_nu() {
     assert!(rep.max_contraction_residual.abs() < 1e-9);
 }
 
-/// From an offset start the NLP is solved and differs from the feedforward: the method's
-/// benefit. Just off the reference (d_0 = 1e-5, above the floor) the NLP still converges
-/// and u_0 is close to -nu_k.
+/// Just off the reference (d_0 about 1e-5): with the floor lowered below E_0 the NLP still
+/// converges and u_0 is close to -nu_k; with the default floor (1e-8) the same state is
+/// handled in closed form (contracting feedback plan) and applies nearly the same input.
 #[test]
 fn near_reference_converges() {
     let (metric, _) = linear_metric(BETA);
     let reference = linear_reference(10);
-    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
     let nu = [0.3, 0.1, -0.2, 0.0, 0.4];
     let x0 = reference[0] + vector![1e-5, -1e-5];
-    let (u, rep) = mpc
-        .step(0, &x0, &vector![nu[0]], &forecast(&nu), &reference)
-        .unwrap();
-    assert_eq!(rep.status, Status::Solved, "{rep:?}");
-    assert!((u[0] + 0.3).abs() < 1e-4, "{u}");
-    assert!(rep.max_contraction_residual <= 1e-9);
+    let mut inputs = Vec::new();
+    for (floor, status) in [(1e-12, Status::Solved), (1e-8, Status::OnReference)] {
+        let s = MpcSettings {
+            e0_floor: floor,
+            ..settings(5)
+        };
+        let mut mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s).unwrap();
+        let (u, rep) = mpc
+            .step(0, &x0, &vector![nu[0]], &forecast(&nu), &reference)
+            .unwrap();
+        assert!(
+            rep.d0 * rep.d0 > 1e-12 && rep.d0 * rep.d0 < 1e-8,
+            "{}",
+            rep.d0
+        );
+        assert_eq!(rep.status, status, "{rep:?}");
+        assert!((u[0] + 0.3).abs() < 1e-4, "{u}");
+        assert!(rep.max_contraction_residual <= 1e-9);
+        inputs.push(u[0]);
+    }
+    assert!((inputs[0] - inputs[1]).abs() < 1e-4, "{inputs:?}");
 }
 
 /// Closed loop with exact forecasts: d(x_k, x*_k) <= (1-beta)^{k/2} d_0 at every step,

@@ -390,8 +390,9 @@ pub fn compare_command(
              `|x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0|`; eq. shrinking_Rdist: \
              `d_k <= (1-beta)^(k/2) d_0`; Prop. dd_cc: the L2 ratio against `alpha`). Ratios are \
              maxima over `k >= 1` of the value over its bound (`<= 1` when the bound holds); \
-             deviations below an absolute 1e-6 are not counted (geodesic accuracy, and the MPC \
-             applies the closed-form feedforward once `d_0^2 <= e0_floor`). `n/a`: the bound is 0 (exact start) or the \
+             deviations below an absolute 1e-6 are not counted (geodesic accuracy; once \
+             `d_0^2 <= e0_floor` the MPC's plan is the contracting feedback at the feedforward). \
+             `n/a`: the bound is 0 (exact start) or the \
              forecasts were exact.\n\n",
         );
         md.push_str(&checks);

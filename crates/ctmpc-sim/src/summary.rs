@@ -105,8 +105,8 @@ pub struct TheoryCheck {
     /// [`TheoryCheck::abs_tol`] absolute.
     pub distance_violations: usize,
     /// The absolute tolerance of both bounds: deviations below it are not counted (the
-    /// geodesic solver's accuracy, and the MPC's floor under which a state counts as on
-    /// the reference, `d < sqrt(e0_floor) = 1e-7` by default).
+    /// geodesic solver's accuracy, and the scale below which distances are round-off for
+    /// the paper's example; default [`TheoryCheck::DEFAULT_ABS_TOL`]).
     pub abs_tol: f64,
     /// `sum_k |nu_k - nu_hat_k|` with `nu_hat_k` the one-step-ahead forecast.
     pub forecast_error_sum: f64,
