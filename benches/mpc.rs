@@ -127,10 +127,13 @@ fn run(
 
 fn bench_step(c: &mut Criterion) {
     let metric = synthesize_lotka_volterra().unwrap();
+    // The default geodesic degree, as the docs above say (the first version of this
+    // bench used 8 by mistake).
+    let d = GeodesicSettings::default().degree;
     for h in [5usize, 10, 20, 40] {
-        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, 8, false);
+        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, d, false);
     }
-    run(c, &metric, "mpc/lv/step_verified/N5", 5, 8, true);
+    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true);
     run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false);
 }
 

@@ -159,7 +159,8 @@ pub struct GeodesicSolver<const N: usize> {
     chol: Vec<SMatrix<f64, N, N>>,
     chol_dinv: Vec<SMatrix<f64, N, N>>,
     /// `chol` holds the unshifted factor of the full Hessian (no active bound) at an
-    /// earlier iterate of the current solve, usable for a simplified-Newton step.
+    /// earlier iterate of the current solve (or of the previous one, for a warm start),
+    /// usable for a simplified-Newton step.
     chol_reusable: bool,
     /// The diagonal shift of the last factorisation.
     last_shift: f64,
@@ -254,6 +255,7 @@ impl<const N: usize> GeodesicSolver<N> {
     /// Forget the last path: the next [`WarmStart::Previous`] solve starts cold.
     pub fn reset(&mut self) {
         self.has_previous = false;
+        self.chol_reusable = false;
     }
 
     /// Whether a previous path is available for [`WarmStart::Previous`].
@@ -322,8 +324,8 @@ impl<const N: usize> GeodesicSolver<N> {
     ///     stop if |p - P(p - g)|_inf <= min(tol max(1, E), rel_tol sqrt(E))
     ///                                                        (P: projection on the box)
     ///     (simplified Newton: while the last step has cut |g| by 100x and no bound is
-    ///      active, the step reuses the last Hessian factor; if it fails, an exact step
-    ///      follows)
+    ///      active, the step reuses the last Hessian factor, also the previous solve's
+    ///      for a warm start with |g| <= 1e-3 sqrt(E); if it fails, an exact step follows)
     ///     A <- free values at a bound with g pointing outward
     ///     solve (H_FF + tau I) d_F = g_F (tau = 0 unless H_FF is not PD), d_A = g_A / H_AA
     ///     backtrack alpha = 1, 1/2, ... until E(P(p - alpha d)) satisfies Armijo and
@@ -417,9 +419,13 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut iterations = 0;
         let status;
         let mut pg_norm;
-        // Projected gradient norm at the previous step.
+        // Projected gradient norm at the previous step. A warm start may begin with the
+        // previous solve's factor (a simplified-Newton step across solves: the endpoints
+        // moved a little, so the Hessian did too); a cold start never does.
         let mut pg_at_step = f64::INFINITY;
-        self.chol_reusable = false;
+        if used != WarmStart::Previous {
+            self.chol_reusable = false;
+        }
         loop {
             iterations += 1;
             self.gradient(metric);
@@ -436,9 +442,14 @@ impl<const N: usize> GeodesicSolver<N> {
             // has barely moved: a simplified-Newton step with the kept factor saves the
             // assembly and the factorisation, and is repeated while each such step still
             // cuts the gradient 100x. The stopping test is unchanged.
-            let previous = pg_at_step;
+            let reuse = if iterations == 1 {
+                // Across solves: only for a warm start that is already close.
+                pg_norm <= REUSE_FIRST * energy.max(0.0).sqrt()
+            } else {
+                pg_norm <= 1e-2 * pg_at_step
+            };
             pg_at_step = pg_norm;
-            if self.chol_reusable && pg_norm <= 1e-2 * previous {
+            if self.chol_reusable && reuse {
                 if let Some(e) = self.newton_step(metric, energy, pg_norm, true) {
                     energy = e;
                     continue;
@@ -851,6 +862,14 @@ fn column(a: &DMatrix<f64>, j: usize) -> &[f64] {
     let r = a.nrows();
     a.as_slice().get(j * r..(j + 1) * r).unwrap_or(&[])
 }
+
+/// A warm solve starts with the previous solve's Hessian factor (a simplified-Newton step
+/// across solves) when its first projected gradient is below `REUSE_FIRST sqrt(E)`: the
+/// endpoints then moved so little that the stale factor is accurate. Measured
+/// (instruction counts, callgrind): -14 % for the MPC's geodesic solves on the paper's
+/// example (60 closed-loop steps, 45 solves per step), +1 % for the tracking bench, whose
+/// larger endpoint moves fail the test; at `1e-2` the tracking bench costs +18 %.
+const REUSE_FIRST: f64 = 1e-3;
 
 /// Componentwise clamp of `z` to `[lo, hi]`.
 #[inline]
