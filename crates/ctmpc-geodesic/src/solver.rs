@@ -52,6 +52,10 @@ pub struct GeodesicReport<const N: usize> {
     /// Newton iterations (gradient evaluations) used; a straight line that is already a
     /// geodesic counts 1.
     pub iterations: usize,
+    /// Hessian assemblies and factorisations of this solve; fewer than `iterations - 1`
+    /// when simplified-Newton steps reused a factor (0 when every step did, e.g. a warm
+    /// start close to the previous solve's endpoints).
+    pub factorizations: usize,
     /// Infinity norm of the projected gradient of `E` over the free node values at the
     /// returned path.
     pub gradient_norm: f64,
@@ -417,6 +421,7 @@ impl<const N: usize> GeodesicSolver<N> {
         let tol = self.settings.tolerance;
         let rel_tol = self.settings.relative_tolerance;
         let mut iterations = 0;
+        let mut factorizations = 0;
         let status;
         let mut pg_norm;
         // Projected gradient norm at the previous step. A warm start may begin with the
@@ -456,6 +461,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 }
             }
             self.hessian(metric);
+            factorizations += 1;
             match self.newton_step(metric, energy, pg_norm, false) {
                 Some(e) => energy = e,
                 None => {
@@ -486,6 +492,7 @@ impl<const N: usize> GeodesicSolver<N> {
             distance: energy.sqrt(),
             energy,
             iterations,
+            factorizations,
             gradient_norm: pg_norm,
             de_dx,
             de_dx_star,

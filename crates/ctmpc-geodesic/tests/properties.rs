@@ -489,3 +489,50 @@ fn batched_metric_derivatives_match_the_defaults() {
     assert!((r1.energy - r0.energy).abs() <= 1e-13 * r0.energy);
     assert!((r1.de_dx - r0.de_dx).amax() <= 1e-9 * r0.de_dx.amax());
 }
+
+/// Small endpoint moves, as between SQP iterates: a warm solve that starts close reuses the
+/// previous solve's Hessian factor (no factorisation of its own), and every result agrees
+/// with a fresh cold solve (energy to 1e-12 relative, first variation to 1e-7).
+#[test]
+fn close_warm_starts_reuse_the_factor_and_agree_with_cold_solves() {
+    let lv = lv_fixture();
+    let mut warm = solver(10);
+    let mut cold = solver(10);
+    let x_star = vector![1.0, 1.1];
+    let mut x = vector![1.3, 0.85];
+    warm.solve(&lv, &x_star, &x, WarmStart::Cold).unwrap();
+    let mut reused = 0;
+    for k in 0..40 {
+        x += vector![2e-5 * (k as f64).cos(), -1.5e-5];
+        let w = warm.solve(&lv, &x_star, &x, WarmStart::Previous).unwrap();
+        let c = cold.solve(&lv, &x_star, &x, WarmStart::Cold).unwrap();
+        assert_eq!(w.status, GeodesicStatus::Converged, "{k}: {w:?}");
+        assert!(w.factorizations < w.iterations, "{k}: {w:?}");
+        if w.factorizations == 0 {
+            reused += 1;
+        }
+        assert!(
+            (w.energy - c.energy).abs() <= 1e-12 * c.energy,
+            "{k}: {} vs {}",
+            w.energy,
+            c.energy
+        );
+        assert!((w.de_dx - c.de_dx).norm() <= 1e-7 * c.de_dx.norm(), "{k}");
+    }
+    // Cold solves of the same pairs factor at least once each.
+    assert!(
+        cold.solve(&lv, &x_star, &x, WarmStart::Cold)
+            .unwrap()
+            .factorizations
+            >= 1
+    );
+    assert!(
+        reused >= 30,
+        "only {reused} of 40 close warm solves reused the factor"
+    );
+    // After reset() the next warm request starts cold and factors again.
+    warm.reset();
+    let r = warm.solve(&lv, &x_star, &x, WarmStart::Previous).unwrap();
+    assert_eq!(r.start, WarmStart::Cold);
+    assert!(r.factorizations >= 1);
+}
