@@ -27,11 +27,11 @@ pub struct GeodesicSettings {
     /// `min(tolerance max(1, E), relative_tolerance sqrt(E))`.
     pub tolerance: f64,
     /// Tolerance relative to `sqrt(E)`, the scale of the gradient and of the first
-    /// variation `dE/dx` (both are linear in the path derivative). It binds only at small
-    /// distances (`sqrt(E) < tolerance / relative_tolerance`, i.e. `d < 1e-2` with the
-    /// defaults), where an absolute tolerance alone would let the first variation lose
+    /// variation `dE/dx` (both are linear in the path derivative). With the defaults it
+    /// binds at small distances (`sqrt(E) < tolerance / relative_tolerance`, i.e.
+    /// `d < 1e-2`), where an absolute tolerance alone would let the first variation lose
     /// its relative accuracy as `d -> 0` (it is what the MPC differentiates near the
-    /// reference).
+    /// reference), and for very long paths (`E > 1e4`).
     pub relative_tolerance: f64,
     /// Cap on Newton iterations (each iteration evaluates the gradient once).
     pub max_iterations: usize,
