@@ -329,7 +329,6 @@ where
         // feedforward would let them drift away on an open-loop unstable plant.
         if self.settings.contraction && e0 <= self.settings.e0_floor {
             self.feedback_rollout()?;
-            rollout(&self.plant, &self.ws.u, &self.ws.nu, &mut self.ws.x);
             report.status = Status::OnReference;
             report.applied = Applied::ClosedForm;
             report.cost = horizon_cost(&self.cost, &self.ws.u, &self.ws.x);
@@ -465,7 +464,9 @@ where
     }
 
     /// The contracting-feedback rollout over the horizon (Cor. cccontroller), the initial
-    /// guess without a warm start: `u_i = sat(u*_i + int K gamma_s)`, `x_{i+1} = step`.
+    /// guess without a warm start and the on-reference plan:
+    /// `u_i = sat(u*_i + int K gamma_s)`, `x_{i+1} = step` (the predicted states are
+    /// written to the workspace as they are computed).
     fn feedback_rollout(&mut self) -> Result<(), MpcError> {
         let ws = &mut self.ws;
         let mut x = ws.x[0];
@@ -483,6 +484,7 @@ where
             ws.u[i] = u;
             ws.lam[i] = 0.0;
             x = self.plant.step_unchecked(&x, &u, &ws.nu[i]);
+            ws.x[i + 1] = x;
         }
         Ok(())
     }
