@@ -625,11 +625,14 @@ impl<const N: usize> GeodesicSolver<N> {
         // Lower block triangle (j >= l) of the Hessian over the interior nodes:
         // H_jl = sum_q [psi_qj psi_ql A_q + psi_qj phi_ql B_q + phi_qj psi_ql B_q^T
         //               + phi_qj phi_ql C_q].
-        for h in self.hess.iter_mut() {
-            *h = SMatrix::zeros();
-        }
         if self.identity {
-            // The E_vv part as K rank-one block updates over contiguous rows of psi.
+            // The E_vv part as K rank-one block updates over contiguous rows of psi, into
+            // the lower block triangle (the only part the factorisation reads).
+            for j in 0..nd {
+                for h in &mut self.hess[j * nd..j * nd + j + 1] {
+                    *h = SMatrix::zeros();
+                }
+            }
             for q in 0..k {
                 let row = &self.psi_int[q * nd..(q + 1) * nd];
                 let a = self.blk_a[q];
