@@ -374,32 +374,15 @@ fn feedback_integral_matches_fine_quadrature_along_the_path() {
     }
 }
 
-/// `int_0^1 e^T M(x* + s e) e ds` for the straight line, `e = x - x*` (composite 5-point
-/// Gauss-Legendre on 20 panels): an independent reference for nearby endpoints, where the
-/// geodesic energy is below it by a relative `O(|e|^2)`.
+/// `int_0^1 e^T M(x* + s e) e ds` for the straight line, `e = x - x*` (exact derivative,
+/// [`gauss_legendre`] on 20 panels): an independent reference for nearby endpoints, where
+/// the geodesic energy is below it by a relative `O(|e|^2)`.
 fn straight_line_energy(
     m: &impl RiemannianMetric<2>,
     x_star: Vector2<f64>,
     e: Vector2<f64>,
 ) -> f64 {
-    let gl = [
-        (-0.906_179_845_938_664, 0.236_926_885_056_189),
-        (-0.538_469_310_105_683, 0.478_628_670_499_366),
-        (0.0, 0.568_888_888_888_889),
-        (0.538_469_310_105_683, 0.478_628_670_499_366),
-        (0.906_179_845_938_664, 0.236_926_885_056_189),
-    ];
-    let panels = 20;
-    let h = 1.0 / panels as f64;
-    let mut total = 0.0;
-    for p in 0..panels {
-        for (x, w) in gl {
-            let s = h * (p as f64 + 0.5 * (x + 1.0));
-            let mm = m.m(&(x_star + e * s)).unwrap();
-            total += 0.5 * h * w * e.dot(&(mm * e));
-        }
-    }
-    total
+    gauss_legendre(20, |s| e.dot(&(m.m(&(x_star + e * s)).unwrap() * e)))
 }
 
 /// Nearby endpoints keep their relative accuracy: distance and first variation at

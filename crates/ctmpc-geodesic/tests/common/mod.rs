@@ -138,40 +138,46 @@ impl RiemannianMetric<6> for Synthetic6 {
     }
 }
 
-/// Metric length of a path given by a closure, by composite Gauss-Legendre (5 points) on
-/// `segments` panels: `int_0^1 sqrt(c_s^T M(c) c_s) ds`, with `c_s` by central differences.
+/// `int_0^1 f(s) ds` by composite 5-point Gauss-Legendre on `segments` equal panels.
+pub fn gauss_legendre(segments: usize, mut f: impl FnMut(f64) -> f64) -> f64 {
+    let rule = [
+        (-0.906_179_845_938_664, 0.236_926_885_056_189),
+        (-0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.0, 0.568_888_888_888_889),
+        (0.538_469_310_105_683, 0.478_628_670_499_366),
+        (0.906_179_845_938_664, 0.236_926_885_056_189),
+    ];
+    let h = 1.0 / segments as f64;
+    let mut total = 0.0;
+    for seg in 0..segments {
+        for (x, w) in rule {
+            total += 0.5 * h * w * f(h * (seg as f64 + 0.5 * (x + 1.0)));
+        }
+    }
+    total
+}
+
+/// `c_s^T M(c) c_s` at `s` for a path given by a closure, `c_s` by central differences.
+fn speed_squared<const N: usize, Mt: RiemannianMetric<N>>(
+    metric: &Mt,
+    path: &impl Fn(f64) -> SVector<f64, N>,
+    s: f64,
+) -> f64 {
+    let eps = 1e-6;
+    let (a, b) = ((s - eps).max(0.0), (s + eps).min(1.0));
+    let cs = (path(b) - path(a)) / (b - a);
+    let m = metric.m(&path(s)).unwrap();
+    cs.dot(&(m * cs))
+}
+
+/// Metric length of a path given by a closure, `int_0^1 sqrt(c_s^T M(c) c_s) ds`
+/// ([`gauss_legendre`] on `segments` panels, `c_s` by central differences).
 pub fn length_of<const N: usize, Mt: RiemannianMetric<N>>(
     metric: &Mt,
     path: impl Fn(f64) -> SVector<f64, N>,
     segments: usize,
 ) -> f64 {
-    let gl_x = [
-        -0.906_179_845_938_664,
-        -0.538_469_310_105_683,
-        0.0,
-        0.538_469_310_105_683,
-        0.906_179_845_938_664,
-    ];
-    let gl_w = [
-        0.236_926_885_056_189,
-        0.478_628_670_499_366,
-        0.568_888_888_888_889,
-        0.478_628_670_499_366,
-        0.236_926_885_056_189,
-    ];
-    let h = 1.0 / segments as f64;
-    let mut total = 0.0;
-    for seg in 0..segments {
-        for (x, w) in gl_x.iter().zip(gl_w) {
-            let s = h * (seg as f64 + 0.5 * (x + 1.0));
-            let eps = 1e-6;
-            let cs = (path((s + eps).min(1.0)) - path((s - eps).max(0.0)))
-                / ((s + eps).min(1.0) - (s - eps).max(0.0));
-            let m = metric.m(&path(s)).unwrap();
-            total += 0.5 * h * w * cs.dot(&(m * cs)).sqrt();
-        }
-    }
-    total
+    gauss_legendre(segments, |s| speed_squared(metric, &path, s).sqrt())
 }
 
 /// Energy of a path given by a closure, `int_0^1 c_s^T M(c) c_s ds`, same quadrature as
@@ -181,33 +187,7 @@ pub fn energy_of<const N: usize, Mt: RiemannianMetric<N>>(
     path: impl Fn(f64) -> SVector<f64, N>,
     segments: usize,
 ) -> f64 {
-    let gl_x = [
-        -0.906_179_845_938_664,
-        -0.538_469_310_105_683,
-        0.0,
-        0.538_469_310_105_683,
-        0.906_179_845_938_664,
-    ];
-    let gl_w = [
-        0.236_926_885_056_189,
-        0.478_628_670_499_366,
-        0.568_888_888_888_889,
-        0.478_628_670_499_366,
-        0.236_926_885_056_189,
-    ];
-    let h = 1.0 / segments as f64;
-    let mut total = 0.0;
-    for seg in 0..segments {
-        for (x, w) in gl_x.iter().zip(gl_w) {
-            let s = h * (seg as f64 + 0.5 * (x + 1.0));
-            let eps = 1e-6;
-            let cs = (path((s + eps).min(1.0)) - path((s - eps).max(0.0)))
-                / ((s + eps).min(1.0) - (s - eps).max(0.0));
-            let m = metric.m(&path(s)).unwrap();
-            total += 0.5 * h * w * cs.dot(&(m * cs));
-        }
-    }
-    total
+    gauss_legendre(segments, |s| speed_squared(metric, &path, s))
 }
 
 /// A contraction metric wrapper used for error-path tests: a gain that is NaN.
