@@ -166,13 +166,18 @@ proptest! {
                 }
                 let (mut e, mut s) = (0.0, 0.0);
                 for l in 0..k {
-                    let p = if two {
-                        opa(&a, i, l) * opa(&b, j, l) + opa(&b, i, l) * opa(&a, j, l)
+                    // The error scale sums the magnitudes of the individual products: the two
+                    // products of syr2k can cancel each other (a seed failed with the scale
+                    // taken from their sum).
+                    let (p, mag) = if two {
+                        let (p1, p2) = (opa(&a, i, l) * opa(&b, j, l), opa(&b, i, l) * opa(&a, j, l));
+                        (p1 + p2, p1.abs() + p2.abs())
                     } else {
-                        opa(&a, i, l) * opa(&a, j, l)
+                        let p = opa(&a, i, l) * opa(&a, j, l);
+                        (p, p.abs())
                     };
                     e += p;
-                    s += p.abs();
+                    s += mag;
                 }
                 let (mut e, mut s) = (alpha * e, alpha.abs() * s);
                 if beta != 0.0 {
