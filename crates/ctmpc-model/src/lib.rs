@@ -14,7 +14,10 @@
 //! - feasible references `x*_{k+1} = f(x*_k) + B_u u*_k + B_nu nu*_k` ([`Trajectory`]);
 //! - exogenous inputs with seeded noise, e.g. `nu_k = 0.1 sin(0.1 k) + 0.1 w_k`
 //!   ([`Disturbance`], [`Signal`]), and `H`-step forecasts whose element 0 is the current
-//!   measurement (Section III.A, [`Forecast`], [`ForecastModel`]).
+//!   measurement (Section III.A, [`Forecast`], [`ForecastModel`]);
+//! - rigorous outward-rounded interval arithmetic [`Interval`], a [`Real`] scalar for
+//!   guaranteed enclosures of `f`, `B_u`, `B_nu` and (over dual numbers) their derivatives
+//!   on boxes.
 //!
 //! A plant is written once, generic over the scalar ([`Real`]); evaluation uses `f64`,
 //! differentiation uses dual numbers. Sizes are const generics (`N` states, `M` inputs,
@@ -37,6 +40,7 @@ mod cstr;
 mod disturbance;
 mod error;
 mod forecast;
+mod interval;
 mod lotka_volterra;
 mod plant;
 mod reference;
@@ -46,6 +50,7 @@ pub use cstr::{Cstr, CstrDisturbance};
 pub use disturbance::{Channel, Disturbance, Realisation, Signal};
 pub use error::ModelError;
 pub use forecast::{Forecast, ForecastModel};
+pub use interval::Interval;
 pub use lotka_volterra::LotkaVolterra;
 pub use plant::{state_jacobian, Jacobians, Plant, Real};
 pub use reference::Trajectory;
