@@ -36,7 +36,7 @@ fn main() -> Result<(), MetricError> {
         );
         println!(
             "  certified margin = {:.3e} at x = {:?} (imposed {:.1e}), l2 margin = {:?}",
-            r.margin, r.worst_point, r.imposed_margin, r.l2_margin
+            r.sampled_margin, r.worst_point, r.imposed_margin, r.l2_margin
         );
         println!(
             "  rounds = {}, synthesis points = {}, verification points = {}",
@@ -74,7 +74,7 @@ fn main() -> Result<(), MetricError> {
     match synthesize(&plant, &blunt) {
         Ok(m) => println!(
             "  without cutting planes: certified (unexpected), {:?}",
-            m.report.map(|r| r.margin)
+            m.report.map(|r| r.sampled_margin)
         ),
         Err(e) => println!("  without cutting planes: {e}"),
     }
@@ -83,7 +83,7 @@ fn main() -> Result<(), MetricError> {
             if let Some(r) = m.report {
                 println!(
                     "  with cutting planes: w_hi/w_lo = {:.4}, margin {:.3e}, {} rounds, {} points",
-                    r.condition_number, r.margin, r.rounds, r.synthesis_points
+                    r.condition_number, r.sampled_margin, r.rounds, r.synthesis_points
                 );
             }
         }

@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use ctmpc_model::Real;
+
 use crate::MetricError;
 
 /// The monomials of total degree `<= degree` in the states `vars` (indices into `x`),
@@ -90,6 +92,26 @@ impl Monomials {
         let mut v = 1.0;
         for (&var, &p) in self.vars.iter().zip(e) {
             v *= powu(entry(x, var), p);
+        }
+        v
+    }
+
+    /// `phi_j(x)` over any scalar of the plant layer (interval and dual numbers: the
+    /// proof of [`crate::prove`] evaluates the basis over intervals). A missing entry or
+    /// `j >= len` gives NaN, as [`Monomials::value`].
+    pub fn value_generic<T: Real>(&self, j: usize, x: &[T]) -> T {
+        let Some(e) = self.exponents.get(j) else {
+            return T::from(f64::NAN);
+        };
+        let mut v = T::from(1.0);
+        for (&var, &p) in self.vars.iter().zip(e) {
+            if p == 0 {
+                continue;
+            }
+            let Some(xv) = x.get(var) else {
+                return T::from(f64::NAN);
+            };
+            v *= xv.powi(p as i32);
         }
         v
     }

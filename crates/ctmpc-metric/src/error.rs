@@ -6,6 +6,11 @@ use ctmpc_model::ModelError;
 pub(crate) const RELAX_ADVICE: &str = "relax the problem: a smaller beta, a higher degree of W \
 or L, a smaller state box, or let W depend on more states (w_states)";
 
+/// The advice attached to a metric whose proof fails after all proof rounds.
+pub(crate) const PROOF_ADVICE: &str = "impose a larger margin (margin, relative to w_lo), allow \
+more proof rounds (max_proof_rounds) or a deeper search (proof.max_depth, proof.max_cells), or \
+relax the problem: a smaller beta, a higher degree of W or L, a smaller state box";
+
 /// What can go wrong in metric evaluation or synthesis.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -91,6 +96,25 @@ pub enum MetricError {
         status: String,
         /// What to relax.
         advice: &'static str,
+    },
+    /// The proof on the whole box failed (a violating or undecided cell) after all
+    /// cutting-plane rounds: the metric is not returned.
+    #[error("metric not proven: {failure} (sampled margin {sampled_margin:e}, {proof_rounds} proof rounds); {advice}")]
+    NotProven {
+        /// What the proof found, and where.
+        failure: Box<crate::ProofFailure>,
+        /// The smallest eigenvalue at the sampled points.
+        sampled_margin: f64,
+        /// Proof rounds (re-solves with the proof's cuts) used.
+        proof_rounds: usize,
+        /// What to change.
+        advice: &'static str,
+    },
+    /// A metric file without a valid proof, loaded with a function that requires one.
+    #[error("the metric file is not proven for use: {reason}; re-run `ctmpc synthesize`, or load it explicitly as unproven (Metric::from_json_unproven, --allow-unproven-metric / metric.allow_unproven = true)")]
+    Unproven {
+        /// What is missing or inconsistent.
+        reason: String,
     },
     /// clarabel rejected the problem data or its settings.
     #[error("clarabel could not set up the SDP: {0}")]

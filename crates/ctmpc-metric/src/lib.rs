@@ -81,6 +81,7 @@ mod field;
 mod grid;
 mod metric;
 mod poly;
+mod proof;
 mod report;
 mod sdp;
 mod settings;
@@ -97,7 +98,9 @@ pub use field::{ConstantMetric, ContractionMetric, MetricBounds, RiemannianMetri
 pub use grid::{random_points, tensor_grid, Sample};
 pub use metric::{Metric, METRIC_FORMAT_VERSION};
 pub use poly::PolyMatrix;
+pub use proof::{prove, ProofFailure, ProofOutcome, ProofPart, ProofReport, ProofSettings};
 pub use report::{RoundReport, SynthesisReport};
 pub use sdp::SolveStatus;
 pub use settings::{Objective, SolverSettings, SynthesisSettings};
 pub use synth::{synthesize, synthesize_lotka_volterra};
+pub use verify::{sample_margin, SampledMargin};

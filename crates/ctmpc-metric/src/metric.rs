@@ -5,7 +5,8 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    ContractionMetric, MetricBounds, MetricError, PolyMatrix, RiemannianMetric, SynthesisReport,
+    ContractionMetric, MetricBounds, MetricError, PolyMatrix, ProofReport, RiemannianMetric,
+    SynthesisReport,
 };
 
 /// The format version written into every metric file.
@@ -15,6 +16,7 @@ pub const METRIC_FORMAT_VERSION: u32 = 1;
 /// `W(x) = sum_j W_j phi_j(x)`, `L(x) = sum_j L_j psi_j(x)`, `M = W^{-1}`,
 /// `K = L W^{-1}`, certified on `domain` with rate `beta`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Metric<const N: usize, const M: usize> {
     /// Format version ([`METRIC_FORMAT_VERSION`]).
     pub version: u32,
@@ -33,9 +35,13 @@ pub struct Metric<const N: usize, const M: usize> {
     /// The L2 gain `alpha` of Cor. dd_synth (eq. LMI_dd) certified for the gain
     /// `K = L W^{-1}`, when known (see [`SynthesisReport::alpha`]).
     pub alpha: Option<f64>,
-    /// What the synthesis did and certified; `None` for a metric built by hand.
+    /// What the synthesis did and sampled; `None` for a metric built by hand.
     #[serde(default)]
     pub report: Option<SynthesisReport>,
+    /// The proof on the whole box ([`crate::prove`]); `None` for a metric that was only
+    /// sampled.
+    #[serde(default)]
+    pub proof: Option<ProofReport>,
 }
 
 impl<const N: usize, const M: usize> Metric<N, M> {
@@ -77,6 +83,7 @@ impl<const N: usize, const M: usize> Metric<N, M> {
             w_hi,
             alpha: None,
             report: None,
+            proof: None,
         })
     }
 
@@ -89,13 +96,67 @@ impl<const N: usize, const M: usize> Metric<N, M> {
         Ok(serde_json::to_string_pretty(self)?)
     }
 
-    /// A metric from JSON written by [`Metric::to_json`], checked: format version, state
-    /// and input dimensions, coefficient counts, `beta` and bounds.
+    /// A **proven** metric from JSON written by [`Metric::to_json`]: everything
+    /// [`Metric::from_json_unproven`] checks, plus a proof record whose fingerprint matches
+    /// the file's `W`, `L`, `beta` and domain, and whose bounds are the file's `w_lo`,
+    /// `w_hi`. (The proof record is what the file says; re-run [`crate::prove`] with the
+    /// plant to check it independently, as `ctmpc` does.)
+    ///
+    /// # Errors
+    /// [`MetricError::Unproven`] for a file without a proof or one edited after it, and the
+    /// errors of [`Metric::from_json_unproven`].
+    pub fn from_json(json: &str) -> Result<Self, MetricError> {
+        let m = Self::from_json_unproven(json)?;
+        m.check_proof_record()?;
+        Ok(m)
+    }
+
+    /// Whether the proof record matches this metric (fingerprint, `beta`, bounds).
+    ///
+    /// # Errors
+    /// [`MetricError::Unproven`] saying what is missing or inconsistent.
+    pub fn check_proof_record(&self) -> Result<(), MetricError> {
+        let Some(p) = &self.proof else {
+            return Err(MetricError::Unproven {
+                reason: "it carries no proof (it was written by a sampled synthesis)".into(),
+            });
+        };
+        let expected = crate::proof::fingerprint(self);
+        if p.fingerprint != expected {
+            return Err(MetricError::Unproven {
+                reason: format!(
+                    "its W, L, beta or domain changed after the proof (fingerprint {} in the proof, {expected} now)",
+                    p.fingerprint
+                ),
+            });
+        }
+        if p.beta != self.beta || p.w_lo != self.w_lo || p.w_hi != self.w_hi {
+            return Err(MetricError::Unproven {
+                reason: format!(
+                    "its beta, w_lo or w_hi ({}, {}, {}) differ from the proven ones ({}, {}, {})",
+                    self.beta, self.w_lo, self.w_hi, p.beta, p.w_lo, p.w_hi
+                ),
+            });
+        }
+        if !(p.proven_margin > 0.0 && p.w_lo > 0.0 && p.w_hi >= p.w_lo) {
+            return Err(MetricError::Unproven {
+                reason: "its proof record has a non-positive margin or inconsistent bounds".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// A metric from JSON **without requiring a proof** (named so that nobody takes the
+    /// result for proven): format version, dimensions, coefficient counts, `beta`, bounds,
+    /// a symmetric `W`, and `W` positive definite with `w_lo <= lambda(W) <= w_hi` on a
+    /// 16-point-per-axis grid of the domain (a sample, not a proof).
     ///
     /// # Errors
     /// [`MetricError::Json`] for malformed JSON, [`MetricError::FormatVersion`] for another
-    /// format version, and the errors of [`Metric::new`] / [`PolyMatrix::new`].
-    pub fn from_json(json: &str) -> Result<Self, MetricError> {
+    /// format version, [`MetricError::NotPositiveDefinite`] for `W` not positive definite at
+    /// a grid point, [`MetricError::InvalidSettings`] for an asymmetric `W` or bounds that
+    /// the grid contradicts, and the errors of [`Metric::new`] / [`PolyMatrix::new`].
+    pub fn from_json_unproven(json: &str) -> Result<Self, MetricError> {
         let m: Self = serde_json::from_str(json)?;
         if m.version != METRIC_FORMAT_VERSION {
             return Err(MetricError::FormatVersion {
@@ -114,6 +175,42 @@ impl<const N: usize, const M: usize> Metric<N, M> {
         let w = PolyMatrix::new(m.w.basis().clone(), m.w.coeffs().to_vec())?;
         let l = PolyMatrix::new(m.l.basis().clone(), m.l.coeffs().to_vec())?;
         Metric::new(w, l, m.beta, m.domain, m.w_lo, m.w_hi)?;
+        for c in m.w.coeffs() {
+            if (0..N).any(|i| (0..N).any(|j| c[(i, j)] != c[(j, i)])) {
+                return Err(MetricError::InvalidSettings(
+                    "the metric file's W coefficients are not symmetric; re-run the synthesis"
+                        .into(),
+                ));
+            }
+        }
+        for i in 0..N {
+            let (lo, hi) = (m.domain.lo()[i], m.domain.hi()[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(MetricError::InvalidSettings(format!(
+                    "the metric file's domain has component {i} = [{lo}, {hi}]; it must be finite and ordered"
+                )));
+            }
+        }
+        // W on a grid of the domain: positive definite and within the file's bounds.
+        let grid = crate::tensor_grid(&m.domain, 16)?;
+        for x in &grid {
+            let (lo, hi) = crate::verify::eig_range(&m.w.eval(x.as_slice()));
+            if lo.is_nan() || lo <= 0.0 {
+                return Err(MetricError::NotPositiveDefinite {
+                    point: x.iter().copied().collect(),
+                    domain: format!("{:?}", m.domain),
+                });
+            }
+            let tol = 1e-9 * hi.abs();
+            if lo < m.w_lo - tol || hi > m.w_hi + tol {
+                return Err(MetricError::InvalidSettings(format!(
+                    "the metric file claims w_lo = {}, w_hi = {} but W at {:?} has eigenvalues in [{lo}, {hi}]; re-run the synthesis",
+                    m.w_lo,
+                    m.w_hi,
+                    x.as_slice()
+                )));
+            }
+        }
         Ok(m)
     }
 }

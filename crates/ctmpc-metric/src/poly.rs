@@ -1,5 +1,6 @@
 //! Polynomial matrix functions `W(x) = sum_j W_j phi_j(x)` and `L(x) = sum_j L_j psi_j(x)`.
 
+use ctmpc_model::Real;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -59,6 +60,24 @@ impl<const R: usize, const C: usize> PolyMatrix<R, C> {
         let mut out = SMatrix::zeros();
         for (j, c) in self.coeffs.iter().enumerate() {
             out += c * self.basis.value(j, x);
+        }
+        out
+    }
+
+    /// `P(x)` over any scalar of the plant layer (interval and dual numbers, for the proof
+    /// of [`crate::prove`]); `x` has the basis' `n_states` entries.
+    pub fn eval_generic<T: Real>(&self, x: &[T]) -> SMatrix<T, R, C> {
+        let mut out = SMatrix::<T, R, C>::from_element(T::from(0.0));
+        for (j, c) in self.coeffs.iter().enumerate() {
+            let phi = self.basis.value_generic(j, x);
+            for r in 0..R {
+                for k in 0..C {
+                    let coef = c[(r, k)];
+                    if coef != 0.0 {
+                        out[(r, k)] += phi * coef;
+                    }
+                }
+            }
         }
         out
     }

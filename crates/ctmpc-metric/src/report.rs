@@ -56,19 +56,24 @@ pub struct SynthesisReport {
     pub l_degree: u32,
     /// The absolute margin `eps` imposed at the synthesis points (`LMI >= eps I`).
     pub imposed_margin: f64,
-    /// Certified margin: the smallest eigenvalue of eq. tractable_con over all checked
-    /// points (non-negative for a returned metric).
-    pub margin: f64,
+    /// Sampled margin: the smallest eigenvalue of eq. tractable_con over all checked
+    /// points (the synthesis, verification and local points). A sample, not a proof.
+    #[serde(alias = "margin")]
+    pub sampled_margin: f64,
+    /// Proven margin: a lower bound of the smallest eigenvalue of eq. tractable_con at
+    /// every point of the box ([`crate::prove`]); `None` when no proof ran.
+    #[serde(default)]
+    pub proven_margin: Option<f64>,
     /// Where `margin` is attained.
     pub worst_point: Vec<f64>,
     /// For the L2-gain objective: the smallest eigenvalue of eq. LMI_dd at the SDP's
     /// `alpha^2` over all checked points.
     pub l2_margin: Option<f64>,
-    /// Lower bound `w_lo` of `W` (the fixed one, or the smallest eigenvalue observed at
-    /// the checked states and next states when that is lower).
+    /// Lower bound `w_lo` of `W`: the proven one when a proof ran, else the fixed one (or
+    /// the smallest eigenvalue observed at the checked states when that is lower).
     pub w_lo: f64,
-    /// Upper bound `w_hi` of `W` (the SDP's, or the largest eigenvalue observed when that is
-    /// higher).
+    /// Upper bound `w_hi` of `W`: the proven one when a proof ran, else the SDP's (or the
+    /// largest eigenvalue observed when that is higher).
     pub w_hi: f64,
     /// `w_hi / w_lo`, the bound on the condition number of `W` (and of `M`).
     pub condition_number: f64,
@@ -83,8 +88,14 @@ pub struct SynthesisReport {
     pub alpha_scale: Option<f64>,
     /// For the L2-gain objective: `sqrt(gamma)` of the SDP in the last round.
     pub alpha_sdp: Option<f64>,
-    /// Number of cutting-plane re-solves after the first solve.
+    /// Number of cutting-plane re-solves after the first solve (sampled and proof cuts).
     pub rounds: usize,
+    /// Number of re-solves caused by cells the proof could not decide.
+    #[serde(default)]
+    pub proof_rounds: usize,
+    /// Wall time of the proofs over all proof rounds (s).
+    #[serde(default)]
+    pub proof_time_s: f64,
     /// Per-solve details.
     pub round_reports: Vec<RoundReport>,
     /// State points in the final SDP (grid, user and cut points).

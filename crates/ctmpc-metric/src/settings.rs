@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::MetricError;
+use crate::{MetricError, ProofSettings};
 
 /// What the SDP optimises.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -117,6 +117,15 @@ pub struct SynthesisSettings {
     pub cut_fraction: f64,
     /// clarabel's settings.
     pub solver: SolverSettings,
+    /// End the synthesis with a proof on the whole box ([`crate::prove`]); `false` returns
+    /// a metric that is only sampled (it carries no proof, and loading its file requires
+    /// the explicit unproven loader).
+    pub prove: bool,
+    /// Re-solves with cuts at the cells the proof could not decide, before giving up with
+    /// [`MetricError::NotProven`].
+    pub max_proof_rounds: usize,
+    /// Settings of the proof.
+    pub proof: ProofSettings,
 }
 
 impl Default for SynthesisSettings {
@@ -142,6 +151,9 @@ impl Default for SynthesisSettings {
             max_cuts_per_round: 64,
             cut_fraction: 0.5,
             solver: SolverSettings::default(),
+            prove: true,
+            max_proof_rounds: 8,
+            proof: ProofSettings::default(),
         }
     }
 }
@@ -230,6 +242,13 @@ impl SynthesisSettings {
                     "L2Gain w_hi_weight = {w_hi_weight} must be finite and non-negative"
                 ));
             }
+        }
+        self.proof.validate()?;
+        if self.max_proof_rounds > 100 {
+            return bad(format!(
+                "max_proof_rounds = {} must be at most 100",
+                self.max_proof_rounds
+            ));
         }
         let s = &self.solver;
         if s.max_iter == 0 {

@@ -5,10 +5,60 @@
 //! Everything here is built densely from the polynomial matrices `W(x), L(x)` and the
 //! plant's Jacobians, independently of the sparse assembly in `sdp.rs`.
 
-use nalgebra::{DMatrix, SMatrix};
+use ctmpc_model::Plant;
+use nalgebra::{DMatrix, SMatrix, SVector};
 
-use crate::grid::Sample;
-use crate::PolyMatrix;
+use crate::grid::{random_points, tensor_grid, Sample};
+use crate::{Metric, MetricError, PolyMatrix};
+
+/// The smallest eigenvalue of eq. tractable_con found by [`sample_margin`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledMargin {
+    /// The smallest eigenvalue over the points (NaN counts as `-inf`).
+    pub margin: f64,
+    /// Where.
+    pub point: Vec<f64>,
+    /// How many state points were checked.
+    pub points: usize,
+}
+
+/// The smallest eigenvalue of eq. tractable_con of `metric` for `plant` on a tensor grid
+/// of `per_dim` points per axis of the plant's state box plus `random` seeded random
+/// points, at the nominal input (the point of `U` nearest 0) and exogenous input: the
+/// **sampled** verification the synthesis did before proofs existed. A sample, not a
+/// proof: [`crate::prove`] is the check that sampling cannot fool.
+///
+/// # Errors
+/// [`MetricError::InvalidSettings`] for a grid that is too large, and
+/// [`MetricError::NonFinitePlant`] where the plant is not finite.
+pub fn sample_margin<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    per_dim: usize,
+    random: usize,
+    seed: u64,
+) -> Result<SampledMargin, MetricError> {
+    let x_box = plant.state_box();
+    let mut points = tensor_grid(&x_box, per_dim)?;
+    points.extend(random_points(&x_box, random, seed));
+    let u = plant.input_box().project(&SVector::zeros());
+    let nu = plant.nominal_exogenous();
+    let mut out = SampledMargin {
+        margin: f64::INFINITY,
+        point: Vec::new(),
+        points: points.len(),
+    };
+    for x in points {
+        let s = Sample::new(plant, x, u, nu)?;
+        let e = min_eig(contraction_matrix(&metric.w, &metric.l, metric.beta, &s));
+        let e = if e.is_nan() { f64::NEG_INFINITY } else { e };
+        if e < out.margin {
+            out.margin = e;
+            out.point = x.iter().copied().collect();
+        }
+    }
+    Ok(out)
+}
 
 /// The dense matrix of eq. tractable_con,
 /// `[[W_+, A W + B_u L], [(A W + B_u L)^T, (1 - beta) W]]`, at one sample.

@@ -7,8 +7,9 @@
 use std::sync::OnceLock;
 
 use ctmpc_metric::{
-    synthesize, synthesize_lotka_volterra, ContractionMetric, Metric, MetricError, Objective,
-    RiemannianMetric, SolveStatus, SynthesisSettings, METRIC_FORMAT_VERSION,
+    prove, synthesize, synthesize_lotka_volterra, ContractionMetric, Metric, MetricError,
+    Objective, ProofOutcome, ProofSettings, RiemannianMetric, SolveStatus, SynthesisSettings,
+    METRIC_FORMAT_VERSION,
 };
 use ctmpc_model::{BoxSet, LotkaVolterra, Plant, Real};
 use nalgebra::{SMatrix, SVector, Vector2};
@@ -159,8 +160,17 @@ fn l2_gain_of_a_scalar_plant_in_closed_form() {
         "alpha^2 = {}, expected {alpha2}",
         alpha_sdp * alpha_sdp
     );
+    // The proven alpha (eq. LMI_dd on the whole box, at a slightly shrunk scale and
+    // inflated gamma, since the optimum lies on the LMI's boundary) is an upper bound of
+    // the optimum and close to it.
     let alpha = r.alpha.unwrap();
-    assert!((alpha * alpha - alpha2).abs() < 1e-6);
+    assert_eq!(metric.alpha, Some(alpha));
+    assert_eq!(metric.proof.as_ref().and_then(|p| p.alpha), Some(alpha));
+    assert!(
+        alpha * alpha >= alpha2 - 1e-9 && alpha * alpha <= alpha2 * 1.02,
+        "proven alpha^2 = {}, optimum {alpha2}",
+        alpha * alpha
+    );
     let w = metric.w(&SVector::zeros())[(0, 0)];
     assert!((w - (1.0 - beta)).abs() < 1e-6, "w = {w}");
     let k = metric.gain(&SVector::zeros()).unwrap()[(0, 0)];
@@ -179,7 +189,7 @@ fn lotka_volterra_preset_is_certified() {
     let r = m.report.as_ref().unwrap();
     assert_eq!(r.w_states, vec![1]);
     assert!(r.w_degree <= 4 && (2..=4).contains(&r.l_degree));
-    assert!(r.margin >= 0.0, "margin {}", r.margin);
+    assert!(r.sampled_margin >= 0.0, "margin {}", r.sampled_margin);
     assert!(matches!(
         r.status,
         SolveStatus::Solved | SolveStatus::AlmostSolved
@@ -489,10 +499,13 @@ fn lv_worst_contraction_ratio_is_one_minus_beta() {
 /// `W` over both Lotka-Volterra states (the input moves `x_1`) with the input box gridded
 /// explicitly: the LMI is imposed for every gridded `u` (and, since `nu` also moves `x_1`,
 /// every corner of the exogenous range), so `W(x_+)` is evaluated at the true next states.
+/// Sampled only (`prove: false`): the proof then has to cover every `u` and `nu` too, and
+/// it finds this metric violated between the samples (checked densely at the witness).
 #[test]
 fn metric_on_an_input_driven_state_with_an_input_grid() {
     let plant = LotkaVolterra::default();
     let settings = SynthesisSettings {
+        prove: false,
         w_states: Some(vec![0, 1]),
         w_degree: 2,
         l_degree: 2,
@@ -505,7 +518,7 @@ fn metric_on_an_input_driven_state_with_an_input_grid() {
     let m = synthesize(&plant, &settings).unwrap();
     let r = m.report.as_ref().unwrap();
     assert_eq!(r.w_states, vec![0, 1]);
-    assert!(r.margin >= 0.0);
+    assert!(r.sampled_margin >= 0.0);
     // 2 inputs x (nominal + 2 corners) exogenous inputs per state point.
     assert_eq!(r.round_reports[0].samples, 25 * 2 * 3);
     // Contraction at a state under a nonzero input, with x_+ under that input.
@@ -518,6 +531,39 @@ fn metric_on_an_input_driven_state_with_an_input_grid() {
     let l_inv = c.l().try_inverse().unwrap();
     let g = l_inv * ac.transpose() * m.m(&xn).unwrap() * ac * l_inv.transpose();
     assert!(g.symmetric_eigenvalues().max() <= 1.0 - m.beta() + 1e-9);
+    assert!(m.proof.is_none() && m.report.as_ref().unwrap().proven_margin.is_none());
+
+    // The proof splits (x1, x2, u, nu) and finds a violating (x, u, nu) between the
+    // sampled inputs; the contraction ratio there, computed densely, exceeds 1 - beta.
+    let proof = ProofSettings {
+        max_counterexamples: 1,
+        ..ProofSettings::default()
+    };
+    let ProofOutcome::NotProven(f) = prove(&plant, &m, &proof).unwrap() else {
+        panic!("a metric sampled at two inputs should not be proven for every input");
+    };
+    assert!(f.counterexample, "{f}");
+    assert_eq!(f.varying, vec!["x1", "x2", "u1", "nu1"]);
+    let w = &f.witnesses[0];
+    let (x, u, nu) = (
+        Vector2::new(w[0], w[1]),
+        SVector::from([w[2]]),
+        SVector::from([w[3]]),
+    );
+    let xn = plant.step_unchecked(&x, &u, &nu);
+    let jac = plant.jacobians(&x, &u, &nu);
+    let ac = jac.a + jac.b_u * m.gain(&x).unwrap();
+    let worst = match (m.m(&x), m.m(&xn)) {
+        (Ok(mx), Ok(mn)) => {
+            let c = mx.cholesky().unwrap();
+            let l_inv = c.l().try_inverse().unwrap();
+            let g = l_inv * ac.transpose() * mn * ac * l_inv.transpose();
+            g.symmetric_eigenvalues().max()
+        }
+        // W(x_+) indefinite at the witness: the LMI is violated outright.
+        _ => f64::INFINITY,
+    };
+    assert!(worst > 1.0 - m.beta(), "witness {w:?}: ratio {worst}");
 }
 
 /// The Lotka-Volterra metric of the L2-gain objective, synthesised once.

@@ -1,0 +1,689 @@
+//! A proof, not a sample: the contraction LMI (eq. tractable_con), optionally eq. LMI_dd,
+//! and the bounds `w_lo I <= W(x) <= w_hi I`, shown to hold at **every** point of the
+//! plant's box, with every floating-point rounding accounted for.
+//!
+//! # What is proven
+//! For a metric `(W, L, beta)` and a plant with boxes `X`, `U`, `V`:
+//! - `lambda_min(G(x, u, nu)) >= proven_margin > 0` for every `x in X`, `u in U`,
+//!   `nu in V`, where `G` is the matrix of eq. tractable_con with `x_+ = f(x) + B_u u +
+//!   B_nu nu` and `A` the Jacobian of eq. dsys_dist_nom. The coordinates `G` does not depend
+//!   on are found by an interval enclosure of its partial derivative over the whole box that
+//!   is exactly zero (e.g. `u` and `nu` for Lotka-Volterra, where `W` does not depend on the
+//!   states they drive); the cells split only the others. Since `W(x_+)` and `(1-beta) W(x)`
+//!   are principal blocks of `G`, this also proves `W > 0` on the image of `X x U x V`
+//!   (which can leave `X`).
+//! - `w_lo <= lambda_min(W(x))` and `lambda_max(W(x)) <= w_hi` for every `x in X`, with the
+//!   proven `w_lo`, `w_hi` (these become the metric's bounds).
+//! - When the metric carries an L2 gain `alpha` (eq. LMI_dd): the congruence-scaled matrix of
+//!   eq. LMI_dd at `(t W, t L)` and `gamma = alpha_proven^2` is positive definite on the whole
+//!   box, with `alpha_proven` the reported `alpha` inflated until the proof succeeds.
+//!
+//! # How
+//! Interval branch and bound with a second-order (Taylor) bound per cell and a rigorous
+//! eigenvalue bound per cell vertex: see `search.rs` and `psd.rs`. The plant is evaluated
+//! over intervals and dual numbers of intervals ([`ctmpc_model::Interval`]), so its one
+//! generic implementation gives every enclosure.
+
+mod enclose;
+mod psd;
+mod search;
+
+use std::time::{Duration, Instant};
+
+use ctmpc_model::Plant;
+use serde::{Deserialize, Serialize};
+
+use crate::{Metric, MetricError};
+use enclose::{Coord, Form, LmiFunction};
+pub(crate) use search::Witness;
+use search::{oracle, search, Limits, Outcome, MAX_DIMS};
+
+/// Settings of [`prove`]. Plain data: `Default`, [`ProofSettings::validate`], serde.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProofSettings {
+    /// Cells per axis of the initial partition.
+    pub initial_cells_per_dim: usize,
+    /// Maximum number of bisections of a cell below the initial partition.
+    pub max_depth: u32,
+    /// Maximum number of cells evaluated per inequality.
+    pub max_cells: usize,
+    /// Wall-clock limit for the whole proof in seconds (`0` = none).
+    pub time_limit_s: f64,
+    /// A cell of the LMI is accepted once its bound reaches this fraction of the smallest
+    /// eigenvalue seen at a cell centre so far (cells at the maximum depth are accepted with
+    /// any positive bound). Larger values prove a larger margin with more cells.
+    pub target_fraction: f64,
+    /// The bounds of `W` are proven within this relative distance of the extreme
+    /// eigenvalues seen at cell centres.
+    pub bound_slack: f64,
+    /// Stop after this many violating cell centres (they become cutting planes in the
+    /// synthesis).
+    pub max_counterexamples: usize,
+}
+
+impl Default for ProofSettings {
+    fn default() -> Self {
+        Self {
+            initial_cells_per_dim: 8,
+            max_depth: 40,
+            max_cells: 2_000_000,
+            time_limit_s: 60.0,
+            target_fraction: 0.25,
+            bound_slack: 1e-2,
+            max_counterexamples: 64,
+        }
+    }
+}
+
+impl ProofSettings {
+    /// Check the settings.
+    ///
+    /// # Errors
+    /// [`MetricError::InvalidSettings`] naming the field.
+    pub fn validate(&self) -> Result<(), MetricError> {
+        let bad = |m: String| Err(MetricError::InvalidSettings(format!("proof.{m}")));
+        if !(1..=64).contains(&self.initial_cells_per_dim) {
+            return bad(format!(
+                "initial_cells_per_dim = {} must lie in 1..=64",
+                self.initial_cells_per_dim
+            ));
+        }
+        if self.max_depth > 200 {
+            return bad(format!(
+                "max_depth = {} must be at most 200",
+                self.max_depth
+            ));
+        }
+        if self.max_cells == 0 || self.max_cells > 100_000_000 {
+            return bad(format!(
+                "max_cells = {} must lie in 1..=100000000",
+                self.max_cells
+            ));
+        }
+        if !(self.time_limit_s.is_finite() && self.time_limit_s >= 0.0) {
+            return bad(format!(
+                "time_limit_s = {} must be finite and >= 0 (0 = none)",
+                self.time_limit_s
+            ));
+        }
+        if !(0.0..1.0).contains(&self.target_fraction) {
+            return bad(format!(
+                "target_fraction = {} must lie in [0, 1)",
+                self.target_fraction
+            ));
+        }
+        if !(self.bound_slack > 0.0 && self.bound_slack < 1.0) {
+            return bad(format!(
+                "bound_slack = {} must lie in (0, 1)",
+                self.bound_slack
+            ));
+        }
+        if self.max_counterexamples == 0 {
+            return bad("max_counterexamples must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// One inequality's branch and bound.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProofPart {
+    /// What was bounded: `"tractable_con"`, `"LMI_dd"`, `"W lower bound"`,
+    /// `"W upper bound"`.
+    pub what: String,
+    /// The coordinates the cells split (`x1`, `u1`, `nu1`, ...); the matrix provably does
+    /// not depend on the others.
+    pub varying: Vec<String>,
+    /// The proven lower bound of the smallest eigenvalue over the whole box.
+    pub bound: f64,
+    /// The cell where `bound` is attained (lower, upper corner, in the varying coordinates).
+    pub worst_cell: (Vec<f64>, Vec<f64>),
+    /// Cells evaluated.
+    pub cells: usize,
+    /// Deepest bisection below the initial partition.
+    pub max_depth: u32,
+    /// Wall time (s).
+    pub time_s: f64,
+}
+
+/// What [`prove`] proved: the certificate a metric file carries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProofReport {
+    /// The method, in words.
+    pub method: String,
+    /// The plant the proof is for.
+    pub plant: String,
+    /// The state box `X` (lower, upper corner).
+    pub state_box: (Vec<f64>, Vec<f64>),
+    /// The input box `U`.
+    pub input_box: (Vec<f64>, Vec<f64>),
+    /// The exogenous range `V`.
+    pub exogenous_box: (Vec<f64>, Vec<f64>),
+    /// `beta` of eq. tractable_con.
+    pub beta: f64,
+    /// `lambda_min` of eq. tractable_con is at least this on `X x U x V`.
+    pub proven_margin: f64,
+    /// Proven `lambda_min(W) >= w_lo` on `X`.
+    pub w_lo: f64,
+    /// Proven `lambda_max(W) <= w_hi` on `X`.
+    pub w_hi: f64,
+    /// The L2 gain proven with eq. LMI_dd (`None` when the metric has none, or it could not
+    /// be proven for a condition-number metric).
+    pub alpha: Option<f64>,
+    /// The scale `t` of `(t W, t L)` at which `alpha` is proven.
+    pub alpha_scale: Option<f64>,
+    /// Total cells over all parts.
+    pub cells: usize,
+    /// Deepest bisection over all parts.
+    pub max_depth: u32,
+    /// Wall time of the whole proof (s).
+    pub time_s: f64,
+    /// Each inequality.
+    pub parts: Vec<ProofPart>,
+    /// A fingerprint of the metric's `W`, `L`, `beta` and domain at the time of the proof
+    /// (FNV-1a over the bits): a metric file edited afterwards no longer matches it.
+    pub fingerprint: String,
+}
+
+/// Why [`prove`] could not prove a metric.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProofFailure {
+    /// Which inequality failed.
+    pub what: String,
+    /// The region: a cell (lower, upper corner, in the varying coordinates `varying`) whose
+    /// centre violates the inequality, or the worst undecided cell.
+    pub region: (Vec<f64>, Vec<f64>),
+    /// The varying coordinates.
+    pub varying: Vec<String>,
+    /// The smallest floating-point eigenvalue found at a cell centre (negative: a real
+    /// violation, up to rounding).
+    pub best_margin: f64,
+    /// Whether a cell centre violates the inequality (a counterexample), as opposed to a
+    /// search that ran out of depth, cells or time.
+    pub counterexample: bool,
+    /// The limit that stopped the search, if any.
+    pub stopped_by: Option<String>,
+    /// Share of the box proven before the search stopped.
+    pub proven_share: f64,
+    /// Cells evaluated.
+    pub cells: usize,
+    /// Deepest bisection reached.
+    pub max_depth: u32,
+    /// Wall time (s).
+    pub time_s: f64,
+    /// Violating or undecided cell centres as full `(x, u, nu)` vectors, worst first
+    /// (cutting-plane candidates).
+    pub witnesses: Vec<Vec<f64>>,
+}
+
+impl std::fmt::Display for ProofFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} not proven: {} in the cell {:?} x {:?} of ({}), smallest eigenvalue at a cell centre {:.3e}; {:.4}% of the box proven, {} cells, depth {}, {:.2} s{}",
+            self.what,
+            if self.counterexample {
+                "violated"
+            } else {
+                "undecided"
+            },
+            self.region.0,
+            self.region.1,
+            self.varying.join(", "),
+            self.best_margin,
+            100.0 * self.proven_share,
+            self.cells,
+            self.max_depth,
+            self.time_s,
+            self.stopped_by
+                .as_ref()
+                .map_or(String::new(), |s| format!(" (stopped by {s})"))
+        )
+    }
+}
+
+/// The verdict of [`prove`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProofOutcome {
+    /// Everything listed in [`ProofReport`] holds on the whole box.
+    Proven(ProofReport),
+    /// Something could not be proven.
+    NotProven(ProofFailure),
+}
+
+/// FNV-1a over the bits of the metric's polynomial coefficients, `beta` and domain.
+pub(crate) fn fingerprint<const N: usize, const M: usize>(metric: &Metric<N, M>) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: f64| {
+        for b in v.to_bits().to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    for c in metric.w.coeffs() {
+        c.iter().for_each(|&v| eat(v));
+    }
+    for c in metric.l.coeffs() {
+        c.iter().for_each(|&v| eat(v));
+    }
+    for &e in metric
+        .w
+        .basis()
+        .vars()
+        .iter()
+        .chain(metric.l.basis().vars())
+    {
+        eat(e as f64);
+    }
+    eat(f64::from(metric.w.basis().degree()));
+    eat(f64::from(metric.l.basis().degree()));
+    eat(metric.beta);
+    metric.domain.lo().iter().for_each(|&v| eat(v));
+    metric.domain.hi().iter().for_each(|&v| eat(v));
+    format!("fnv1a64:{h:016x}")
+}
+
+fn coord_names(n: usize, m: usize, p: usize) -> Vec<String> {
+    (1..=n)
+        .map(|i| format!("x{i}"))
+        .chain((1..=m).map(|i| format!("u{i}")))
+        .chain((1..=p).map(|i| format!("nu{i}")))
+        .collect()
+}
+
+struct Boxes {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+/// One inequality: detect its varying coordinates, search, summarise.
+fn run_part<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    form: Form,
+    what: &str,
+    boxes: &Boxes,
+    limits: &Limits,
+) -> Result<(Outcome, Vec<String>, Duration), MetricError> {
+    run_part_coords(plant, metric, form, what, boxes, limits).map(|r| (r.0, r.1, r.2))
+}
+
+/// [`run_part`], also returning the witnesses expanded to full `(x, u, nu)` vectors.
+#[allow(clippy::type_complexity)]
+fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    form: Form,
+    what: &str,
+    boxes: &Boxes,
+    limits: &Limits,
+) -> Result<(Outcome, Vec<String>, Duration, Vec<Vec<f64>>), MetricError> {
+    let t0 = Instant::now();
+    let names = coord_names(N, M, P);
+    let mut f = LmiFunction {
+        plant,
+        w: &metric.w,
+        l: &metric.l,
+        beta: metric.beta,
+        form,
+        coords: vec![Coord::Varying(0); N + M + P],
+    };
+    // Every coordinate varying first (the detection evaluates over the whole box).
+    let mut coords = Vec::with_capacity(N + M + P);
+    let mut varying = Vec::new();
+    let (mut lo, mut hi) = (Vec::new(), Vec::new());
+    for idx in 0..N + M + P {
+        let independent = match form {
+            // W depends on its basis' states only.
+            Form::WLower | Form::WUpper { .. } => idx >= N || !metric.w.basis().depends_on(idx),
+            _ => f.independent_of(idx, &boxes.lo, &boxes.hi),
+        };
+        if independent {
+            coords.push(Coord::Fixed(0.5 * (boxes.lo[idx] + boxes.hi[idx])));
+        } else {
+            coords.push(Coord::Varying(varying.len()));
+            varying.push(names[idx].clone());
+            lo.push(boxes.lo[idx]);
+            hi.push(boxes.hi[idx]);
+        }
+    }
+    f.coords = coords;
+    let d = varying.len();
+    if d == 0 {
+        // A constant matrix: one cell of zero width in a dummy coordinate.
+        f.coords.push(Coord::Fixed(0.0));
+    }
+    let dims = d.max(1);
+    if d == 0 {
+        lo.push(0.0);
+        hi.push(0.0);
+    }
+    // eq. LMI_dd mixes blocks of very different scales: bound the congruence
+    // diag(s) G diag(s) with s = 1/sqrt(diag) at the box centre (same definiteness).
+    let scale = match form {
+        Form::L2 { .. } => {
+            let c: Vec<f64> = lo.iter().zip(&hi).map(|(a, b)| 0.5 * (a + b)).collect();
+            let o = oracle(&f, dims, None).ok_or_else(|| too_many(what, d))?;
+            let mut value = Vec::new();
+            let mut grad = Vec::new();
+            o.centre(&c, &mut value, &mut grad);
+            let k = f.size();
+            let s: Vec<f64> = (0..k)
+                .map(|i| {
+                    let dii = value.get(i * k + i).map_or(f64::NAN, |v| v.mid());
+                    if dii.is_finite() && dii > 0.0 {
+                        // A power of two: the scaling itself is exact.
+                        let e = (-0.5 * dii.log2()).round();
+                        2f64.powi(e as i32)
+                    } else {
+                        1.0
+                    }
+                })
+                .collect();
+            Some(s)
+        }
+        _ => None,
+    };
+    let o = oracle(&f, dims, scale).ok_or_else(|| too_many(what, d))?;
+    let out = search(o.as_ref(), &lo, &hi, limits);
+    let varying = if d == 0 {
+        vec!["(none)".into()]
+    } else {
+        varying
+    };
+    let mut ws: Vec<&Witness> = out.counterexamples.iter().chain(&out.undecided).collect();
+    ws.sort_by(|a, b| a.estimate.total_cmp(&b.estimate));
+    let full: Vec<Vec<f64>> = ws
+        .iter()
+        .map(|w| {
+            (0..N + M + P)
+                .map(|idx| match f.coords.get(idx) {
+                    Some(Coord::Varying(c)) => w.point.get(*c).copied().unwrap_or(f64::NAN),
+                    Some(Coord::Fixed(v)) => *v,
+                    None => f64::NAN,
+                })
+                .collect()
+        })
+        .collect();
+    Ok((out, varying, t0.elapsed(), full))
+}
+
+fn too_many(what: &str, d: usize) -> MetricError {
+    MetricError::InvalidSettings(format!(
+        "the proof of {what} would split {d} coordinates; at most {MAX_DIMS} are supported (let W depend on fewer states, or make B_u, B_nu constant)"
+    ))
+}
+
+fn failure(
+    what: &str,
+    out: &Outcome,
+    varying: Vec<String>,
+    time: Duration,
+    witnesses: Vec<Vec<f64>>,
+) -> ProofFailure {
+    let worst = out
+        .counterexamples
+        .iter()
+        .chain(&out.undecided)
+        .min_by(|a, b| a.estimate.total_cmp(&b.estimate));
+    let best_margin = out
+        .counterexamples
+        .iter()
+        .chain(&out.undecided)
+        .map(|w| w.estimate)
+        .filter(|v| v.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    ProofFailure {
+        what: what.to_string(),
+        region: worst.map_or((Vec::new(), Vec::new()), |w| (w.lo.clone(), w.hi.clone())),
+        varying,
+        best_margin: if best_margin.is_finite() {
+            best_margin
+        } else {
+            f64::NAN
+        },
+        counterexample: !out.counterexamples.is_empty(),
+        stopped_by: out.stopped_by.map(str::to_string),
+        proven_share: out.proven_share,
+        cells: out.cells,
+        max_depth: out.depth,
+        time_s: time.as_secs_f64(),
+        witnesses,
+    }
+}
+
+/// Prove that `metric` is a contraction metric for `plant` on the plant's whole boxes
+/// (eq. tractable_con with a positive margin, the bounds of `W`, and eq. LMI_dd when the
+/// metric has an `alpha`); see the module documentation for exactly what is proven.
+///
+/// The state parts of [`ProofFailure::witnesses`] are in the plant's state coordinates
+/// only when the varying coordinates start with the states (they always do: states come
+/// first); [`crate::synthesize`] uses them as cutting planes.
+///
+/// # Errors
+/// [`MetricError::InvalidSettings`] for bad settings, a metric domain that does not cover
+/// the plant's state box, or more than six varying coordinates.
+pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    settings: &ProofSettings,
+) -> Result<ProofOutcome, MetricError> {
+    settings.validate()?;
+    let start = Instant::now();
+    let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+    for i in 0..N {
+        if !(metric.domain.lo()[i] <= x.lo()[i] && x.hi()[i] <= metric.domain.hi()[i]) {
+            return Err(MetricError::InvalidSettings(format!(
+                "the metric's domain [{:?}, {:?}] does not cover the plant's state box [{:?}, {:?}] in state {i}; synthesise the metric on the plant's box",
+                metric.domain.lo().as_slice(),
+                metric.domain.hi().as_slice(),
+                x.lo().as_slice(),
+                x.hi().as_slice()
+            )));
+        }
+    }
+    let boxes = Boxes {
+        lo: x
+            .lo()
+            .iter()
+            .chain(u.lo().iter())
+            .chain(v.lo().iter())
+            .copied()
+            .collect(),
+        hi: x
+            .hi()
+            .iter()
+            .chain(u.hi().iter())
+            .chain(v.hi().iter())
+            .copied()
+            .collect(),
+    };
+    if boxes
+        .lo
+        .iter()
+        .zip(&boxes.hi)
+        .any(|(a, b)| !(a.is_finite() && b.is_finite() && a <= b))
+    {
+        return Err(MetricError::InvalidSettings(
+            "the plant's boxes must be finite and non-empty for a proof".into(),
+        ));
+    }
+    let deadline = (settings.time_limit_s > 0.0)
+        .then(|| start + Duration::from_secs_f64(settings.time_limit_s));
+    let limits = Limits {
+        target_fraction: settings.target_fraction,
+        max_depth: settings.max_depth,
+        max_cells: settings.max_cells,
+        deadline,
+        initial_per_dim: settings.initial_cells_per_dim,
+        max_counterexamples: settings.max_counterexamples,
+    };
+    let mut parts = Vec::new();
+    let summary = |what: &str, out: &Outcome, varying: Vec<String>, t: Duration| ProofPart {
+        what: what.to_string(),
+        varying,
+        bound: out.min_bound,
+        worst_cell: out.worst.clone().unwrap_or_default(),
+        cells: out.cells,
+        max_depth: out.depth,
+        time_s: t.as_secs_f64(),
+    };
+
+    // eq. tractable_con.
+    let what = "tractable_con";
+    let (out, varying, t, ws) =
+        run_part_coords(plant, metric, Form::Contraction, what, &boxes, &limits)?;
+    if !out.proven {
+        return Ok(ProofOutcome::NotProven(failure(what, &out, varying, t, ws)));
+    }
+    let margin = out.min_bound;
+    parts.push(summary(what, &out, varying, t));
+
+    // Bounds of W: tight to bound_slack of the extremes seen at cell centres.
+    let bound_limits = Limits {
+        target_fraction: 1.0 - settings.bound_slack,
+        ..limits
+    };
+    let what = "W lower bound";
+    let (out, varying, t, ws) =
+        run_part_coords(plant, metric, Form::WLower, what, &boxes, &bound_limits)?;
+    if !out.proven {
+        return Ok(ProofOutcome::NotProven(failure(what, &out, varying, t, ws)));
+    }
+    let w_lo = out.min_bound;
+    parts.push(summary(what, &out, varying, t));
+    // Upper bound: lambda_min(-W) < 0, so bound lambda_min(w_ref I - W) > 0 instead.
+    let w_hi = upper_bound_w(plant, metric, &boxes, &bound_limits, &mut parts)?;
+    let Some(w_hi) = w_hi else {
+        return Ok(ProofOutcome::NotProven(ProofFailure {
+            what: "W upper bound".into(),
+            region: (Vec::new(), Vec::new()),
+            varying: Vec::new(),
+            best_margin: f64::NAN,
+            counterexample: false,
+            stopped_by: Some("upper bound search".into()),
+            proven_share: 0.0,
+            cells: 0,
+            max_depth: 0,
+            time_s: 0.0,
+            witnesses: Vec::new(),
+        }));
+    };
+
+    // eq. LMI_dd at the metric's alpha, inflated until proven.
+    let (mut alpha, mut alpha_scale) = (None, None);
+    if let Some(a) = metric.alpha {
+        let scale = metric
+            .report
+            .as_ref()
+            .and_then(|r| r.alpha_scale)
+            .unwrap_or(1.0);
+        let l2_required = metric
+            .report
+            .as_ref()
+            .is_some_and(|r| matches!(r.objective, crate::Objective::L2Gain { .. }));
+        let mut last = None;
+        // eq. LMI_dd is non-strict and the SDP's optimum lies on its boundary (for a
+        // deadbeat gain even independently of gamma): shrink the scale t slightly (which
+        // makes the identity blocks strictly feasible) and inflate gamma until it proves.
+        for (shrink, inflate) in [
+            (1.0, 1.0 + 1e-6),
+            (1.0 - 1e-6, 1.0 + 1e-5),
+            (1.0 - 1e-4, 1.0 + 1e-3),
+            (1.0 - 1e-3, 1.01),
+            (0.99, 1.1),
+            (0.9, 1.5),
+        ] {
+            let gamma = a * a * inflate;
+            let scale = scale * shrink;
+            let what = "LMI_dd";
+            let (out, varying, t, ws) = run_part_coords(
+                plant,
+                metric,
+                Form::L2 { scale, gamma },
+                what,
+                &boxes,
+                &limits,
+            )?;
+            if out.proven {
+                alpha = Some(gamma.sqrt());
+                alpha_scale = Some(scale);
+                parts.push(summary(what, &out, varying, t));
+                last = None;
+                break;
+            }
+            last = Some(failure(what, &out, varying, t, ws));
+            if deadline.is_some_and(|d| Instant::now() > d) {
+                break;
+            }
+        }
+        if let (Some(f), true) = (last, l2_required) {
+            return Ok(ProofOutcome::NotProven(f));
+        }
+    }
+
+    Ok(ProofOutcome::Proven(ProofReport {
+        method: "interval branch and bound: second-order Taylor enclosure per cell, rigorous eigenvalue bound (verified Cholesky residual) at the cell's vertices, outward rounding throughout".into(),
+        plant: plant.name().to_string(),
+        state_box: (x.lo().iter().copied().collect(), x.hi().iter().copied().collect()),
+        input_box: (u.lo().iter().copied().collect(), u.hi().iter().copied().collect()),
+        exogenous_box: (v.lo().iter().copied().collect(), v.hi().iter().copied().collect()),
+        beta: metric.beta,
+        proven_margin: margin,
+        w_lo,
+        w_hi,
+        alpha,
+        alpha_scale,
+        cells: parts.iter().map(|p| p.cells).sum(),
+        max_depth: parts.iter().map(|p| p.max_depth).max().unwrap_or(0),
+        time_s: start.elapsed().as_secs_f64(),
+        parts,
+        fingerprint: fingerprint(metric),
+    }))
+}
+
+/// A proven upper bound of `lambda_max(W)` on `X`: `lambda_min(w_ref I - W) >= b > 0`
+/// gives `lambda_max(W) <= w_ref - b`. `w_ref` starts at the metric's `w_hi` and grows while
+/// a cell centre shows `lambda_max(W) > w_ref`.
+fn upper_bound_w<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    boxes: &Boxes,
+    limits: &Limits,
+    parts: &mut Vec<ProofPart>,
+) -> Result<Option<f64>, MetricError> {
+    let mut w_ref = if metric.w_hi.is_finite() && metric.w_hi > 0.0 {
+        metric.w_hi
+    } else {
+        1.0
+    };
+    for _ in 0..8 {
+        let what = "W upper bound";
+        let form = Form::WUpper { shift: w_ref };
+        let (out, varying, t) = run_part(plant, metric, form, what, boxes, limits)?;
+        if out.proven {
+            parts.push(ProofPart {
+                what: what.into(),
+                varying,
+                bound: out.min_bound,
+                worst_cell: out.worst.clone().unwrap_or_default(),
+                cells: out.cells,
+                max_depth: out.depth,
+                time_s: t.as_secs_f64(),
+            });
+            // lambda_max(W) = w_ref - lambda_min(w_ref I - W) <= w_ref - bound.
+            return Ok(Some(ctmpc_model::Interval::add_up(w_ref, -out.min_bound)));
+        }
+        let worst = out
+            .counterexamples
+            .iter()
+            .chain(&out.undecided)
+            .map(|w| w.estimate)
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, f64::min);
+        w_ref = (w_ref - 2.0 * worst) * 1.01;
+    }
+    Ok(None)
+}

@@ -1,0 +1,470 @@
+//! Branch and bound over cells: a second-order bound per cell, bisection of the cells it
+//! cannot decide.
+//!
+//! On a cell `C = c + [-h, h]^d` (the `d` coordinates the matrix `G` depends on):
+//!
+//! ```text
+//! G(z) = G(c) + sum_i dG_i(c) (z_i - c_i) + R(z),
+//! |R_kl(z)| <= r_kl = 1/2 sum_ij mag([d2G_kl / dz_i dz_j](C)) h_i h_j     (Taylor, Lagrange form)
+//! G(z) = sum_v theta_v (G(c) + sum_i dG_i(c) s_vi h_i + R(z))            (z - c in the box hull)
+//! lambda_min(G(z)) >= min_v lambda_min over [G(c) + sum_i dG_i(c) s_vi h_i +- r]
+//! ```
+//!
+//! The last line holds because `lambda_min` is concave on symmetric matrices and every
+//! `G(c) + sum_i dG_i(c) s_vi h_i + R(z)` lies in the interval matrix of its vertex `v`.
+//! `G(c)` and `dG_i(c)` are enclosed by an interval evaluation at the point `c`, the second
+//! derivatives by an interval evaluation over `C`; each vertex bound is
+//! [`super::psd::lambda_min_lower`]. The uncertainty is second order in `h`, so a cell near
+//! the tightest point need only be as small as `sqrt(margin / ||d2G||)`.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::time::Instant;
+
+use ctmpc_model::{Interval, Plant};
+use rayon::prelude::*;
+
+use super::enclose::LmiFunction;
+use super::psd::lambda_min_lower;
+
+/// Value, gradient and Hessian enclosures of a matrix function on cells, for a fixed number
+/// of varying coordinates.
+pub(crate) trait CellOracle: Sync {
+    /// The number of varying coordinates `d`.
+    fn dims(&self) -> usize;
+    /// The matrix size.
+    fn size(&self) -> usize;
+    /// Enclosures at the point `c`: value (`size^2`) and gradient (`d * size^2`).
+    fn centre(&self, c: &[f64], value: &mut Vec<Interval>, grad: &mut Vec<Interval>);
+    /// Enclosure of the Hessian over `[lo, hi]` (`d * d * size^2`).
+    fn hessian(&self, lo: &[f64], hi: &[f64], hess: &mut Vec<Interval>);
+    /// A congruence scaling `diag(s)` applied to the matrix before its eigenvalue is
+    /// bounded (positive definiteness is invariant under congruence); `None` = identity.
+    fn scaling(&self) -> Option<&[f64]> {
+        None
+    }
+}
+
+/// [`LmiFunction`] with `D` varying coordinates.
+pub(crate) struct Fixed<'a, 'b, Pl, const N: usize, const M: usize, const P: usize, const D: usize>
+{
+    pub(crate) f: &'a LmiFunction<'b, Pl, N, M, P>,
+    pub(crate) scale: Option<Vec<f64>>,
+}
+
+impl<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize, const D: usize> CellOracle
+    for Fixed<'_, '_, Pl, N, M, P, D>
+{
+    fn dims(&self) -> usize {
+        D
+    }
+    fn size(&self) -> usize {
+        self.f.size()
+    }
+    fn centre(&self, c: &[f64], value: &mut Vec<Interval>, grad: &mut Vec<Interval>) {
+        self.f.centre::<D>(c, value, grad);
+    }
+    fn hessian(&self, lo: &[f64], hi: &[f64], hess: &mut Vec<Interval>) {
+        self.f.hessian::<D>(lo, hi, hess);
+    }
+    fn scaling(&self) -> Option<&[f64]> {
+        self.scale.as_deref()
+    }
+}
+
+/// The largest number of varying coordinates a proof supports.
+pub(crate) const MAX_DIMS: usize = 6;
+
+/// The oracle of `f` for its number of varying coordinates `d` (`1..=MAX_DIMS`).
+pub(crate) fn oracle<'a, 'b, Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    f: &'a LmiFunction<'b, Pl, N, M, P>,
+    d: usize,
+    scale: Option<Vec<f64>>,
+) -> Option<Box<dyn CellOracle + 'a>> {
+    Some(match d {
+        1 => Box::new(Fixed::<Pl, N, M, P, 1> { f, scale }),
+        2 => Box::new(Fixed::<Pl, N, M, P, 2> { f, scale }),
+        3 => Box::new(Fixed::<Pl, N, M, P, 3> { f, scale }),
+        4 => Box::new(Fixed::<Pl, N, M, P, 4> { f, scale }),
+        5 => Box::new(Fixed::<Pl, N, M, P, 5> { f, scale }),
+        6 => Box::new(Fixed::<Pl, N, M, P, 6> { f, scale }),
+        _ => return None,
+    })
+}
+
+/// What one cell evaluation found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct CellBound {
+    /// Rigorous lower bound of `lambda_min` over the cell (`-inf` if undecided).
+    pub(crate) bound: f64,
+    /// Floating-point `lambda_min` at the centre.
+    pub(crate) centre_estimate: f64,
+    /// The coordinate to bisect first.
+    pub(crate) split: usize,
+}
+
+fn scaled(value: Interval, k: usize, kk: usize, size: usize, s: Option<&[f64]>) -> Interval {
+    match s {
+        None => value,
+        Some(s) => {
+            let _ = kk;
+            let (i, j) = (k / size, k % size);
+            value
+                * Interval::point(s.get(i).copied().unwrap_or(f64::NAN))
+                * Interval::point(s.get(j).copied().unwrap_or(f64::NAN))
+        }
+    }
+}
+
+/// The second-order bound of one cell (see the module documentation). `inv_width` holds
+/// `1 / width` of the whole box per coordinate (`0` for a degenerate one): cells whose
+/// enclosures are not finite split their widest coordinate relative to the box.
+pub(crate) fn bound_cell(
+    oracle: &dyn CellOracle,
+    lo: &[f64],
+    hi: &[f64],
+    inv_width: &[f64],
+) -> CellBound {
+    let d = oracle.dims();
+    let size = oracle.size();
+    let kk = size * size;
+    let scale = oracle.scaling();
+    let c: Vec<f64> = lo.iter().zip(hi).map(|(a, b)| 0.5 * (a + b)).collect();
+    let h: Vec<f64> = (0..d)
+        .map(|i| Interval::add_up(hi[i], -c[i]).max(Interval::add_up(c[i], -lo[i])))
+        .collect();
+    let mut value = Vec::new();
+    let mut grad = Vec::new();
+    oracle.centre(&c, &mut value, &mut grad);
+    let value: Vec<Interval> = (0..kk)
+        .map(|k| scaled(value[k], k, kk, size, scale))
+        .collect();
+    let grad: Vec<Interval> = (0..d * kk)
+        .map(|q| scaled(grad[q], q % kk, kk, size, scale))
+        .collect();
+    let at_centre = lambda_min_lower(&value, size);
+    let undecided = |split: usize| CellBound {
+        bound: f64::NEG_INFINITY,
+        centre_estimate: at_centre.estimate,
+        split,
+    };
+    // The widest coordinate relative to the box, for cells without finite enclosures.
+    let rel = |i: usize| h[i] * inv_width.get(i).copied().unwrap_or(1.0);
+    let widest = (0..d)
+        .max_by(|&a, &b| rel(a).total_cmp(&rel(b)))
+        .unwrap_or(0);
+    if at_centre.estimate.is_nan() || at_centre.estimate < 0.0 {
+        return undecided(widest);
+    }
+    let mut hess = Vec::new();
+    oracle.hessian(lo, hi, &mut hess);
+    // Remainder bound per entry and the split score per coordinate.
+    let mut r = vec![0.0; kk];
+    let mut score = vec![0.0; d];
+    for i in 0..d {
+        let gi = (0..kk).fold(0.0f64, |m, k| m.max(grad[i * kk + k].mag()));
+        score[i] = gi * h[i];
+    }
+    for i in 0..d {
+        for j in 0..d {
+            let hij = Interval::mul_up(h[i], h[j]);
+            let mut worst: f64 = 0.0;
+            for k in 0..kk {
+                let e = scaled(hess[(i * d + j) * kk + k], k, kk, size, scale).mag();
+                worst = worst.max(e);
+                r[k] = Interval::add_up(r[k], Interval::mul_up(e, hij));
+            }
+            score[i] += worst * hij;
+        }
+    }
+    for v in &mut r {
+        *v = Interval::mul_up(*v, 0.5);
+    }
+    let split = if score.iter().all(|v| v.is_finite()) {
+        (0..d)
+            .filter(|&i| h[i] > 0.0)
+            .max_by(|&a, &b| score[a].total_cmp(&score[b]))
+            .unwrap_or(widest)
+    } else {
+        widest
+    };
+    if r.iter().any(|v| !v.is_finite()) {
+        return undecided(split);
+    }
+    let mut bound = f64::INFINITY;
+    let mut vertex = vec![Interval::ZERO; kk];
+    for corner in 0..(1usize << d) {
+        for k in 0..kk {
+            let mut e = value[k] + Interval::symmetric(r[k]);
+            for i in 0..d {
+                let step = if corner >> i & 1 == 1 { h[i] } else { -h[i] };
+                e += grad[i * kk + k] * step;
+            }
+            vertex[k] = e;
+        }
+        bound = bound.min(lambda_min_lower(&vertex, size).bound);
+        if bound == f64::NEG_INFINITY {
+            break;
+        }
+    }
+    CellBound {
+        bound,
+        centre_estimate: at_centre.estimate,
+        split,
+    }
+}
+
+/// The most witnesses (undecided cells) a search keeps.
+pub(crate) const MAX_WITNESSES: usize = 256;
+
+/// Limits of a search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Limits {
+    /// A cell is accepted once its bound reaches `target_fraction` times the smallest
+    /// centre estimate seen so far (and at the maximum depth with any positive bound).
+    pub(crate) target_fraction: f64,
+    /// Maximum bisections of a cell below the initial partition.
+    pub(crate) max_depth: u32,
+    /// Maximum number of cells evaluated.
+    pub(crate) max_cells: usize,
+    /// Wall-clock deadline.
+    pub(crate) deadline: Option<Instant>,
+    /// Cells per axis of the initial partition.
+    pub(crate) initial_per_dim: usize,
+    /// Stop after this many cells whose centre violates the inequality.
+    pub(crate) max_counterexamples: usize,
+}
+
+/// A cell of the search: its box and depth.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Cell {
+    pub(crate) lo: Vec<f64>,
+    pub(crate) hi: Vec<f64>,
+    pub(crate) depth: u32,
+    key: f64,
+}
+
+impl Eq for Cell {}
+impl PartialOrd for Cell {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Cell {
+    /// The heap pops the cell whose parent had the smallest centre estimate first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.key.total_cmp(&self.key)
+    }
+}
+
+/// A point of the box where the inequality fails (or nearly): a cutting-plane candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Witness {
+    /// The cell's centre.
+    pub(crate) point: Vec<f64>,
+    /// Floating-point `lambda_min` there.
+    pub(crate) estimate: f64,
+    /// The cell.
+    pub(crate) lo: Vec<f64>,
+    /// The cell.
+    pub(crate) hi: Vec<f64>,
+}
+
+/// What a search found.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Outcome {
+    /// Whether every cell was proven.
+    pub(crate) proven: bool,
+    /// The smallest bound over the proven cells (`+inf` when none).
+    pub(crate) min_bound: f64,
+    /// The cell where `min_bound` is attained.
+    pub(crate) worst: Option<(Vec<f64>, Vec<f64>)>,
+    /// Cells evaluated.
+    pub(crate) cells: usize,
+    /// Deepest bisection used.
+    pub(crate) depth: u32,
+    /// Share of the box's volume (normalised coordinates) proven.
+    pub(crate) proven_share: f64,
+    /// Cells whose centre violates the inequality.
+    pub(crate) counterexamples: Vec<Witness>,
+    /// Cells left undecided at the maximum depth (or when a limit stopped the search): the
+    /// worst [`MAX_WITNESSES`] of them.
+    pub(crate) undecided: Vec<Witness>,
+    /// How many cells were left undecided in all.
+    pub(crate) undecided_count: usize,
+    /// The limit that stopped the search early, if any.
+    pub(crate) stopped_by: Option<&'static str>,
+}
+
+/// Branch and bound of `lambda_min(G) > 0` over the box `[lo, hi]` (the oracle's
+/// coordinates).
+pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &Limits) -> Outcome {
+    let d = oracle.dims();
+    let width: Vec<f64> = (0..d).map(|i| hi[i] - lo[i]).collect();
+    let inv_width: Vec<f64> = width
+        .iter()
+        .map(|&w| if w > 0.0 { 1.0 / w } else { 0.0 })
+        .collect();
+    let volume = |c: &Cell| -> f64 {
+        (0..d)
+            .map(|i| {
+                if width[i] > 0.0 {
+                    (c.hi[i] - c.lo[i]) / width[i]
+                } else {
+                    1.0
+                }
+            })
+            .product()
+    };
+    let mut heap = BinaryHeap::new();
+    let per = limits.initial_per_dim.max(1);
+    let total = per.saturating_pow(d as u32);
+    for flat in 0..total {
+        let mut rest = flat;
+        let mut clo = vec![0.0; d];
+        let mut chi = vec![0.0; d];
+        for i in 0..d {
+            let k = rest % per;
+            rest /= per;
+            let at = |k: usize| {
+                if k == per {
+                    hi[i]
+                } else {
+                    lo[i] + width[i] * (k as f64 / per as f64)
+                }
+            };
+            clo[i] = at(k);
+            chi[i] = at(k + 1);
+        }
+        heap.push(Cell {
+            lo: clo,
+            hi: chi,
+            depth: 0,
+            key: 0.0,
+        });
+    }
+    let mut out = Outcome {
+        proven: false,
+        min_bound: f64::INFINITY,
+        worst: None,
+        cells: 0,
+        depth: 0,
+        proven_share: 0.0,
+        counterexamples: Vec::new(),
+        undecided: Vec::new(),
+        undecided_count: 0,
+        stopped_by: None,
+    };
+    let mut lowest_estimate = f64::INFINITY;
+    let batch = 2 * rayon::current_num_threads().max(1) * 16;
+    while !heap.is_empty() {
+        if out.cells >= limits.max_cells {
+            out.stopped_by = Some("max_cells");
+            break;
+        }
+        if limits.deadline.is_some_and(|t| Instant::now() > t) {
+            out.stopped_by = Some("time_limit_s");
+            break;
+        }
+        let mut cells = Vec::with_capacity(batch);
+        while cells.len() < batch {
+            match heap.pop() {
+                Some(c) => cells.push(c),
+                None => break,
+            }
+        }
+        let bounds: Vec<CellBound> = cells
+            .par_iter()
+            .map(|c| bound_cell(oracle, &c.lo, &c.hi, &inv_width))
+            .collect();
+        out.cells += cells.len();
+        for (cell, b) in cells.into_iter().zip(bounds) {
+            out.depth = out.depth.max(cell.depth);
+            if b.centre_estimate.is_finite() {
+                lowest_estimate = lowest_estimate.min(b.centre_estimate);
+            }
+            let witness = |cell: &Cell| Witness {
+                point: cell
+                    .lo
+                    .iter()
+                    .zip(&cell.hi)
+                    .map(|(a, b)| 0.5 * (a + b))
+                    .collect(),
+                estimate: b.centre_estimate,
+                lo: cell.lo.clone(),
+                hi: cell.hi.clone(),
+            };
+            if b.centre_estimate.is_nan() || b.centre_estimate < 0.0 {
+                out.counterexamples.push(witness(&cell));
+                continue;
+            }
+            let point = cell.lo.iter().zip(&cell.hi).all(|(a, b)| a >= b);
+            if point && b.bound > 0.0 {
+                // A constant matrix: nothing to split, any positive bound is the bound.
+                out.proven_share += volume(&cell);
+                if b.bound < out.min_bound {
+                    out.min_bound = b.bound;
+                    out.worst = Some((cell.lo.clone(), cell.hi.clone()));
+                }
+                continue;
+            }
+            let target = (limits.target_fraction * lowest_estimate).max(0.0);
+            let accept = b.bound > 0.0 && (b.bound >= target || cell.depth >= limits.max_depth);
+            if accept {
+                out.proven_share += volume(&cell);
+                if b.bound < out.min_bound {
+                    out.min_bound = b.bound;
+                    out.worst = Some((cell.lo.clone(), cell.hi.clone()));
+                }
+                continue;
+            }
+            // A point cell (every coordinate of zero width) cannot be split further.
+            let point = cell.lo.iter().zip(&cell.hi).all(|(a, b)| a >= b);
+            if cell.depth >= limits.max_depth || point {
+                out.undecided_count += 1;
+                out.undecided.push(witness(&cell));
+                if out.undecided.len() > 4 * MAX_WITNESSES {
+                    out.undecided
+                        .sort_by(|a, b| a.estimate.total_cmp(&b.estimate));
+                    out.undecided.truncate(MAX_WITNESSES);
+                }
+                continue;
+            }
+            let i = b.split.min(d.saturating_sub(1));
+            let m = 0.5 * (cell.lo[i] + cell.hi[i]);
+            let mut left = cell.clone();
+            left.hi[i] = m;
+            left.depth += 1;
+            left.key = b.centre_estimate;
+            let mut right = cell;
+            right.lo[i] = m;
+            right.depth += 1;
+            right.key = b.centre_estimate;
+            heap.push(left);
+            heap.push(right);
+        }
+        if out.counterexamples.len() >= limits.max_counterexamples.max(1) {
+            out.stopped_by = Some("counterexample");
+            break;
+        }
+    }
+    out.undecided
+        .sort_by(|a, b| a.estimate.total_cmp(&b.estimate));
+    out.undecided.truncate(MAX_WITNESSES);
+    // Cells never examined count as undecided.
+    out.undecided_count += heap.len();
+    for c in heap.into_iter().take(MAX_WITNESSES) {
+        out.undecided.push(Witness {
+            point: c.lo.iter().zip(&c.hi).map(|(a, b)| 0.5 * (a + b)).collect(),
+            estimate: f64::NAN,
+            lo: c.lo,
+            hi: c.hi,
+        });
+    }
+    out.proven = out.counterexamples.is_empty()
+        && out.undecided_count == 0
+        && out.stopped_by.is_none()
+        && out.min_bound > 0.0
+        && out.min_bound.is_finite();
+    out
+}
