@@ -15,7 +15,7 @@ use ctmpc::model::BoxSet;
 use nalgebra::{vector, SMatrix, SVector};
 
 fn lv_metric() -> Metric<2, 1> {
-    Metric::from_json(include_str!(
+    Metric::from_json_unproven(include_str!(
         "../crates/ctmpc-geodesic/tests/data/lv_metric.json"
     ))
     .expect("LV metric fixture")

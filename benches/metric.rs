@@ -4,6 +4,10 @@
 //!   (condition-number objective, 12 x 12 grid, verification and cutting planes included;
 //!   called through `synthesize`, since the preset function caches its result);
 //! - `metric/lv/synthesis_l2`: the same with the L2-gain objective (eq. LMI_dd);
+//! - `metric/lv/proof`, `metric/cstr/proof`: the proof on the whole box
+//!   ([`ctmpc::metric::prove`]: eq. tractable_con, the bounds of `W`, eq. LMI_dd at the
+//!   metric's `alpha`) of the synthesised LV metric and of the CSTR metric of
+//!   `examples/scenarios/cstr.toml` (`beta = 0.05`, default settings);
 //! - `metric/lv/w`, `metric/lv/dw`, `metric/lv/gain`: one evaluation of `W(x)`, `dW/dx_2`
 //!   and `K(x) = L(x) W(x)^{-1}` (the calls of the geodesic and MPC inner loops).
 //!
@@ -14,9 +18,10 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ctmpc::metric::{
-    synthesize, synthesize_lotka_volterra, ContractionMetric, RiemannianMetric, SynthesisSettings,
+    prove, synthesize, synthesize_lotka_volterra, ContractionMetric, ProofOutcome, ProofSettings,
+    RiemannianMetric, SynthesisSettings,
 };
-use ctmpc::model::LotkaVolterra;
+use ctmpc::model::{Cstr, LotkaVolterra};
 use nalgebra::vector;
 
 fn synthesis(c: &mut Criterion) {
@@ -35,6 +40,33 @@ fn synthesis(c: &mut Criterion) {
     g.finish();
 }
 
+fn proof(c: &mut Criterion) {
+    let mut g = c.benchmark_group("metric");
+    g.sample_size(10);
+    let lv = LotkaVolterra::default();
+    let metric = synthesize_lotka_volterra().expect("LV synthesis");
+    let settings = ProofSettings::default();
+    g.bench_function("lv/proof", |b| {
+        b.iter(|| {
+            let out = prove(&lv, black_box(&metric), &settings).expect("LV proof");
+            assert!(matches!(out, ProofOutcome::Proven(_)));
+        })
+    });
+    let cstr = Cstr::default();
+    let cstr_settings = SynthesisSettings {
+        beta: 0.05,
+        ..SynthesisSettings::default()
+    };
+    let cstr_metric = synthesize(&cstr, &cstr_settings).expect("CSTR synthesis");
+    g.bench_function("cstr/proof", |b| {
+        b.iter(|| {
+            let out = prove(&cstr, black_box(&cstr_metric), &settings).expect("CSTR proof");
+            assert!(matches!(out, ProofOutcome::Proven(_)));
+        })
+    });
+    g.finish();
+}
+
 fn evaluation(c: &mut Criterion) {
     let metric = synthesize_lotka_volterra().expect("LV synthesis");
     let x = vector![0.8, 1.3];
@@ -47,5 +79,5 @@ fn evaluation(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, synthesis, evaluation);
+criterion_group!(benches, synthesis, proof, evaluation);
 criterion_main!(benches);

@@ -21,6 +21,8 @@ pub struct CommonOptions {
     pub steps: Option<usize>,
     /// Use this metric file instead of the scenario's metric settings.
     pub metric: Option<PathBuf>,
+    /// Accept a metric file without a valid proof (`--allow-unproven-metric`).
+    pub allow_unproven_metric: bool,
     /// Hide progress bars.
     pub quiet: bool,
 }
@@ -40,6 +42,9 @@ pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimE
                 .map(|d| d.join(m))
                 .unwrap_or(m.clone()),
         );
+    }
+    if opts.allow_unproven_metric {
+        s.metric.allow_unproven = true;
     }
     if let Some(out) = &opts.out {
         s.output.dir = out.clone();
@@ -73,9 +78,37 @@ pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
     if let Some(r) = &metric.report {
         let _ = writeln!(
             s,
-            "  synthesis: status {:?}, certified margin {:.3e} at {:?}, {} rounds, {} points, {} verification points, {:.2} s",
-            r.status, r.margin, r.worst_point, r.rounds, r.synthesis_points, r.verification_points, r.total_time_s
+            "  synthesis: status {:?}, sampled margin {:.3e} at {:?}, {} rounds ({} from the proof), {} points, {} verification points, {:.2} s",
+            r.status, r.sampled_margin, r.worst_point, r.rounds, r.proof_rounds, r.synthesis_points, r.verification_points, r.total_time_s
         );
+    }
+    match &metric.proof {
+        Some(p) => {
+            let _ = writeln!(
+                s,
+                "  proven on X = {:?} x {:?}, U = {:?} x {:?}, V = {:?} x {:?} with margin {:.3e} (eq. tractable_con), {:.4e} <= lambda(W) <= {:.4e}{}: {} cells, depth {}, {:.2} s",
+                p.state_box.0,
+                p.state_box.1,
+                p.input_box.0,
+                p.input_box.1,
+                p.exogenous_box.0,
+                p.exogenous_box.1,
+                p.proven_margin,
+                p.w_lo,
+                p.w_hi,
+                p.alpha
+                    .map_or(String::new(), |a| format!(", L2 gain alpha = {a:.4} (eq. LMI_dd)")),
+                p.cells,
+                p.max_depth,
+                p.time_s
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "  NOT PROVEN: this metric was only sampled (loaded with allow_unproven); the contraction guarantee does not hold"
+            );
+        }
     }
     match origin {
         MetricOrigin::File { path } => {

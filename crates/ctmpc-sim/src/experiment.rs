@@ -51,7 +51,17 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
             scenario.base_dir.join(file)
         };
         let text = std::fs::read_to_string(&path).map_err(|e| SimError::io("read", &path, e))?;
-        let metric = Metric::<2, 1>::from_json(&text)?;
+        let metric = if scenario.metric.allow_unproven {
+            let m = Metric::<2, 1>::from_json_unproven(&text)?;
+            if let Err(e) = m.check_proof_record() {
+                log::warn!("using the unproven metric `{}`: {e}", path.display());
+            }
+            m
+        } else {
+            let m = Metric::<2, 1>::from_json(&text)?;
+            check_proof_covers(&m, &plant, &path)?;
+            m
+        };
         if (metric.beta - scenario.metric.beta).abs() > 1e-12 {
             return Err(SimError::invalid(
                 "metric.file",
@@ -74,6 +84,45 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
             seconds: t0.elapsed().as_secs_f64(),
         },
     ))
+}
+
+/// A proven metric file is usable for a plant only if its proof is for that plant and
+/// covers its state, input and exogenous boxes.
+fn check_proof_covers(
+    metric: &ScenarioMetric,
+    plant: &ScenarioPlant,
+    path: &std::path::Path,
+) -> Result<(), SimError> {
+    let Some(proof) = &metric.proof else {
+        return Ok(());
+    };
+    let covers = |(lo, hi): &(Vec<f64>, Vec<f64>), blo: &[f64], bhi: &[f64]| {
+        lo.len() == blo.len()
+            && hi.len() == bhi.len()
+            && lo.iter().zip(blo).all(|(a, b)| a <= b)
+            && hi.iter().zip(bhi).all(|(a, b)| a >= b)
+    };
+    let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+    let ok = proof.plant == plant.name()
+        && covers(&proof.state_box, x.lo().as_slice(), x.hi().as_slice())
+        && covers(&proof.input_box, u.lo().as_slice(), u.hi().as_slice())
+        && covers(&proof.exogenous_box, v.lo().as_slice(), v.hi().as_slice());
+    if ok {
+        Ok(())
+    } else {
+        Err(SimError::invalid(
+            "metric.file",
+            format!(
+                "`{}` is proven for plant `{}` on X = {:?}, U = {:?}, V = {:?}, which does not cover this scenario's plant `{}`; re-synthesise for this plant",
+                path.display(),
+                proof.plant,
+                proof.state_box,
+                proof.input_box,
+                proof.exogenous_box,
+                plant.name()
+            ),
+        ))
+    }
 }
 
 /// A scenario made ready to run: plant, initial state, reference and metric.

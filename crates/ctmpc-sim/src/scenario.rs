@@ -157,6 +157,10 @@ pub struct MetricSection {
     /// A relative path is taken relative to the scenario file's folder.
     #[serde(default)]
     pub file: Option<PathBuf>,
+    /// Accept a metric file that carries no valid proof (default `false`: such a file is
+    /// refused). Named so that nobody takes the result for proven.
+    #[serde(default)]
+    pub allow_unproven: bool,
     /// Use the L2-gain objective of Cor. dd_synth (eq. LMI_dd, minimise `alpha`) instead
     /// of the condition number `w_hi / w_lo` (default `false`).
     #[serde(default)]
@@ -177,6 +181,7 @@ impl Default for MetricSection {
         Self {
             beta: default_beta(),
             file: None,
+            allow_unproven: false,
             l2_gain: false,
             synthesis: None,
         }

@@ -11,7 +11,7 @@ use nalgebra::{matrix, SMatrix, SVector, Vector1, Vector2};
 /// (condition-number objective), frozen as JSON so the geodesic tests do not depend on
 /// the synthesis being rerun.
 pub fn lv_fixture() -> Metric<2, 1> {
-    Metric::from_json(include_str!("../data/lv_metric.json")).unwrap()
+    Metric::from_json_unproven(include_str!("../data/lv_metric.json")).unwrap()
 }
 
 /// Product metric `W = diag(1 + x1^2, 1 + x2^2)` as a hand-made polynomial `Metric`.

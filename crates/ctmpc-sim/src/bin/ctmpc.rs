@@ -29,6 +29,10 @@ struct Cli {
     /// Use this metric JSON file (from `ctmpc synthesize`) instead of synthesising.
     #[arg(long, global = true)]
     metric: Option<PathBuf>,
+    /// Accept a metric file that carries no valid proof (sampled only). The run then
+    /// reports the metric as unproven; the contraction guarantee does not hold.
+    #[arg(long, global = true)]
+    allow_unproven_metric: bool,
     /// No progress bars.
     #[arg(long, short, global = true)]
     quiet: bool,
@@ -106,6 +110,7 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
         out: cli.out,
         steps: cli.steps,
         metric: cli.metric,
+        allow_unproven_metric: cli.allow_unproven_metric,
         quiet: cli.quiet,
     };
     match cli.command {
