@@ -395,3 +395,42 @@ fn shipped_l2_gain_scenario_selects_the_l2_objective() {
     assert_eq!(settings.beta, 0.1);
     assert_eq!(s.initial.state, vec![1.4, 0.6]);
 }
+
+/// A metric file without a proof (the sampled-only LV metric of an earlier release, which
+/// violates eq. tractable_con at x = (0.1, 1.336)) is refused; with `allow_unproven` it
+/// loads and the report says it is not proven. A proven file for another plant's boxes is
+/// refused too.
+#[test]
+fn unproven_metric_files_are_refused_unless_allowed() {
+    let dir = temp_dir("unproven");
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../ctmpc-metric/tests/data/lv_metric_sampled_violating.json");
+    std::fs::copy(&fixture, dir.join("m.json")).unwrap();
+    let with_file = paper_text().replace("[metric]\n", "[metric]\nfile = \"m.json\"\n");
+    let s = Scenario::parse(&with_file, "f.toml", &dir).unwrap();
+    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    assert!(
+        err.to_string().contains("not proven") && err.to_string().contains("allow"),
+        "{err}"
+    );
+    let allowed = with_file.replace("[metric]\n", "[metric]\nallow_unproven = true\n");
+    let s = Scenario::parse(&allowed, "f.toml", &dir).unwrap();
+    let (metric, origin) = ctmpc_sim::obtain_metric(&s).unwrap();
+    assert!(metric.proof.is_none());
+    let report = ctmpc_sim::app::metric_report(&metric, &origin);
+    assert!(report.contains("NOT PROVEN"), "{report}");
+
+    // A proven LV metric used for a plant with a larger state box.
+    let proven = ctmpc_metric::synthesize_lotka_volterra().unwrap();
+    std::fs::write(dir.join("p.json"), proven.to_json().unwrap()).unwrap();
+    let other = paper_text()
+        .replace("[metric]\n", "[metric]\nfile = \"p.json\"\n")
+        .replace("u_max = 1.0", "u_max = 1.5");
+    let s = Scenario::parse(&other, "p.toml", &dir).unwrap();
+    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    assert!(err.to_string().contains("does not cover"), "{err}");
+    let same = paper_text().replace("[metric]\n", "[metric]\nfile = \"p.json\"\n");
+    let s = Scenario::parse(&same, "p.toml", &dir).unwrap();
+    let (m, _) = ctmpc_sim::obtain_metric(&s).unwrap();
+    assert_eq!(m, proven);
+}
