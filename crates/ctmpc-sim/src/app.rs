@@ -106,7 +106,7 @@ pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
         None => {
             let _ = writeln!(
                 s,
-                "  NOT PROVEN: this metric was only sampled (loaded with allow_unproven); the contraction guarantee does not hold"
+                "  NOT PROVEN: this metric was only sampled (allowed by allow_unproven); the contraction guarantee does not hold"
             );
         }
     }
@@ -328,8 +328,12 @@ pub fn compare_command(
                 "`{}`: {}",
                 scenario.name,
                 text.lines()
-                    .take(2)
-                    .map(|l| l.trim().trim_start_matches("metric: "))
+                    .enumerate()
+                    .filter(|(i, l)| {
+                        let l = l.trim_start();
+                        *i < 2 || l.starts_with("proven on") || l.starts_with("NOT PROVEN")
+                    })
+                    .map(|(_, l)| l.trim().trim_start_matches("metric: "))
                     .collect::<Vec<_>>()
                     .join("; ")
             );

@@ -76,6 +76,12 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
         return Ok((metric, MetricOrigin::File { path }));
     }
     let settings = scenario.metric.settings(scenario.plant.kind);
+    if !settings.prove && !scenario.metric.allow_unproven {
+        return Err(SimError::invalid(
+            "metric.synthesis.prove",
+            "= false synthesises a metric that is only sampled; set metric.allow_unproven = true to run with it anyway, or remove the key".to_string(),
+        ));
+    }
     let t0 = std::time::Instant::now();
     let metric = synthesize(&plant, &settings)?;
     Ok((

@@ -410,6 +410,19 @@ fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: 
     Ok((out, varying, t0.elapsed(), full))
 }
 
+/// The summary of a proven part.
+fn summary(what: &str, out: &Outcome, varying: Vec<String>, t: Duration) -> ProofPart {
+    ProofPart {
+        what: what.to_string(),
+        varying,
+        bound: out.min_bound,
+        worst_cell: out.worst.clone().unwrap_or_default(),
+        cells: out.cells,
+        max_depth: out.depth,
+        time_s: t.as_secs_f64(),
+    }
+}
+
 fn too_many(what: &str, d: usize) -> MetricError {
     MetricError::InvalidSettings(format!(
         "the proof of {what} would split {d} coordinates; at most {MAX_DIMS} are supported (let W depend on fewer states, or make B_u, B_nu constant)"
@@ -521,16 +534,6 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         max_counterexamples: settings.max_counterexamples,
     };
     let mut parts = Vec::new();
-    let summary = |what: &str, out: &Outcome, varying: Vec<String>, t: Duration| ProofPart {
-        what: what.to_string(),
-        varying,
-        bound: out.min_bound,
-        worst_cell: out.worst.clone().unwrap_or_default(),
-        cells: out.cells,
-        max_depth: out.depth,
-        time_s: t.as_secs_f64(),
-    };
-
     // eq. tractable_con.
     let what = "tractable_con";
     let (out, varying, t, ws) =
@@ -664,15 +667,7 @@ fn upper_bound_w<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: us
         let form = Form::WUpper { shift: w_ref };
         let (out, varying, t) = run_part(plant, metric, form, what, boxes, limits)?;
         if out.proven {
-            parts.push(ProofPart {
-                what: what.into(),
-                varying,
-                bound: out.min_bound,
-                worst_cell: out.worst.clone().unwrap_or_default(),
-                cells: out.cells,
-                max_depth: out.depth,
-                time_s: t.as_secs_f64(),
-            });
+            parts.push(summary(what, &out, varying, t));
             // lambda_max(W) = w_ref - lambda_min(w_ref I - W) <= w_ref - bound.
             return Ok(Some(ctmpc_model::Interval::add_up(w_ref, -out.min_bound)));
         }

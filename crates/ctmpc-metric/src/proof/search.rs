@@ -356,7 +356,9 @@ pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &L
         stopped_by: None,
     };
     let mut lowest_estimate = f64::INFINITY;
-    let batch = 2 * rayon::current_num_threads().max(1) * 16;
+    // A fixed batch (not one per thread count), so that the cells examined, the witnesses
+    // collected and hence the synthesis' cuts do not depend on the number of threads.
+    let batch = 64;
     while !heap.is_empty() {
         if out.cells >= limits.max_cells {
             out.stopped_by = Some("max_cells");
