@@ -3,10 +3,7 @@
 //! ```sh
 //! cargo run --release --example own_plant
 //! ```
-use ctmpc::metric::{synthesize, SynthesisSettings};
-use ctmpc::model::{BoxSet, Disturbance, ForecastModel, Plant, Real, Trajectory};
-use ctmpc::mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings};
-use ctmpc::sim::{simulate, GeodesicDistance, MpcController, RunSetup, Summary};
+use ctmpc::prelude::*;
 use nalgebra::{vector, SMatrix, SVector};
 
 /// A damped nonlinear oscillator, x1+ = x1 + tau x2, x2+ = x2 + tau (-x1 - x2/2 + x1^2/2 + u + nu).
@@ -30,13 +27,13 @@ impl Plant<2, 1, 1> for Oscillator {
         self.input_matrix(x)
     }
     fn state_box(&self) -> BoxSet<2> {
-        BoxSet::cube("X", -1.0, 1.0).unwrap_or_else(|e| panic!("{e}"))
+        BoxSet::cube_or_empty("X", -1.0, 1.0)
     }
     fn input_box(&self) -> BoxSet<1> {
-        BoxSet::cube("U", -5.0, 5.0).unwrap_or_else(|e| panic!("{e}"))
+        BoxSet::cube_or_empty("U", -5.0, 5.0)
     }
     fn exogenous_box(&self) -> BoxSet<1> {
-        BoxSet::cube("V", -1.0, 1.0).unwrap_or_else(|e| panic!("{e}"))
+        BoxSet::cube_or_empty("V", -1.0, 1.0)
     }
 }
 
@@ -46,7 +43,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         grid_per_dim: 8,
         ..SynthesisSettings::default()
     };
+    // Synthesis ends with a proof of eq. tractable_con on the whole box (or an error).
     let metric = synthesize(&Oscillator, &settings)?;
+    if let Some(p) = &metric.proof {
+        println!(
+            "metric proven on the whole box: margin {:.3e}, {:.3e} <= lambda(W) <= {:.3e}, {} cells, {:.2} s",
+            p.proven_margin, p.w_lo, p.w_hi, p.cells, p.time_s
+        );
+    }
     let (steps, horizon) = (100, 5);
     let reference = Trajectory::generate(
         &Oscillator,
@@ -58,7 +62,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let realisation = Disturbance::paper(7).realise::<1>(steps + horizon)?;
     let oracle = GeodesicOracle::<2, 1>::new(Default::default())?;
-    let mpc = CcMpc::new(
+    let mpc: Ccmpc<Oscillator, 2, 1, 1> = CcMpc::new(
         Oscillator,
         metric.clone(),
         InputEnergy,

@@ -17,3 +17,11 @@ pub use ctmpc_metric as metric;
 pub use ctmpc_model as model;
 pub use ctmpc_mpc as mpc;
 pub use ctmpc_sim as sim;
+
+/// Everything the paper's loop needs from one import, `use ctmpc::prelude::*;`: the MPC
+/// layer's prelude (plants, metrics, synthesis and proof, controllers, settings) plus the
+/// closed-loop runner.
+pub mod prelude {
+    pub use ctmpc_mpc::prelude::*;
+    pub use ctmpc_sim::{simulate, GeodesicDistance, MpcController, RunSetup, Summary};
+}

@@ -2,10 +2,12 @@
 
 use ctmpc_model::ModelError;
 
+#[cfg(feature = "synthesis")]
 /// The advice attached to a synthesis that is infeasible or cannot be certified.
 pub(crate) const RELAX_ADVICE: &str = "relax the problem: a smaller beta, a higher degree of W \
 or L, a smaller state box, or let W depend on more states (w_states)";
 
+#[cfg(feature = "synthesis")]
 /// The advice attached to a metric whose proof fails after all proof rounds.
 pub(crate) const PROOF_ADVICE: &str = "impose a larger margin (margin, relative to w_lo), allow \
 more proof rounds (max_proof_rounds) or a deeper search (proof.max_depth, proof.max_cells), or \

@@ -133,6 +133,7 @@ impl<const N: usize, const M: usize, const P: usize> Sample<N, M, P> {
     }
 }
 
+#[cfg(feature = "synthesis")]
 /// The inputs and exogenous inputs combined with every state point.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct InputSet<const M: usize, const P: usize> {
@@ -140,6 +141,7 @@ pub(crate) struct InputSet<const M: usize, const P: usize> {
     pub(crate) exogenous: Vec<SVector<f64, P>>,
 }
 
+#[cfg(feature = "synthesis")]
 impl<const M: usize, const P: usize> InputSet<M, P> {
     /// All samples at the state `x`.
     pub(crate) fn samples<const N: usize, Pl: Plant<N, M, P>>(

@@ -70,9 +70,16 @@
 //! println!("{w} {k} {:?}", metric.report.as_ref().map(|r| r.condition_number));
 //! # Ok::<(), ctmpc_metric::MetricError>(())
 //! ```
+//!
+//! # Features
+//! - `synthesis` (default): [`synthesize`] and the SDP stack it needs (clarabel, and
+//!   `ctmpc-lapack` for its BLAS/LAPACK symbols). Without it the crate still has the metric
+//!   types and traits, their evaluation, JSON loading, the sampled check [`sample_margin`]
+//!   and the proof [`prove`]: what the geodesic and MPC layers need, without the SDP build.
 #![deny(missing_docs)]
 
 // clarabel's PSD cone needs BLAS/LAPACK symbols; this crate provides them in pure Rust.
+#[cfg(feature = "synthesis")]
 use ctmpc_lapack as _;
 
 mod basis;
@@ -83,12 +90,14 @@ mod metric;
 mod poly;
 mod proof;
 mod report;
+#[cfg(feature = "synthesis")]
 mod sdp;
 mod settings;
+#[cfg(feature = "synthesis")]
 mod synth;
 mod verify;
 
-#[cfg(test)]
+#[cfg(all(test, feature = "synthesis"))]
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests;
 
@@ -99,8 +108,8 @@ pub use grid::{random_points, tensor_grid, Sample};
 pub use metric::{Metric, METRIC_FORMAT_VERSION};
 pub use poly::PolyMatrix;
 pub use proof::{prove, ProofFailure, ProofOutcome, ProofPart, ProofReport, ProofSettings};
-pub use report::{RoundReport, SynthesisReport};
-pub use sdp::SolveStatus;
+pub use report::{RoundReport, SolveStatus, SynthesisReport};
 pub use settings::{Objective, SolverSettings, SynthesisSettings};
+#[cfg(feature = "synthesis")]
 pub use synth::{synthesize, synthesize_lotka_volterra};
 pub use verify::{sample_margin, SampledMargin};

@@ -175,6 +175,13 @@ impl<const N: usize, const M: usize> Metric<N, M> {
         let w = PolyMatrix::new(m.w.basis().clone(), m.w.coeffs().to_vec())?;
         let l = PolyMatrix::new(m.l.basis().clone(), m.l.coeffs().to_vec())?;
         Metric::new(w, l, m.beta, m.domain, m.w_lo, m.w_hi)?;
+        if let Some(a) = m.alpha {
+            if !(a.is_finite() && a > 0.0) {
+                return Err(MetricError::InvalidSettings(format!(
+                    "the metric file's alpha = {a} must be finite and positive (or absent)"
+                )));
+            }
+        }
         for c in m.w.coeffs() {
             if (0..N).any(|i| (0..N).any(|j| c[(i, j)] != c[(j, i)])) {
                 return Err(MetricError::InvalidSettings(

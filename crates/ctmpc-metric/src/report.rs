@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Objective, SolveStatus};
+use crate::Objective;
 
 /// One SDP solve of the cutting-plane loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,4 +110,22 @@ pub struct SynthesisReport {
     pub total_time_s: f64,
     /// The status of the last solve.
     pub status: SolveStatus,
+}
+
+/// The outcome of one SDP solve, mapped from clarabel's status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum SolveStatus {
+    /// Solved to the requested tolerances.
+    Solved,
+    /// Solved to clarabel's reduced tolerances.
+    AlmostSolved,
+    /// Primal infeasible (certificate found, at full or reduced accuracy).
+    Infeasible,
+    /// Iteration or time limit reached.
+    IterationLimit,
+    /// Numerical error, insufficient progress, or a dual-infeasibility certificate (which
+    /// cannot happen for a bounded objective and signals trouble).
+    NumericalTrouble,
 }

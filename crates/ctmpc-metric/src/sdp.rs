@@ -22,10 +22,9 @@ use std::time::Instant;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::SMatrix;
-use serde::{Deserialize, Serialize};
 
 use crate::grid::Sample;
-use crate::{MetricError, Monomials, PolyMatrix, SolverSettings};
+use crate::{MetricError, Monomials, PolyMatrix, SolveStatus, SolverSettings};
 
 /// The number of entries of the upper triangle of a `d x d` matrix.
 pub(crate) const fn tri(d: usize) -> usize {
@@ -421,35 +420,16 @@ fn bound_blocks(
     }
 }
 
-/// The outcome of one SDP solve, mapped from clarabel's status.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-#[non_exhaustive]
-pub enum SolveStatus {
-    /// Solved to the requested tolerances.
-    Solved,
-    /// Solved to clarabel's reduced tolerances.
-    AlmostSolved,
-    /// Primal infeasible (certificate found, at full or reduced accuracy).
-    Infeasible,
-    /// Iteration or time limit reached.
-    IterationLimit,
-    /// Numerical error, insufficient progress, or a dual-infeasibility certificate (which
-    /// cannot happen for a bounded objective and signals trouble).
-    NumericalTrouble,
-}
-
-impl SolveStatus {
-    fn from_clarabel(s: SolverStatus) -> Self {
-        match s {
-            SolverStatus::Solved => Self::Solved,
-            SolverStatus::AlmostSolved => Self::AlmostSolved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                Self::Infeasible
-            }
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => Self::IterationLimit,
-            _ => Self::NumericalTrouble,
+/// The mapped status of one clarabel solve.
+fn status_from_clarabel(s: SolverStatus) -> SolveStatus {
+    match s {
+        SolverStatus::Solved => SolveStatus::Solved,
+        SolverStatus::AlmostSolved => SolveStatus::AlmostSolved,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            SolveStatus::Infeasible
         }
+        SolverStatus::MaxIterations | SolverStatus::MaxTime => SolveStatus::IterationLimit,
+        _ => SolveStatus::NumericalTrouble,
     }
 }
 
@@ -563,7 +543,7 @@ pub(crate) fn solve(
     solver.solve();
     let sol = &solver.solution;
     Ok(SolveOutcome {
-        status: SolveStatus::from_clarabel(sol.status),
+        status: status_from_clarabel(sol.status),
         clarabel_status: format!("{:?}", sol.status),
         z: sol.x.clone(),
         objective: sol.obj_val,

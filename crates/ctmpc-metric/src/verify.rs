@@ -79,6 +79,7 @@ pub(crate) fn contraction_matrix<const N: usize, const M: usize, const P: usize>
     g
 }
 
+#[cfg(feature = "synthesis")]
 /// The dense matrix of eq. LMI_dd,
 /// `[[W_+, A W + B_u L, B_nu, 0], [., (1 - beta) W, 0, W], [., 0, gamma I, 0], [0, W, 0, I]]`.
 pub(crate) fn l2_matrix<const N: usize, const M: usize, const P: usize>(
@@ -125,6 +126,7 @@ pub(crate) fn eig_range<const N: usize>(w: &SMatrix<f64, N, N>) -> (f64, f64) {
     (e.min(), e.max())
 }
 
+#[cfg(feature = "synthesis")]
 /// The check of one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SampleCheck {
@@ -138,6 +140,7 @@ pub(crate) struct SampleCheck {
     pub(crate) w_max: f64,
 }
 
+#[cfg(feature = "synthesis")]
 /// Check one sample.
 pub(crate) fn check_sample<const N: usize, const M: usize, const P: usize>(
     w: &PolyMatrix<N, N>,
@@ -158,6 +161,7 @@ pub(crate) fn check_sample<const N: usize, const M: usize, const P: usize>(
     }
 }
 
+#[cfg(feature = "synthesis")]
 /// The parts of eq. LMI_dd at one sample that do not depend on the scale `t`:
 /// `W(x)`, `W(x_+)`, `X = A W + B_u L` and `B_nu`.
 #[derive(Debug, Clone, Copy)]
@@ -168,6 +172,7 @@ pub(crate) struct L2Parts<const N: usize, const P: usize> {
     b_nu: SMatrix<f64, N, P>,
 }
 
+#[cfg(feature = "synthesis")]
 impl<const N: usize, const P: usize> L2Parts<N, P> {
     pub(crate) fn new<const M: usize>(
         w: &PolyMatrix<N, N>,
@@ -216,7 +221,7 @@ impl<const N: usize, const P: usize> L2Parts<N, P> {
 }
 
 /// [`L2Parts::gamma`] at one sample.
-#[cfg(test)]
+#[cfg(all(test, feature = "synthesis"))]
 pub(crate) fn l2_gamma<const N: usize, const M: usize, const P: usize>(
     w: &PolyMatrix<N, N>,
     l: &PolyMatrix<M, N>,
@@ -227,6 +232,7 @@ pub(crate) fn l2_gamma<const N: usize, const M: usize, const P: usize>(
     L2Parts::new(w, l, s).gamma(beta, t)
 }
 
+#[cfg(feature = "synthesis")]
 /// `max_i gamma_i(t)` over the samples.
 fn worst_gamma<const N: usize, const P: usize>(parts: &[L2Parts<N, P>], beta: f64, t: f64) -> f64 {
     let mut worst: f64 = 0.0;
@@ -240,6 +246,7 @@ fn worst_gamma<const N: usize, const P: usize>(parts: &[L2Parts<N, P>], beta: f6
     worst
 }
 
+#[cfg(feature = "synthesis")]
 /// The L2 gain `alpha` of Cor. dd_synth that a fixed `(W, L)` certifies on `samples`, over
 /// all scalings `t W, t L` (the gain `K = L W^{-1}` does not change with `t`):
 /// `min_t max_i gamma_i(t)` by bisection for the largest feasible `t` and golden-section

@@ -43,6 +43,20 @@ impl<const D: usize> BoxSet<D> {
         Self::new(what, SVector::repeat(lo), SVector::repeat(hi))
     }
 
+    /// The box `[lo, hi]^D`, infallibly: for the constant boxes of a [`crate::Plant`]
+    /// implementation, whose methods cannot return errors. Invalid bounds (not finite, or
+    /// `lo > hi`) give the empty box, which every [`BoxSet::check`] refuses with a typed
+    /// error and which metric synthesis and proof refuse as not finite and non-empty, so a
+    /// wrong constant surfaces as an error at the first use, never as a panic.
+    pub fn cube_or_empty(what: &'static str, lo: f64, hi: f64) -> Self {
+        Self::cube(what, lo, hi).unwrap_or_else(|_| Self::empty())
+    }
+
+    /// The box with corners `lo`, `hi`, infallibly (see [`BoxSet::cube_or_empty`]).
+    pub fn new_or_empty(what: &'static str, lo: SVector<f64, D>, hi: SVector<f64, D>) -> Self {
+        Self::new(what, lo, hi).unwrap_or_else(|_| Self::empty())
+    }
+
     /// The empty box (`lo = +inf`, `hi = -inf`): contains nothing, every check fails.
     pub(crate) fn empty() -> Self {
         Self {

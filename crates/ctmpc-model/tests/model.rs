@@ -349,3 +349,22 @@ fn plant_serde_rejects_unknown_fields() {
     assert_eq!(lv.alpha, 1.0);
     assert!(serde_json::from_str::<LotkaVolterra>(r#"{"taux": 0.2}"#).is_err());
 }
+
+/// The infallible box constructors: valid bounds give the same box as the fallible ones;
+/// invalid bounds give the empty box, which every check refuses with a typed error.
+#[test]
+fn infallible_boxes_fail_at_first_use() {
+    let b = BoxSet::<2>::cube_or_empty("X", -1.0, 2.0);
+    assert_eq!(b, BoxSet::<2>::cube("X", -1.0, 2.0).unwrap());
+    for (lo, hi) in [(1.0, -1.0), (f64::NAN, 1.0), (0.0, f64::INFINITY)] {
+        let e = BoxSet::<2>::cube_or_empty("X", lo, hi);
+        assert!(!e.contains(&nalgebra::Vector2::new(0.5, 0.5)));
+        assert!(matches!(
+            e.check("state", &nalgebra::Vector2::new(0.5, 0.5)),
+            Err(ModelError::OutOfBox { .. })
+        ));
+        let e =
+            BoxSet::<1>::new_or_empty("U", nalgebra::Vector1::new(lo), nalgebra::Vector1::new(hi));
+        assert!(!e.contains(&nalgebra::Vector1::new(0.0)));
+    }
+}

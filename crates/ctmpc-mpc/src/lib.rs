@@ -155,3 +155,32 @@ pub use geodesic::GeodesicOracle;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
 pub use report::{Applied, Status, StepReport};
 pub use settings::{ForecastUse, MpcSettings};
+
+/// The usual CCMPC: a polynomial [`ctmpc_metric::Metric`], the paper's stage cost
+/// `l = |u|^2` ([`InputEnergy`]) and geodesic distances ([`GeodesicOracle`]), for a plant
+/// `Pl` with `N` states, `M` inputs and `P` exogenous inputs.
+pub type Ccmpc<Pl, const N: usize, const M: usize, const P: usize> =
+    CcMpc<Pl, ctmpc_metric::Metric<N, M>, InputEnergy, GeodesicOracle<N, M>, N, M, P>;
+
+/// What a user of the CCMPC needs, from one import: `use ctmpc_mpc::prelude::*;`.
+///
+/// Plants and their data ([`ctmpc_model::Plant`], [`ctmpc_model::Real`],
+/// [`ctmpc_model::BoxSet`], forecasts, disturbances, references), metrics
+/// ([`ctmpc_metric::Metric`] and its traits, the proof [`ctmpc_metric::prove`]), geodesic
+/// settings, and the controllers with their settings. With the feature `synthesis` also
+/// [`ctmpc_metric::synthesize`] and its settings.
+pub mod prelude {
+    pub use crate::{
+        CcMpc, Ccmpc, Controller, FeedbackController, ForecastUse, GeodesicOracle, InputEnergy,
+        MpcError, MpcSettings, StageCost, Status, StepReport,
+    };
+    pub use ctmpc_geodesic::GeodesicSettings;
+    pub use ctmpc_metric::{
+        prove, ContractionMetric, Metric, ProofOutcome, ProofSettings, RiemannianMetric,
+    };
+    #[cfg(feature = "synthesis")]
+    pub use ctmpc_metric::{synthesize, SynthesisSettings};
+    pub use ctmpc_model::{
+        BoxSet, Disturbance, Forecast, ForecastModel, Plant, Real, Signal, Trajectory,
+    };
+}

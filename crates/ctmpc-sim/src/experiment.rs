@@ -56,10 +56,11 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
             if let Err(e) = m.check_proof_record() {
                 log::warn!("using the unproven metric `{}`: {e}", path.display());
             }
+            check_covers(&m, &plant, &path, false)?;
             m
         } else {
             let m = Metric::<2, 1>::from_json(&text)?;
-            check_proof_covers(&m, &plant, &path)?;
+            check_covers(&m, &plant, &path, true)?;
             m
         };
         if (metric.beta - scenario.metric.beta).abs() > 1e-12 {
@@ -92,14 +93,31 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
     ))
 }
 
-/// A proven metric file is usable for a plant only if its proof is for that plant and
-/// covers its state, input and exogenous boxes.
-fn check_proof_covers(
+/// A metric file is usable for a plant only if its domain covers the plant's state box and
+/// (with `check_proof`) its proof is for that plant and covers its state, input and
+/// exogenous boxes.
+fn check_covers(
     metric: &ScenarioMetric,
     plant: &ScenarioPlant,
     path: &std::path::Path,
+    check_proof: bool,
 ) -> Result<(), SimError> {
-    let Some(proof) = &metric.proof else {
+    let (x, dom) = (plant.state_box(), metric.domain);
+    let inside = (0..2).all(|i| dom.lo()[i] <= x.lo()[i] && x.hi()[i] <= dom.hi()[i]);
+    if !inside {
+        return Err(SimError::invalid(
+            "metric.file",
+            format!(
+                "`{}` has the domain {:?} .. {:?}, which does not cover the plant's state box {:?} .. {:?}; re-synthesise for this plant",
+                path.display(),
+                dom.lo().as_slice(),
+                dom.hi().as_slice(),
+                x.lo().as_slice(),
+                x.hi().as_slice()
+            ),
+        ));
+    }
+    let Some(proof) = metric.proof.as_ref().filter(|_| check_proof) else {
         return Ok(());
     };
     let covers = |(lo, hi): &(Vec<f64>, Vec<f64>), blo: &[f64], bhi: &[f64]| {

@@ -285,6 +285,9 @@ pub(crate) fn fingerprint<const N: usize, const M: usize>(metric: &Metric<N, M>)
     format!("fnv1a64:{h:016x}")
 }
 
+/// The cell budget of one attempt at eq. LMI_dd (see [`prove`]).
+const L2_CELLS_PER_ATTEMPT: usize = 20_000;
+
 fn coord_names(n: usize, m: usize, p: usize) -> Vec<String> {
     (1..=n)
         .map(|i| format!("x{i}"))
@@ -602,13 +605,22 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
             let gamma = a * a * inflate;
             let scale = scale * shrink;
             let what = "LMI_dd";
+            // eq. LMI_dd is a definiteness statement (its margin has no meaning after the
+            // congruence scaling): any positive bound accepts a cell.
+            // Each attempt has a budget of cells: a nearly singular attempt gives way to the
+            // next, looser one instead of refining for millions of cells.
+            let l2_limits = Limits {
+                target_fraction: 0.0,
+                max_cells: limits.max_cells.min(L2_CELLS_PER_ATTEMPT),
+                ..limits
+            };
             let (out, varying, t, ws) = run_part_coords(
                 plant,
                 metric,
                 Form::L2 { scale, gamma },
                 what,
                 &boxes,
-                &limits,
+                &l2_limits,
             )?;
             if out.proven {
                 alpha = Some(gamma.sqrt());
