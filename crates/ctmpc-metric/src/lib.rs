@@ -107,7 +107,9 @@ pub use field::{ConstantMetric, ContractionMetric, MetricBounds, RiemannianMetri
 pub use grid::{random_points, tensor_grid, Sample};
 pub use metric::{Metric, METRIC_FORMAT_VERSION};
 pub use poly::PolyMatrix;
-pub use proof::{prove, ProofFailure, ProofOutcome, ProofPart, ProofReport, ProofSettings};
+pub use proof::{
+    plant_fingerprint, prove, ProofFailure, ProofOutcome, ProofPart, ProofReport, ProofSettings,
+};
 pub use report::{RoundReport, SolveStatus, SynthesisReport};
 pub use settings::{Objective, SolverSettings, SynthesisSettings};
 #[cfg(feature = "synthesis")]

@@ -99,8 +99,10 @@ impl<const N: usize, const M: usize> Metric<N, M> {
     /// A **proven** metric from JSON written by [`Metric::to_json`]: everything
     /// [`Metric::from_json_unproven`] checks, plus a proof record whose fingerprint matches
     /// the file's `W`, `L`, `beta` and domain, and whose bounds are the file's `w_lo`,
-    /// `w_hi`. (The proof record is what the file says; re-run [`crate::prove`] with the
-    /// plant to check it independently, as `ctmpc` does.)
+    /// `w_hi`. (The proof record is what the file says, guarded against accidental edits,
+    /// not against forgery; re-run [`crate::prove`] with the plant to check it
+    /// independently. `ctmpc` checks that the record's plant fingerprint and boxes match
+    /// the scenario's plant.)
     ///
     /// # Errors
     /// [`MetricError::Unproven`] for a file without a proof or one edited after it, and the
@@ -121,11 +123,11 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 reason: "it carries no proof (it was written by a sampled synthesis)".into(),
             });
         };
-        let expected = crate::proof::fingerprint(self);
+        let expected = crate::proof::fingerprint(self, self.alpha);
         if p.fingerprint != expected {
             return Err(MetricError::Unproven {
                 reason: format!(
-                    "its W, L, beta or domain changed after the proof (fingerprint {} in the proof, {expected} now)",
+                    "its W, L, beta, domain or alpha changed after the proof (fingerprint {} in the proof, {expected} now)",
                     p.fingerprint
                 ),
             });
@@ -135,6 +137,18 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 reason: format!(
                     "its beta, w_lo or w_hi ({}, {}, {}) differ from the proven ones ({}, {}, {})",
                     self.beta, self.w_lo, self.w_hi, p.beta, p.w_lo, p.w_hi
+                ),
+            });
+        }
+        let domain = (
+            self.domain.lo().iter().copied().collect::<Vec<f64>>(),
+            self.domain.hi().iter().copied().collect::<Vec<f64>>(),
+        );
+        if p.state_box != domain || p.alpha != self.alpha {
+            return Err(MetricError::Unproven {
+                reason: format!(
+                    "its domain {domain:?} or alpha {:?} differ from the proven state box {:?} and alpha {:?}",
+                    self.alpha, p.state_box, p.alpha
                 ),
             });
         }

@@ -210,6 +210,13 @@ fn proven_files_load_and_edited_files_are_refused() {
         Metric::<2, 1>::from_json(&v.to_string()),
         Err(MetricError::Unproven { .. })
     ));
+    // A smaller L2 gain than the proven one.
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["alpha"] = serde_json::json!(m.alpha.unwrap() * 0.5);
+    assert!(matches!(
+        Metric::<2, 1>::from_json(&v.to_string()),
+        Err(MetricError::Unproven { .. })
+    ));
     // Claimed bounds tighter than the proven ones.
     let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
     v["w_lo"] = serde_json::json!(m.w_lo * 1.5);

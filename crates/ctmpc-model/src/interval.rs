@@ -49,8 +49,10 @@ const LIBM_ULPS_OTHER: u32 = 4;
 ///   is obviously exact: adding `0`, multiplying by `0` or `±1`, `x + (-x)`, `0 / y`. So
 ///   `x * [0, 0] = [0, 0]` (the set rule `0 * inf = 0`) and `[0, 0] + x = x`.
 /// - Multiplication takes the hull of the four end products with `0 * inf = 0`.
-/// - Division by an interval containing 0 gives [`Interval::ENTIRE`] (not NaN, not NaI);
-///   so does [`recip`](DualNum::recip). `%` (Rust's truncated remainder) gives `ENTIRE`
+/// - Division by an interval containing 0 gives [`Interval::ENTIRE`] (not NaN); division
+///   by the point `[0, 0]` is undefined and gives NaI, so that a chain rule through `1/x`
+///   at `x = 0` (the derivative of `sqrt` at 0, say) cannot come out finite through
+///   `0 * ENTIRE = 0`. [`recip`](DualNum::recip) likewise. `%` (Rust's truncated remainder) gives `ENTIRE`
 ///   for a divisor containing 0, the dividend itself when `|x| < |y|` for sure, and
 ///   otherwise the a priori bound `|r| <= min(|x|, |y|)` with the sign of the dividend.
 /// - `powi` is sharp: even powers give `[mig^n, mag^n]`, odd powers are monotone (each
@@ -311,6 +313,11 @@ fn mul_iv(a: Interval, b: Interval) -> Interval {
 
 fn div_iv(a: Interval, b: Interval) -> Interval {
     if a.is_nai() || b.is_nai() {
+        return NAI;
+    }
+    if b.lo == 0.0 && b.hi == 0.0 {
+        // x / 0 is undefined: NaI, so that a chain rule through 1/x at x = 0 (e.g. the
+        // derivative of sqrt at 0) cannot come out as a finite, false value via 0 * ENTIRE.
         return NAI;
     }
     if b.lo <= 0.0 && b.hi >= 0.0 {

@@ -54,6 +54,21 @@ fn two_sum(a: f64, b: f64) -> (f64, f64) {
 }
 
 /// Whether `iv` contains the exact `a + b`.
+/// The quotient by a divisor containing 0: NaI for the point 0 (undefined), the whole line
+/// otherwise.
+/// Equal, with NaI equal to NaI.
+fn same(a: Interval, b: Interval) -> bool {
+    (a.is_nai() && b.is_nai()) || a == b
+}
+
+fn divided_by_zero(q: Interval, divisor: Interval) -> bool {
+    if divisor.lo() == 0.0 && divisor.hi() == 0.0 {
+        q.is_nai()
+    } else {
+        q == Interval::ENTIRE
+    }
+}
+
 fn contains_exact_sum(iv: Interval, a: f64, b: f64) -> bool {
     let (s, e) = two_sum(a, b);
     contains_rounded(iv.lo(), iv.hi(), s, sign_of(e))
@@ -193,7 +208,7 @@ proptest! {
         prop_assert!(contains_exact_product(prod, a, b), "{x} * {y} = {prod} misses {a} * {b}");
         let quot = x / y;
         if y.contains(0.0) {
-            prop_assert_eq!(quot, Interval::ENTIRE);
+            prop_assert!(divided_by_zero(quot, y), "{x} / {y} = {quot}");
         } else {
             prop_assert!(contains_exact_quotient(quot, a, b), "{x} / {y} = {quot} misses {a} / {b}");
         }
@@ -205,7 +220,7 @@ proptest! {
         prop_assert_eq!(z, diff);
         z = x;
         z /= y;
-        prop_assert_eq!(z, quot);
+        prop_assert!(same(z, quot));
         // Remainder: encloses Rust's truncated remainder.
         if b != 0.0 && !y.contains(0.0) {
             let r = x % y;
@@ -227,10 +242,10 @@ proptest! {
         if b != 0.0 {
             prop_assert!(contains_exact_quotient(x / b, a, b));
         } else {
-            prop_assert_eq!(x / b, Interval::ENTIRE);
+            prop_assert!((x / b).is_nai(), "{x} / 0 = {}", x / b);
         }
         if x.contains(0.0) {
-            prop_assert_eq!(b / x, Interval::ENTIRE);
+            prop_assert!(divided_by_zero(b / x, x), "{b} / {x} = {}", b / x);
         } else {
             prop_assert!(contains_exact_quotient(b / x, b, a));
         }
@@ -250,7 +265,7 @@ proptest! {
         // recip: the exact 1 / a.
         let r = x.recip();
         if x.contains(0.0) {
-            prop_assert_eq!(r, Interval::ENTIRE);
+            prop_assert!(divided_by_zero(r, x), "1 / {x} = {r}");
         } else {
             prop_assert!(contains_exact_quotient(r, 1.0, a), "1 / {x} = {r} misses 1 / {a}");
         }
@@ -462,9 +477,10 @@ fn zero_times_entire_and_division_by_zero() {
         Interval::new(1.0, 2.0) / Interval::new(0.0, 1.0),
         Interval::ENTIRE
     );
-    assert_eq!(Interval::new(1.0, 2.0) / Interval::ZERO, Interval::ENTIRE);
-    assert_eq!(Interval::new(1.0, 2.0) / 0.0, Interval::ENTIRE);
-    assert_eq!(Interval::ZERO.recip(), Interval::ENTIRE);
+    // x / 0 is undefined (NaI), so a chain rule through 1/x at 0 cannot give 0 * ENTIRE = 0.
+    assert!((Interval::new(1.0, 2.0) / Interval::ZERO).is_nai());
+    assert!((Interval::new(1.0, 2.0) / 0.0).is_nai());
+    assert!(Interval::ZERO.recip().is_nai());
     assert_eq!(Interval::new(1.0, 2.0) % Interval::ZERO, Interval::ENTIRE);
     assert_eq!(
         Interval::new(0.5, 1.5) % Interval::new(2.0, 3.0),

@@ -128,6 +128,7 @@ fn check_covers(
     };
     let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
     let ok = proof.plant == plant.name()
+        && proof.plant_fingerprint == ctmpc_metric::plant_fingerprint(plant)
         && covers(&proof.state_box, x.lo().as_slice(), x.hi().as_slice())
         && covers(&proof.input_box, u.lo().as_slice(), u.hi().as_slice())
         && covers(&proof.exogenous_box, v.lo().as_slice(), v.hi().as_slice());
@@ -137,13 +138,15 @@ fn check_covers(
         Err(SimError::invalid(
             "metric.file",
             format!(
-                "`{}` is proven for plant `{}` on X = {:?}, U = {:?}, V = {:?}, which does not cover this scenario's plant `{}`; re-synthesise for this plant",
+                "`{}` is proven for plant `{}` on X = {:?}, U = {:?}, V = {:?}, which does not cover this scenario's plant `{}` (or that plant's parameters differ: plant fingerprint {} in the proof, {} here); re-synthesise for this plant",
                 path.display(),
                 proof.plant,
                 proof.state_box,
                 proof.input_box,
                 proof.exogenous_box,
-                plant.name()
+                plant.name(),
+                proof.plant_fingerprint,
+                ctmpc_metric::plant_fingerprint(plant)
             ),
         ))
     }

@@ -429,6 +429,13 @@ fn unproven_metric_files_are_refused_unless_allowed() {
     let s = Scenario::parse(&other, "p.toml", &dir).unwrap();
     let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
     assert!(err.to_string().contains("does not cover"), "{err}");
+    // Same name and boxes, another sampling time: the plant fingerprint differs.
+    let retuned = paper_text()
+        .replace("[metric]\n", "[metric]\nfile = \"p.json\"\n")
+        .replace("tau = 0.1", "tau = 0.11");
+    let s = Scenario::parse(&retuned, "p.toml", &dir).unwrap();
+    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    assert!(err.to_string().contains("plant fingerprint"), "{err}");
     let same = paper_text().replace("[metric]\n", "[metric]\nfile = \"p.json\"\n");
     let s = Scenario::parse(&same, "p.toml", &dir).unwrap();
     let (m, _) = ctmpc_sim::obtain_metric(&s).unwrap();

@@ -176,7 +176,10 @@ impl<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                 for i in 0..N {
                     for j in i..N {
                         set(i, j, wn[(i, j)] * t);
-                        set(N + i, N + j, wx[(i, j)] * ((1.0 - self.beta) * t));
+                        // (1 - beta) in the scalar's arithmetic: for intervals it is
+                        // enclosed, not rounded to nearest.
+                        let one_minus_beta = S::from(1.0) - S::from(self.beta);
+                        set(N + i, N + j, wx[(i, j)] * one_minus_beta * t);
                     }
                     for j in 0..N {
                         set(i, N + j, xm[(i, j)] * t);

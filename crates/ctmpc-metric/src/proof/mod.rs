@@ -182,9 +182,12 @@ pub struct ProofReport {
     pub time_s: f64,
     /// Each inequality.
     pub parts: Vec<ProofPart>,
-    /// A fingerprint of the metric's `W`, `L`, `beta` and domain at the time of the proof
-    /// (FNV-1a over the bits): a metric file edited afterwards no longer matches it.
+    /// A fingerprint of the metric's `W`, `L`, `beta`, domain and proven `alpha` at the time
+    /// of the proof (FNV-1a over the bits): a metric file edited afterwards no longer
+    /// matches it.
     pub fingerprint: String,
+    /// [`plant_fingerprint`] of the plant the proof is for.
+    pub plant_fingerprint: String,
 }
 
 /// Why [`prove`] could not prove a metric.
@@ -253,36 +256,93 @@ pub enum ProofOutcome {
     NotProven(ProofFailure),
 }
 
-/// FNV-1a over the bits of the metric's polynomial coefficients, `beta` and domain.
-pub(crate) fn fingerprint<const N: usize, const M: usize>(metric: &Metric<N, M>) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |v: f64| {
-        for b in v.to_bits().to_le_bytes() {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+/// FNV-1a over 64-bit words.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn eat(&mut self, v: f64) {
+        self.word(v.to_bits());
+    }
+    fn word(&mut self, w: u64) {
+        for b in w.to_le_bytes() {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
-    };
+    }
+    fn len(&mut self, n: usize) {
+        self.word(u64::MAX ^ n as u64);
+    }
+    fn hex(&self) -> String {
+        format!("fnv1a64:{:016x}", self.0)
+    }
+}
+
+/// FNV-1a over the metric's bases (state count, variables, degrees, with their lengths),
+/// coefficients, `beta`, domain and the proven `alpha`: an accidental edit of any of them
+/// after the proof changes it (it is not a cryptographic signature).
+pub(crate) fn fingerprint<const N: usize, const M: usize>(
+    metric: &Metric<N, M>,
+    alpha: Option<f64>,
+) -> String {
+    let mut h = Fnv::new();
+    for b in [metric.w.basis(), metric.l.basis()] {
+        h.len(b.n_states());
+        h.len(b.vars().len());
+        b.vars().iter().for_each(|&v| h.len(v));
+        h.len(b.degree() as usize);
+    }
+    h.len(metric.w.coeffs().len());
     for c in metric.w.coeffs() {
-        c.iter().for_each(|&v| eat(v));
+        c.iter().for_each(|&v| h.eat(v));
     }
+    h.len(metric.l.coeffs().len());
     for c in metric.l.coeffs() {
-        c.iter().for_each(|&v| eat(v));
+        c.iter().for_each(|&v| h.eat(v));
     }
-    for &e in metric
-        .w
-        .basis()
-        .vars()
-        .iter()
-        .chain(metric.l.basis().vars())
-    {
-        eat(e as f64);
+    h.eat(metric.beta);
+    metric.domain.lo().iter().for_each(|&v| h.eat(v));
+    metric.domain.hi().iter().for_each(|&v| h.eat(v));
+    match alpha {
+        Some(a) => h.eat(a),
+        None => h.len(0),
     }
-    eat(f64::from(metric.w.basis().degree()));
-    eat(f64::from(metric.l.basis().degree()));
-    eat(metric.beta);
-    metric.domain.lo().iter().for_each(|&v| eat(v));
-    metric.domain.hi().iter().for_each(|&v| eat(v));
-    format!("fnv1a64:{h:016x}")
+    h.hex()
+}
+
+/// A fingerprint of a plant's dynamics: FNV-1a over its name, its boxes and the bits of
+/// its step `f(x) + B_u u + B_nu nu` at every corner and the centre of `X`, each with `u`
+/// and `nu` at the lower and the upper corners of `U` and `V`. A proof records it, so that
+/// a metric file proven for one plant is not taken for another with the same name and
+/// boxes but other parameters (any change that moves the step at these points).
+pub fn plant_fingerprint<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+) -> String {
+    let mut h = Fnv::new();
+    h.len(plant.name().len());
+    plant.name().bytes().for_each(|b| h.word(u64::from(b)));
+    let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+    for (lo, hi) in [
+        (x.lo().as_slice(), x.hi().as_slice()),
+        (u.lo().as_slice(), u.hi().as_slice()),
+        (v.lo().as_slice(), v.hi().as_slice()),
+    ] {
+        h.len(lo.len());
+        lo.iter().chain(hi).for_each(|&b| h.eat(b));
+    }
+    let mut points = x.corners();
+    points.push(x.centre());
+    for p in &points {
+        for (uu, vv) in [(u.lo(), v.lo()), (u.hi(), v.hi())] {
+            plant
+                .step_unchecked(p, uu, vv)
+                .iter()
+                .for_each(|&s| h.eat(s));
+        }
+    }
+    h.hex()
 }
 
 /// The cell budget of one attempt at eq. LMI_dd (see [`prove`]).
@@ -488,6 +548,16 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
 ) -> Result<ProofOutcome, MetricError> {
     settings.validate()?;
     let start = Instant::now();
+    // The proof reads the upper triangle of W's coefficients; the metric's users read all
+    // of it: they must agree.
+    for c in metric.w.coeffs() {
+        if (0..N).any(|i| (0..N).any(|j| c[(i, j)] != c[(j, i)])) {
+            return Err(MetricError::InvalidSettings(
+                "W's coefficient matrices are not symmetric; a proof would be about another matrix"
+                    .into(),
+            ));
+        }
+    }
     let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
     for i in 0..N {
         if !(metric.domain.lo()[i] <= x.lo()[i] && x.hi()[i] <= metric.domain.hi()[i]) {
@@ -623,7 +693,8 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                 &l2_limits,
             )?;
             if out.proven {
-                alpha = Some(gamma.sqrt());
+                // Rounded up: any alpha with alpha^2 >= gamma is certified.
+                alpha = Some(gamma.sqrt().next_up());
                 alpha_scale = Some(scale);
                 parts.push(summary(what, &out, varying, t));
                 last = None;
@@ -655,7 +726,8 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         max_depth: parts.iter().map(|p| p.max_depth).max().unwrap_or(0),
         time_s: start.elapsed().as_secs_f64(),
         parts,
-        fingerprint: fingerprint(metric),
+        fingerprint: fingerprint(metric, alpha),
+        plant_fingerprint: plant_fingerprint(plant),
     }))
 }
 

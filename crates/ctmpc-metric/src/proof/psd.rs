@@ -52,29 +52,35 @@ pub(crate) fn spectral_radius_upper(r: &[f64], k: usize) -> f64 {
             w[i] = (0..k).map(|j| r[i * k + j] * v[j]).sum();
             top = top.max(w[i]);
         }
-        if !(top > 0.0 && top.is_finite()) {
-            // R v = 0 for a positive v: R = 0.
-            return 0.0;
+        if !top.is_finite() {
+            // Overflow: no useful bound.
+            return f64::INFINITY;
+        }
+        if top <= 0.0 {
+            // R v = 0 for the current positive v; the final bound below still decides.
+            break;
         }
         for i in 0..k {
             // Keep v strictly positive (the bound needs v > 0).
             v[i] = (w[i] / top).max(1e-6);
         }
     }
+    // Collatz-Wielandt with upward rounding: rho(R) <= max_i (R v)_i / v_i.
     let mut bound: f64 = 0.0;
     for i in 0..k {
         let mut s = 0.0;
         for j in 0..k {
             s = Interval::add_up(s, Interval::mul_up(r[i * k + j], v[j]));
         }
-        let q = (Interval::point(s) / Interval::point(v[i])).hi();
+        // 0 / v is exact; any other quotient is rounded, so move it up.
+        let q = s / v[i];
+        let q = if q == 0.0 { 0.0 } else { q.next_up() };
+        if !q.is_finite() {
+            return f64::INFINITY;
+        }
         bound = bound.max(q);
     }
-    if bound.is_nan() {
-        f64::INFINITY
-    } else {
-        bound
-    }
+    bound
 }
 
 /// Floating-point Cholesky `b = C C^T` of a `k x k` row-major matrix (lower triangle
@@ -200,6 +206,16 @@ mod tests {
         let a = vec![a[0], a[1], a[1], a[0]];
         let b = lambda_min_lower(&a, 2);
         assert!(b.bound <= 1.0 && b.bound > 0.99, "{b:?}");
+    }
+
+    /// Entries near the largest float: the residual's row sums overflow, and the matrix
+    /// (off-diagonals down to -1.7e308) is indefinite, so nothing may be proven.
+    #[test]
+    fn overflowing_matrices_prove_nothing() {
+        let d = Interval::point(1e308);
+        let o = Interval::new(-1.7e308, 1.7e308);
+        let a = [d, o, o, o, d, o, o, o, d];
+        assert!(lambda_min_lower(&a, 3).bound <= 0.0);
     }
 
     #[test]
