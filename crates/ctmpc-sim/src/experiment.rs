@@ -223,17 +223,13 @@ impl Prepared {
                 let metric = self.metric(kind)?.clone();
                 if c.saturate {
                     // The MPC layer's baseline: the same feedback as the CCMPC's fallback.
-                    let oracle = GeodesicOracle::<2, 1>::new(GeodesicSettings::default())?;
+                    let oracle = GeodesicOracle::<2, 1>::new(c.geodesic)?;
                     Box::new(MpcController::new(FeedbackController::new(
                         self.plant, metric, oracle, true, c.verify,
                     )?))
                 } else {
                     Box::new(FeedbackFf::new(
-                        self.plant,
-                        metric,
-                        GeodesicSettings::default(),
-                        true,
-                        false,
+                        self.plant, metric, c.geodesic, true, false,
                     )?)
                 }
             }
@@ -257,7 +253,7 @@ impl Prepared {
                 if c.time_budget.is_some() {
                     settings.time_budget = c.time_budget;
                 }
-                let oracle = GeodesicOracle::<2, 1>::new(GeodesicSettings::default())?;
+                let oracle = GeodesicOracle::<2, 1>::new(c.geodesic)?;
                 let mut mpc = CcMpc::new(self.plant, metric, InputEnergy, oracle, settings)?;
                 mpc.set_name(kind.as_str());
                 Box::new(MpcController::new(mpc))

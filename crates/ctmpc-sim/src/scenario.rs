@@ -19,11 +19,15 @@
 //!
 //! [metric]
 //! beta = 0.1                       # contraction rate
-//! # file = "metric.json"           # a synthesised metric instead of synthesising
+//! # file = "metric.json"           # a proven metric file instead of synthesising
+//! # allow_unproven = true          # accept a file without a valid proof (reported NOT PROVEN)
+//! # [metric.synthesis]             # SynthesisSettings, e.g. w_degree, margin, proof.max_depth
 //!
 //! [controller]
 //! kind = "ccmpc"                   # ccmpc | ccmpc_hold | empc | feedback_ff | open_loop
 //! horizon = 5                      # N
+//! # [controller.geodesic]          # the controllers' geodesic solver (GeodesicSettings)
+//! # degree = 10
 //!
 //! [disturbance]
 //! seed = 1
@@ -45,6 +49,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
     BoxSet, Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Real, Realisation,
@@ -286,6 +291,11 @@ pub struct ControllerSection {
     /// Saturate the feedback controller's input to the input box (default `true`).
     #[serde(default = "yes")]
     pub saturate: bool,
+    /// The controllers' geodesic solver (`[controller.geodesic]`: `degree`, `nodes`,
+    /// tolerances, ...; every key optional, default the geodesic layer's). The distance
+    /// the reports and theory checks measure keeps the default settings.
+    #[serde(default)]
+    pub geodesic: GeodesicSettings,
 }
 
 fn default_horizon() -> usize {
@@ -467,6 +477,10 @@ impl Scenario {
         if self.steps == 0 {
             return Err(SimError::invalid("steps", "must be at least 1"));
         }
+        self.controller
+            .geodesic
+            .validate()
+            .map_err(|e| SimError::invalid("controller.geodesic", e.to_string()))?;
         if self.name.trim().is_empty()
             || self
                 .name

@@ -441,3 +441,32 @@ fn unproven_metric_files_are_refused_unless_allowed() {
     let (m, _) = ctmpc_sim::obtain_metric(&s).unwrap();
     assert_eq!(m, proven);
 }
+
+/// `[controller.geodesic]` reaches the controllers' geodesic solver; bad values name the key.
+#[test]
+fn controller_geodesic_settings_are_validated() {
+    let text = paper_text().replace(
+        "tolerance = 1e-6\n",
+        "tolerance = 1e-6\n\n[controller.geodesic]\ndegree = 8\n",
+    );
+    let s = parse(&text).unwrap();
+    assert_eq!(s.controller.geodesic.degree, 8);
+    assert_eq!(
+        parse(&paper_text()).unwrap().controller.geodesic,
+        Default::default()
+    );
+    let bad = paper_text().replace(
+        "tolerance = 1e-6\n",
+        "tolerance = 1e-6\n\n[controller.geodesic]\ndegree = 1\n",
+    );
+    let err = parse(&bad).unwrap_err().to_string();
+    assert!(
+        err.contains("controller.geodesic") && err.contains("degree"),
+        "{err}"
+    );
+    let unknown = paper_text().replace(
+        "tolerance = 1e-6\n",
+        "tolerance = 1e-6\n\n[controller.geodesic]\ndegre = 8\n",
+    );
+    assert!(parse(&unknown).unwrap_err().to_string().contains("degre"));
+}
