@@ -86,13 +86,10 @@ pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
         Some(p) => {
             let _ = writeln!(
                 s,
-                "  proven on X = {:?} x {:?}, U = {:?} x {:?}, V = {:?} x {:?} with margin {:.3e} (eq. tractable_con), {:.4e} <= lambda(W) <= {:.4e}{}: {} cells, depth {}, {:.2} s",
-                p.state_box.0,
-                p.state_box.1,
-                p.input_box.0,
-                p.input_box.1,
-                p.exogenous_box.0,
-                p.exogenous_box.1,
+                "  proven on X = {}, U = {}, V = {} with margin {:.3e} (eq. tractable_con), {:.4e} <= lambda(W) <= {:.4e}{}: {} cells, depth {}, {:.2} s",
+                box_text(&p.state_box),
+                box_text(&p.input_box),
+                box_text(&p.exogenous_box),
                 p.proven_margin,
                 p.w_lo,
                 p.w_hi,
@@ -119,6 +116,15 @@ pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
         }
     }
     s
+}
+
+/// A box given by its corners as a product of intervals, `[lo_1, hi_1] x [lo_2, hi_2]`.
+fn box_text((lo, hi): &(Vec<f64>, Vec<f64>)) -> String {
+    lo.iter()
+        .zip(hi)
+        .map(|(a, b)| format!("[{a}, {b}]"))
+        .collect::<Vec<_>>()
+        .join(" x ")
 }
 
 fn spinner(msg: &str, quiet: bool) -> indicatif::ProgressBar {
