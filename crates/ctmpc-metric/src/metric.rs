@@ -140,10 +140,7 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 ),
             });
         }
-        let domain = (
-            self.domain.lo().iter().copied().collect::<Vec<f64>>(),
-            self.domain.hi().iter().copied().collect::<Vec<f64>>(),
-        );
+        let domain = crate::proof::corners(&self.domain);
         if p.state_box != domain || p.alpha != self.alpha {
             return Err(MetricError::Unproven {
                 reason: format!(
@@ -196,22 +193,13 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 )));
             }
         }
-        for c in m.w.coeffs() {
-            if (0..N).any(|i| (0..N).any(|j| c[(i, j)] != c[(j, i)])) {
-                return Err(MetricError::InvalidSettings(
-                    "the metric file's W coefficients are not symmetric; re-run the synthesis"
-                        .into(),
-                ));
-            }
+        if !m.w.is_symmetric() {
+            return Err(MetricError::InvalidSettings(
+                "the metric file's W coefficients are not symmetric; re-run the synthesis".into(),
+            ));
         }
-        for i in 0..N {
-            let (lo, hi) = (m.domain.lo()[i], m.domain.hi()[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(MetricError::InvalidSettings(format!(
-                    "the metric file's domain has component {i} = [{lo}, {hi}]; it must be finite and ordered"
-                )));
-            }
-        }
+        // The domain finite and ordered (deserialisation does not go through BoxSet::new).
+        BoxSet::new("the metric file's domain", *m.domain.lo(), *m.domain.hi())?;
         // W on a grid of the domain: positive definite and within the file's bounds.
         let grid = crate::tensor_grid(&m.domain, 16)?;
         for x in &grid {

@@ -15,6 +15,16 @@ pub struct PolyMatrix<const R: usize, const C: usize> {
     coeffs: Vec<SMatrix<f64, R, C>>,
 }
 
+impl<const N: usize> PolyMatrix<N, N> {
+    /// Whether every coefficient matrix is exactly symmetric (then `P(x)` is symmetric for
+    /// every `x`, whichever triangle a caller reads).
+    pub fn is_symmetric(&self) -> bool {
+        self.coeffs
+            .iter()
+            .all(|c| (0..N).all(|i| (0..i).all(|j| c[(i, j)] == c[(j, i)])))
+    }
+}
+
 impl<const R: usize, const C: usize> PolyMatrix<R, C> {
     /// A polynomial matrix from its basis and one coefficient matrix per basis function.
     ///

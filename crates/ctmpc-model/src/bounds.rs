@@ -85,6 +85,14 @@ impl<const D: usize> BoxSet<D> {
         (0..D).all(|i| z[i] >= self.lo[i] && z[i] <= self.hi[i])
     }
 
+    /// Whether `other` lies inside this box (every component of its range within this
+    /// one's). The empty box covers nothing and is covered by nothing.
+    pub fn covers(&self, other: &BoxSet<D>) -> bool {
+        (0..D).all(|i| {
+            self.lo[i] <= other.lo[i] && other.hi[i] <= self.hi[i] && other.lo[i] <= other.hi[i]
+        })
+    }
+
     /// The nearest point of the box to `z` (componentwise clamp). NaN components stay NaN.
     pub fn project(&self, z: &SVector<f64, D>) -> SVector<f64, D> {
         SVector::from_fn(|i, _| z[i].clamp(self.lo[i], self.hi[i]))

@@ -102,9 +102,9 @@ fn check_covers(
     path: &std::path::Path,
     check_proof: bool,
 ) -> Result<(), SimError> {
-    let (x, dom) = (plant.state_box(), metric.domain);
-    let inside = (0..2).all(|i| dom.lo()[i] <= x.lo()[i] && x.hi()[i] <= dom.hi()[i]);
-    if !inside {
+    let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+    let dom = metric.domain;
+    if !dom.covers(&x) {
         return Err(SimError::invalid(
             "metric.file",
             format!(
@@ -126,9 +126,9 @@ fn check_covers(
             && lo.iter().zip(blo).all(|(a, b)| a <= b)
             && hi.iter().zip(bhi).all(|(a, b)| a >= b)
     };
-    let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+    let fingerprint = ctmpc_metric::plant_fingerprint(plant);
     let ok = proof.plant == plant.name()
-        && proof.plant_fingerprint == ctmpc_metric::plant_fingerprint(plant)
+        && proof.plant_fingerprint == fingerprint
         && covers(&proof.state_box, x.lo().as_slice(), x.hi().as_slice())
         && covers(&proof.input_box, u.lo().as_slice(), u.hi().as_slice())
         && covers(&proof.exogenous_box, v.lo().as_slice(), v.hi().as_slice());
@@ -146,7 +146,7 @@ fn check_covers(
                 proof.exogenous_box,
                 plant.name(),
                 proof.plant_fingerprint,
-                ctmpc_metric::plant_fingerprint(plant)
+                fingerprint
             ),
         ))
     }

@@ -30,7 +30,7 @@ mod search;
 
 use std::time::{Duration, Instant};
 
-use ctmpc_model::Plant;
+use ctmpc_model::{BoxSet, Plant};
 use serde::{Deserialize, Serialize};
 
 use crate::{Metric, MetricError};
@@ -361,28 +361,82 @@ struct Boxes {
     hi: Vec<f64>,
 }
 
-/// One inequality: detect its varying coordinates, search, summarise.
+/// One inequality's search: its outcome, the coordinates it split, its wall time and its
+/// witnesses (violating or undecided cell centres as full `(x, u, nu)` vectors, worst
+/// first).
+struct PartRun {
+    what: &'static str,
+    out: Outcome,
+    varying: Vec<String>,
+    time: Duration,
+    witnesses: Vec<Vec<f64>>,
+}
+
+impl PartRun {
+    /// The summary of a proven part.
+    fn summary(&self) -> ProofPart {
+        ProofPart {
+            what: self.what.to_string(),
+            varying: self.varying.clone(),
+            bound: self.out.min_bound,
+            worst_cell: self.out.worst.clone().unwrap_or_default(),
+            cells: self.out.cells,
+            max_depth: self.out.depth,
+            time_s: self.time.as_secs_f64(),
+        }
+    }
+
+    /// What a part that is not proven found: the worst witness cell is the region.
+    fn failure(self) -> ProofFailure {
+        let worst = Self::sorted_witnesses(&self.out)
+            .first()
+            .map(|w| ((w.lo.clone(), w.hi.clone()), w.estimate));
+        let (region, best_margin) = worst.unwrap_or(((Vec::new(), Vec::new()), f64::NAN));
+        ProofFailure {
+            what: self.what.to_string(),
+            region,
+            varying: self.varying,
+            best_margin: if best_margin.is_finite() {
+                best_margin
+            } else {
+                f64::NAN
+            },
+            counterexample: !self.out.counterexamples.is_empty(),
+            stopped_by: self.out.stopped_by.map(str::to_string),
+            proven_share: self.out.proven_share,
+            cells: self.out.cells,
+            max_depth: self.out.depth,
+            time_s: self.time.as_secs_f64(),
+            witnesses: self.witnesses,
+        }
+    }
+
+    /// The witness cells of the search, worst (smallest finite centre estimate) first.
+    fn sorted_witnesses(out: &Outcome) -> Vec<&Witness> {
+        let mut ws: Vec<&Witness> = out.counterexamples.iter().chain(&out.undecided).collect();
+        ws.sort_by(|a, b| {
+            let key = |w: &Witness| {
+                if w.estimate.is_finite() {
+                    w.estimate
+                } else {
+                    f64::INFINITY
+                }
+            };
+            key(a).total_cmp(&key(b))
+        });
+        ws
+    }
+}
+
+/// One inequality: detect its varying coordinates, search, collect the witnesses.
 fn run_part<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     plant: &Pl,
     metric: &Metric<N, M>,
     form: Form,
-    what: &str,
+    what: &'static str,
     boxes: &Boxes,
     limits: &Limits,
-) -> Result<(Outcome, Vec<String>, Duration), MetricError> {
-    run_part_coords(plant, metric, form, what, boxes, limits).map(|r| (r.0, r.1, r.2))
-}
-
-/// [`run_part`], also returning the witnesses expanded to full `(x, u, nu)` vectors.
-#[allow(clippy::type_complexity)]
-fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
-    plant: &Pl,
-    metric: &Metric<N, M>,
-    form: Form,
-    what: &str,
-    boxes: &Boxes,
-    limits: &Limits,
-) -> Result<(Outcome, Vec<String>, Duration, Vec<Vec<f64>>), MetricError> {
+) -> Result<PartRun, MetricError> {
     let t0 = Instant::now();
     let names = coord_names(N, M, P);
     let mut f = LmiFunction {
@@ -417,12 +471,10 @@ fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: 
     if d == 0 {
         // A constant matrix: one cell of zero width in a dummy coordinate.
         f.coords.push(Coord::Fixed(0.0));
-    }
-    let dims = d.max(1);
-    if d == 0 {
         lo.push(0.0);
         hi.push(0.0);
     }
+    let dims = d.max(1);
     // eq. LMI_dd mixes blocks of very different scales: bound the congruence
     // diag(s) G diag(s) with s = 1/sqrt(diag) at the box centre (same definiteness).
     let scale = match form {
@@ -456,9 +508,12 @@ fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: 
     } else {
         varying
     };
-    let mut ws: Vec<&Witness> = out.counterexamples.iter().chain(&out.undecided).collect();
-    ws.sort_by(|a, b| a.estimate.total_cmp(&b.estimate));
-    let full: Vec<Vec<f64>> = ws
+    let varying = if d == 0 {
+        vec!["(none)".into()]
+    } else {
+        varying
+    };
+    let witnesses: Vec<Vec<f64>> = PartRun::sorted_witnesses(&out)
         .iter()
         .map(|w| {
             (0..N + M + P)
@@ -470,64 +525,27 @@ fn run_part_coords<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: 
                 .collect()
         })
         .collect();
-    Ok((out, varying, t0.elapsed(), full))
+    Ok(PartRun {
+        what,
+        out,
+        varying,
+        time: t0.elapsed(),
+        witnesses,
+    })
 }
 
-/// The summary of a proven part.
-fn summary(what: &str, out: &Outcome, varying: Vec<String>, t: Duration) -> ProofPart {
-    ProofPart {
-        what: what.to_string(),
-        varying,
-        bound: out.min_bound,
-        worst_cell: out.worst.clone().unwrap_or_default(),
-        cells: out.cells,
-        max_depth: out.depth,
-        time_s: t.as_secs_f64(),
-    }
+/// The lower and upper corner of a box as vectors (the form a [`ProofReport`] stores).
+pub(crate) fn corners<const D: usize>(b: &BoxSet<D>) -> (Vec<f64>, Vec<f64>) {
+    (
+        b.lo().iter().copied().collect(),
+        b.hi().iter().copied().collect(),
+    )
 }
 
 fn too_many(what: &str, d: usize) -> MetricError {
     MetricError::InvalidSettings(format!(
         "the proof of {what} would split {d} coordinates; at most {MAX_DIMS} are supported (let W depend on fewer states, or make B_u, B_nu constant)"
     ))
-}
-
-fn failure(
-    what: &str,
-    out: &Outcome,
-    varying: Vec<String>,
-    time: Duration,
-    witnesses: Vec<Vec<f64>>,
-) -> ProofFailure {
-    let worst = out
-        .counterexamples
-        .iter()
-        .chain(&out.undecided)
-        .min_by(|a, b| a.estimate.total_cmp(&b.estimate));
-    let best_margin = out
-        .counterexamples
-        .iter()
-        .chain(&out.undecided)
-        .map(|w| w.estimate)
-        .filter(|v| v.is_finite())
-        .fold(f64::INFINITY, f64::min);
-    ProofFailure {
-        what: what.to_string(),
-        region: worst.map_or((Vec::new(), Vec::new()), |w| (w.lo.clone(), w.hi.clone())),
-        varying,
-        best_margin: if best_margin.is_finite() {
-            best_margin
-        } else {
-            f64::NAN
-        },
-        counterexample: !out.counterexamples.is_empty(),
-        stopped_by: out.stopped_by.map(str::to_string),
-        proven_share: out.proven_share,
-        cells: out.cells,
-        max_depth: out.depth,
-        time_s: time.as_secs_f64(),
-        witnesses,
-    }
 }
 
 /// Prove that `metric` is a contraction metric for `plant` on the plant's whole boxes
@@ -550,25 +568,21 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
     let start = Instant::now();
     // The proof reads the upper triangle of W's coefficients; the metric's users read all
     // of it: they must agree.
-    for c in metric.w.coeffs() {
-        if (0..N).any(|i| (0..N).any(|j| c[(i, j)] != c[(j, i)])) {
-            return Err(MetricError::InvalidSettings(
-                "W's coefficient matrices are not symmetric; a proof would be about another matrix"
-                    .into(),
-            ));
-        }
+    if !metric.w.is_symmetric() {
+        return Err(MetricError::InvalidSettings(
+            "W's coefficient matrices are not symmetric; a proof would be about another matrix"
+                .into(),
+        ));
     }
     let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
-    for i in 0..N {
-        if !(metric.domain.lo()[i] <= x.lo()[i] && x.hi()[i] <= metric.domain.hi()[i]) {
-            return Err(MetricError::InvalidSettings(format!(
-                "the metric's domain [{:?}, {:?}] does not cover the plant's state box [{:?}, {:?}] in state {i}; synthesise the metric on the plant's box",
-                metric.domain.lo().as_slice(),
-                metric.domain.hi().as_slice(),
-                x.lo().as_slice(),
-                x.hi().as_slice()
-            )));
-        }
+    if !metric.domain.covers(&x) {
+        return Err(MetricError::InvalidSettings(format!(
+            "the metric's domain [{:?}, {:?}] does not cover the plant's state box [{:?}, {:?}]; synthesise the metric on the plant's box",
+            metric.domain.lo().as_slice(),
+            metric.domain.hi().as_slice(),
+            x.lo().as_slice(),
+            x.hi().as_slice()
+        )));
     }
     let boxes = Boxes {
         lo: x
@@ -607,45 +621,45 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         max_counterexamples: settings.max_counterexamples,
     };
     let mut parts = Vec::new();
-    // eq. tractable_con.
-    let what = "tractable_con";
-    let (out, varying, t, ws) =
-        run_part_coords(plant, metric, Form::Contraction, what, &boxes, &limits)?;
-    if !out.proven {
-        return Ok(ProofOutcome::NotProven(failure(what, &out, varying, t, ws)));
+    let contraction = run_part(
+        plant,
+        metric,
+        Form::Contraction,
+        "tractable_con",
+        &boxes,
+        &limits,
+    )?;
+    if !contraction.out.proven {
+        return Ok(ProofOutcome::NotProven(contraction.failure()));
     }
-    let margin = out.min_bound;
-    parts.push(summary(what, &out, varying, t));
+    let margin = contraction.out.min_bound;
+    parts.push(contraction.summary());
 
     // Bounds of W: tight to bound_slack of the extremes seen at cell centres.
     let bound_limits = Limits {
         target_fraction: 1.0 - settings.bound_slack,
         ..limits
     };
-    let what = "W lower bound";
-    let (out, varying, t, ws) =
-        run_part_coords(plant, metric, Form::WLower, what, &boxes, &bound_limits)?;
-    if !out.proven {
-        return Ok(ProofOutcome::NotProven(failure(what, &out, varying, t, ws)));
+    let lower = run_part(
+        plant,
+        metric,
+        Form::WLower,
+        "W lower bound",
+        &boxes,
+        &bound_limits,
+    )?;
+    if !lower.out.proven {
+        return Ok(ProofOutcome::NotProven(lower.failure()));
     }
-    let w_lo = out.min_bound;
-    parts.push(summary(what, &out, varying, t));
+    let w_lo = lower.out.min_bound;
+    parts.push(lower.summary());
     // Upper bound: lambda_min(-W) < 0, so bound lambda_min(w_ref I - W) > 0 instead.
-    let w_hi = upper_bound_w(plant, metric, &boxes, &bound_limits, &mut parts)?;
-    let Some(w_hi) = w_hi else {
-        return Ok(ProofOutcome::NotProven(ProofFailure {
-            what: "W upper bound".into(),
-            region: (Vec::new(), Vec::new()),
-            varying: Vec::new(),
-            best_margin: f64::NAN,
-            counterexample: false,
-            stopped_by: Some("upper bound search".into()),
-            proven_share: 0.0,
-            cells: 0,
-            max_depth: 0,
-            time_s: 0.0,
-            witnesses: Vec::new(),
-        }));
+    let w_hi = match upper_bound_w(plant, metric, &boxes, &bound_limits)? {
+        Ok((w_hi, upper)) => {
+            parts.push(upper.summary());
+            w_hi
+        }
+        Err(upper) => return Ok(ProofOutcome::NotProven(upper.failure())),
     };
 
     // eq. LMI_dd at the metric's alpha, inflated until proven.
@@ -674,7 +688,6 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         ] {
             let gamma = a * a * inflate;
             let scale = scale * shrink;
-            let what = "LMI_dd";
             // eq. LMI_dd is a definiteness statement (its margin has no meaning after the
             // congruence scaling): any positive bound accepts a cell.
             // Each attempt has a budget of cells: a nearly singular attempt gives way to the
@@ -684,23 +697,23 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                 max_cells: limits.max_cells.min(L2_CELLS_PER_ATTEMPT),
                 ..limits
             };
-            let (out, varying, t, ws) = run_part_coords(
+            let l2 = run_part(
                 plant,
                 metric,
                 Form::L2 { scale, gamma },
-                what,
+                "LMI_dd",
                 &boxes,
                 &l2_limits,
             )?;
-            if out.proven {
+            if l2.out.proven {
                 // Rounded up: any alpha with alpha^2 >= gamma is certified.
                 alpha = Some(gamma.sqrt().next_up());
                 alpha_scale = Some(scale);
-                parts.push(summary(what, &out, varying, t));
+                parts.push(l2.summary());
                 last = None;
                 break;
             }
-            last = Some(failure(what, &out, varying, t, ws));
+            last = Some(l2.failure());
             if deadline.is_some_and(|d| Instant::now() > d) {
                 break;
             }
@@ -713,9 +726,9 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
     Ok(ProofOutcome::Proven(ProofReport {
         method: "interval branch and bound: second-order Taylor enclosure per cell, rigorous eigenvalue bound (verified Cholesky residual) at the cell's vertices, outward rounding throughout".into(),
         plant: plant.name().to_string(),
-        state_box: (x.lo().iter().copied().collect(), x.hi().iter().copied().collect()),
-        input_box: (u.lo().iter().copied().collect(), u.hi().iter().copied().collect()),
-        exogenous_box: (v.lo().iter().copied().collect(), v.hi().iter().copied().collect()),
+        state_box: corners(&x),
+        input_box: corners(&u),
+        exogenous_box: corners(&v),
         beta: metric.beta,
         proven_margin: margin,
         w_lo,
@@ -733,36 +746,38 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
 
 /// A proven upper bound of `lambda_max(W)` on `X`: `lambda_min(w_ref I - W) >= b > 0`
 /// gives `lambda_max(W) <= w_ref - b`. `w_ref` starts at the metric's `w_hi` and grows while
-/// a cell centre shows `lambda_max(W) > w_ref`.
+/// a cell centre shows `lambda_max(W) > w_ref`. Returns the bound with its run, or the last
+/// run that failed.
 fn upper_bound_w<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     plant: &Pl,
     metric: &Metric<N, M>,
     boxes: &Boxes,
     limits: &Limits,
-    parts: &mut Vec<ProofPart>,
-) -> Result<Option<f64>, MetricError> {
+) -> Result<Result<(f64, PartRun), PartRun>, MetricError> {
     let mut w_ref = if metric.w_hi.is_finite() && metric.w_hi > 0.0 {
         metric.w_hi
     } else {
         1.0
     };
-    for _ in 0..8 {
-        let what = "W upper bound";
+    let mut attempt = 0;
+    loop {
         let form = Form::WUpper { shift: w_ref };
-        let (out, varying, t) = run_part(plant, metric, form, what, boxes, limits)?;
-        if out.proven {
-            parts.push(summary(what, &out, varying, t));
+        let run = run_part(plant, metric, form, "W upper bound", boxes, limits)?;
+        if run.out.proven {
             // lambda_max(W) = w_ref - lambda_min(w_ref I - W) <= w_ref - bound.
-            return Ok(Some(ctmpc_model::Interval::add_up(w_ref, -out.min_bound)));
+            let w_hi = ctmpc_model::Interval::add_up(w_ref, -run.out.min_bound);
+            return Ok(Ok((w_hi, run)));
         }
-        let worst = out
-            .counterexamples
-            .iter()
-            .chain(&out.undecided)
+        attempt += 1;
+        if attempt == 8 {
+            return Ok(Err(run));
+        }
+        let worst = PartRun::sorted_witnesses(&run.out)
+            .first()
             .map(|w| w.estimate)
             .filter(|v| v.is_finite())
-            .fold(0.0f64, f64::min);
+            .unwrap_or(0.0)
+            .min(0.0);
         w_ref = (w_ref - 2.0 * worst) * 1.01;
     }
-    Ok(None)
 }

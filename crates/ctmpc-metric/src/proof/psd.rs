@@ -108,6 +108,37 @@ fn cholesky(b: &[f64], k: usize) -> Option<Vec<f64>> {
     Some(c)
 }
 
+/// The midpoint matrix of a `k x k` interval matrix (row-major, upper triangle read and
+/// mirrored), its largest entry magnitude, or `None` for a non-finite entry.
+fn midpoint(a: &[Interval], k: usize) -> Option<(Vec<f64>, f64)> {
+    if a.len() != k * k || k == 0 {
+        return None;
+    }
+    let mut mid = vec![0.0; k * k];
+    let mut scale: f64 = 0.0;
+    for i in 0..k {
+        for j in 0..k {
+            let e = if i <= j { a[i * k + j] } else { a[j * k + i] };
+            if !e.is_finite() {
+                return None;
+            }
+            mid[i * k + j] = e.mid();
+            scale = scale.max(e.mag());
+        }
+    }
+    Some((mid, scale))
+}
+
+/// The floating-point smallest eigenvalue of the midpoint of a `k x k` interval matrix
+/// (NaN for a non-finite entry): an estimate, not a bound.
+pub(crate) fn lambda_min_estimate(a: &[Interval], k: usize) -> f64 {
+    midpoint(a, k).map_or(f64::NAN, |(mid, _)| {
+        DMatrix::from_row_slice(k, k, &mid)
+            .symmetric_eigenvalues()
+            .min()
+    })
+}
+
 /// A rigorous lower bound on `lambda_min(X)` over every symmetric `X` in the `k x k`
 /// interval matrix `a` (row-major; only the upper triangle is read, the lower one is taken
 /// as its mirror). See the module documentation for the method.
@@ -116,22 +147,10 @@ pub(crate) fn lambda_min_lower(a: &[Interval], k: usize) -> EigLower {
         bound: f64::NEG_INFINITY,
         estimate: f64::NAN,
     };
-    if a.len() != k * k || k == 0 {
+    let Some((mid, scale)) = midpoint(a, k) else {
         return fail;
-    }
+    };
     let entry = |i: usize, j: usize| if i <= j { a[i * k + j] } else { a[j * k + i] };
-    let mut mid = vec![0.0; k * k];
-    let mut scale: f64 = 0.0;
-    for i in 0..k {
-        for j in 0..k {
-            let e = entry(i, j);
-            if !e.is_finite() {
-                return fail;
-            }
-            mid[i * k + j] = e.mid();
-            scale = scale.max(e.mag());
-        }
-    }
     let estimate = DMatrix::from_row_slice(k, k, &mid)
         .symmetric_eigenvalues()
         .min();

@@ -25,7 +25,7 @@ use ctmpc_model::{Interval, Plant};
 use rayon::prelude::*;
 
 use super::enclose::LmiFunction;
-use super::psd::lambda_min_lower;
+use super::psd::{lambda_min_estimate, lambda_min_lower};
 
 /// Value, gradient and Hessian enclosures of a matrix function on cells, for a fixed number
 /// of varying coordinates.
@@ -103,11 +103,11 @@ pub(crate) struct CellBound {
     pub(crate) split: usize,
 }
 
-fn scaled(value: Interval, k: usize, kk: usize, size: usize, s: Option<&[f64]>) -> Interval {
+/// Entry `k` (row-major, `size x size`) of the congruence `diag(s) G diag(s)`.
+fn scaled(value: Interval, k: usize, size: usize, s: Option<&[f64]>) -> Interval {
     match s {
         None => value,
         Some(s) => {
-            let _ = kk;
             let (i, j) = (k / size, k % size);
             value
                 * Interval::point(s.get(i).copied().unwrap_or(f64::NAN))
@@ -136,16 +136,16 @@ pub(crate) fn bound_cell(
     let mut value = Vec::new();
     let mut grad = Vec::new();
     oracle.centre(&c, &mut value, &mut grad);
-    let value: Vec<Interval> = (0..kk)
-        .map(|k| scaled(value[k], k, kk, size, scale))
-        .collect();
+    let value: Vec<Interval> = (0..kk).map(|k| scaled(value[k], k, size, scale)).collect();
     let grad: Vec<Interval> = (0..d * kk)
-        .map(|q| scaled(grad[q], q % kk, kk, size, scale))
+        .map(|q| scaled(grad[q], q % kk, size, scale))
         .collect();
-    let at_centre = lambda_min_lower(&value, size);
+    // Only the floating-point eigenvalue at the centre is needed (to refute or to order
+    // the cells); the rigorous bounds are taken at the vertices.
+    let centre_estimate = lambda_min_estimate(&value, size);
     let undecided = |split: usize| CellBound {
         bound: f64::NEG_INFINITY,
-        centre_estimate: at_centre.estimate,
+        centre_estimate,
         split,
     };
     // The widest coordinate relative to the box, for cells without finite enclosures.
@@ -153,7 +153,7 @@ pub(crate) fn bound_cell(
     let widest = (0..d)
         .max_by(|&a, &b| rel(a).total_cmp(&rel(b)))
         .unwrap_or(0);
-    if at_centre.estimate.is_nan() || at_centre.estimate < 0.0 {
+    if centre_estimate.is_nan() || centre_estimate < 0.0 {
         return undecided(widest);
     }
     let mut hess = Vec::new();
@@ -170,7 +170,7 @@ pub(crate) fn bound_cell(
             let hij = Interval::mul_up(h[i], h[j]);
             let mut worst: f64 = 0.0;
             for k in 0..kk {
-                let e = scaled(hess[(i * d + j) * kk + k], k, kk, size, scale).mag();
+                let e = scaled(hess[(i * d + j) * kk + k], k, size, scale).mag();
                 worst = worst.max(e);
                 r[k] = Interval::add_up(r[k], Interval::mul_up(e, hij));
             }
@@ -209,7 +209,7 @@ pub(crate) fn bound_cell(
     }
     CellBound {
         bound,
-        centre_estimate: at_centre.estimate,
+        centre_estimate,
         split,
     }
 }
@@ -268,6 +268,23 @@ pub(crate) struct Witness {
     pub(crate) lo: Vec<f64>,
     /// The cell.
     pub(crate) hi: Vec<f64>,
+}
+
+impl Witness {
+    /// The witness of a cell whose centre has the floating-point eigenvalue `estimate`.
+    fn of(cell: &Cell, estimate: f64) -> Self {
+        Self {
+            point: cell
+                .lo
+                .iter()
+                .zip(&cell.hi)
+                .map(|(a, b)| 0.5 * (a + b))
+                .collect(),
+            estimate,
+            lo: cell.lo.clone(),
+            hi: cell.hi.clone(),
+        }
+    }
 }
 
 /// What a search found.
@@ -385,33 +402,17 @@ pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &L
             if b.centre_estimate.is_finite() {
                 lowest_estimate = lowest_estimate.min(b.centre_estimate);
             }
-            let witness = |cell: &Cell| Witness {
-                point: cell
-                    .lo
-                    .iter()
-                    .zip(&cell.hi)
-                    .map(|(a, b)| 0.5 * (a + b))
-                    .collect(),
-                estimate: b.centre_estimate,
-                lo: cell.lo.clone(),
-                hi: cell.hi.clone(),
-            };
             if b.centre_estimate.is_nan() || b.centre_estimate < 0.0 {
-                out.counterexamples.push(witness(&cell));
+                out.counterexamples
+                    .push(Witness::of(&cell, b.centre_estimate));
                 continue;
             }
+            // A point cell (every coordinate of zero width, e.g. a constant matrix) cannot be
+            // split further: any positive bound is its bound.
             let point = cell.lo.iter().zip(&cell.hi).all(|(a, b)| a >= b);
-            if point && b.bound > 0.0 {
-                // A constant matrix: nothing to split, any positive bound is the bound.
-                out.proven_share += volume(&cell);
-                if b.bound < out.min_bound {
-                    out.min_bound = b.bound;
-                    out.worst = Some((cell.lo.clone(), cell.hi.clone()));
-                }
-                continue;
-            }
             let target = (limits.target_fraction * lowest_estimate).max(0.0);
-            let accept = b.bound > 0.0 && (b.bound >= target || cell.depth >= limits.max_depth);
+            let accept =
+                b.bound > 0.0 && (b.bound >= target || cell.depth >= limits.max_depth || point);
             if accept {
                 out.proven_share += volume(&cell);
                 if b.bound < out.min_bound {
@@ -420,11 +421,9 @@ pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &L
                 }
                 continue;
             }
-            // A point cell (every coordinate of zero width) cannot be split further.
-            let point = cell.lo.iter().zip(&cell.hi).all(|(a, b)| a >= b);
             if cell.depth >= limits.max_depth || point {
                 out.undecided_count += 1;
-                out.undecided.push(witness(&cell));
+                out.undecided.push(Witness::of(&cell, b.centre_estimate));
                 if out.undecided.len() > 4 * MAX_WITNESSES {
                     out.undecided
                         .sort_by(|a, b| a.estimate.total_cmp(&b.estimate));
@@ -456,12 +455,7 @@ pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &L
     // Cells never examined count as undecided.
     out.undecided_count += heap.len();
     for c in heap.into_iter().take(MAX_WITNESSES) {
-        out.undecided.push(Witness {
-            point: c.lo.iter().zip(&c.hi).map(|(a, b)| 0.5 * (a + b)).collect(),
-            estimate: f64::NAN,
-            lo: c.lo,
-            hi: c.hi,
-        });
+        out.undecided.push(Witness::of(&c, f64::NAN));
     }
     out.proven = out.counterexamples.is_empty()
         && out.undecided_count == 0
