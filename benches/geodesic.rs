@@ -144,8 +144,8 @@ fn bench(c: &mut Criterion) {
                 feedback
                     .control(
                         &lv,
-                        &x_path[j],
                         &x_star_path[j],
+                        &x_path[j],
                         &vector![0.0],
                         Some(&u_box),
                     )

@@ -18,10 +18,10 @@ use ctmpc::metric::{synthesize_lotka_volterra, Metric};
 use ctmpc::model::{
     Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Trajectory,
 };
-use ctmpc::mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status, StepReport};
+use ctmpc::mpc::{CcMpc, Ccmpc, InputEnergy, MpcSettings, Status, StepInput, StepReport};
 use nalgebra::{vector, SVector};
 
-type Lv = CcMpc<LotkaVolterra, Metric<2, 1>, InputEnergy, GeodesicOracle<2, 1>, 2, 1, 1>;
+type Lv = Ccmpc<LotkaVolterra, 2, 1, 1>;
 
 /// Steps per closed-loop episode; each episode restarts from the offset state.
 const EPISODE: usize = 60;
@@ -44,10 +44,10 @@ impl Loop {
             horizon: h,
             time_budget: None,
             verify,
+            geodesic: GeodesicSettings::with_degree(degree),
             ..MpcSettings::default()
         };
-        let oracle = GeodesicOracle::new(GeodesicSettings::with_degree(degree)).unwrap();
-        let mpc = CcMpc::new(plant, metric.clone(), InputEnergy, oracle, settings).unwrap();
+        let mpc = CcMpc::with_geodesics(plant, metric.clone(), InputEnergy, settings).unwrap();
         let len = EPISODE + h + 2;
         let reference = Trajectory::generate(
             &plant,
@@ -83,10 +83,16 @@ impl Loop {
         ForecastModel::Deterministic
             .forecast(k, self.h, &self.realisation, &mut self.forecast)
             .unwrap();
+        // Element 0 of the forecast is the measured nu_k, the disturbance acting now.
         let nu = self.realisation.actual[k];
         let (u, rep) = self
             .mpc
-            .step(k, &self.x, &nu, &self.forecast, &self.reference[k..])
+            .step(&StepInput::new(
+                k,
+                &self.x,
+                &self.forecast,
+                &self.reference[k..],
+            ))
             .unwrap();
         self.x = self.plant.step_unchecked(&self.x, &u, &nu);
         self.k += 1;

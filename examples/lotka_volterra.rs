@@ -32,12 +32,16 @@ fn main() -> Result<(), SimError> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios");
     let opts = CommonOptions {
         out: Some("out".into()),
+        command: std::env::args().skip(1).fold(
+            String::from("cargo run --release --example lotka_volterra --"),
+            |acc, a| acc + " " + &a,
+        ),
         ..CommonOptions::default()
     };
 
     // 1. The metric, once for both scenarios (same plant and settings).
     let paper = load_scenario(&dir.join("lotka_volterra.toml"), &opts)?;
-    let (report, metric_file, _) = synthesize_command(&paper, &opts)?;
+    let (report, metric_file) = synthesize_command(&paper, &opts)?;
     print!("{report}");
     let opts = CommonOptions {
         metric: Some(metric_file),

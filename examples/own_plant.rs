@@ -61,17 +61,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         true,
     )?;
     let realisation = Disturbance::paper(7).realise::<1>(steps + horizon)?;
-    let oracle = GeodesicOracle::<2, 1>::new(Default::default())?;
-    let mpc: Ccmpc<Oscillator, 2, 1, 1> = CcMpc::new(
-        Oscillator,
-        metric.clone(),
-        InputEnergy,
-        oracle,
-        MpcSettings {
-            horizon,
-            ..MpcSettings::default()
-        },
-    )?;
+    let settings = MpcSettings {
+        horizon,
+        ..MpcSettings::default()
+    };
+    let mut mpc: Ccmpc<Oscillator, 2, 1, 1> =
+        CcMpc::with_geodesics(Oscillator, metric.clone(), InputEnergy, settings)?;
     let setup = RunSetup {
         scenario: "own_plant",
         plant: &Oscillator,
@@ -82,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         forecast_model: ForecastModel::Deterministic,
     };
     let mut distance = GeodesicDistance::new(metric, Default::default())?;
-    let run = simulate(&setup, &mut MpcController::new(mpc), &mut distance, None)?;
+    let run = simulate(&setup, &mut mpc, &mut distance, None)?;
     let s = Summary::of(&run);
     println!("own plant: sum|x - x*| = {:.4}, sum u^2 = {:.4}, final |x - x*| = {:.2e}, d: {:.3e} -> {:.3e}", s.tracking, s.input_energy, s.final_error, run.steps[0].distance, run.final_distance);
     Ok(())

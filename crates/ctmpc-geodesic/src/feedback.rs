@@ -48,7 +48,7 @@ pub struct FeedbackReport<const N: usize, const M: usize> {
 /// let metric = ConstantMetric::<2, 1>::new(matrix![1.0, 0.0; 0.0, 2.0], k, 0.3, domain).unwrap();
 /// let mut feedback = ContractingFeedback::<2, 1>::new(GeodesicSettings::default()).unwrap();
 /// let (x, x_star, u_star) = (vector![1.0, -0.5], vector![0.2, 0.1], vector![0.05]);
-/// let (u, report) = feedback.control(&metric, &x, &x_star, &u_star, None).unwrap();
+/// let (u, report) = feedback.control(&metric, &x_star, &x, &u_star, None).unwrap();
 /// let expected = u_star + k * (x - x_star);
 /// assert!((u - expected).norm() < 1e-12);
 /// assert!(!report.saturated);
@@ -89,8 +89,8 @@ impl<const N: usize, const M: usize> ContractingFeedback<N, M> {
     pub fn control<C: ContractionMetric<N, M> + ?Sized>(
         &mut self,
         metric: &C,
-        x: &SVector<f64, N>,
         x_star: &SVector<f64, N>,
+        x: &SVector<f64, N>,
         u_star: &SVector<f64, M>,
         saturate: Option<&BoxSet<M>>,
     ) -> Result<(SVector<f64, M>, FeedbackReport<N, M>), GeodesicError> {

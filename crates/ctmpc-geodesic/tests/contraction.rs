@@ -28,7 +28,7 @@ fn step(x: Vector2<f64>, x_star: Vector2<f64>) -> Option<(f64, f64, f64)> {
     let settings = GeodesicSettings::with_degree(12);
     let mut fb = ContractingFeedback::<2, 1>::new(settings).unwrap();
     let u_star = Vector1::new(0.0);
-    let (u, report) = fb.control(m, &x, &x_star, &u_star, None).unwrap();
+    let (u, report) = fb.control(m, &x_star, &x, &u_star, None).unwrap();
     assert_eq!(report.geodesic.status, GeodesicStatus::Converged);
     if !lv.input_box().contains(&u) {
         return None;

@@ -228,19 +228,19 @@ fn feedback_errors() {
     let lv = lv_fixture();
     let mut fb = ContractingFeedback::<2, 1>::new(GeodesicSettings::default()).unwrap();
     let (x, xs) = (vector![1.1, 0.9], vector![1.0, 1.0]);
-    match fb.control(&lv, &x, &xs, &Vector1::new(f64::NAN), None) {
+    match fb.control(&lv, &xs, &x, &Vector1::new(f64::NAN), None) {
         Err(GeodesicError::NonFinite { what: "u_star", .. }) => {}
         other => panic!("{other:?}"),
     }
-    match fb.control(&NanGain(&lv), &x, &xs, &Vector1::new(0.0), None) {
+    match fb.control(&NanGain(&lv), &xs, &x, &Vector1::new(0.0), None) {
         Err(GeodesicError::NonFiniteGain { node: 0, .. }) => {}
         other => panic!("{other:?}"),
     }
     let mut fb1 = ContractingFeedback::<1, 1>::new(GeodesicSettings::default()).unwrap();
     match fb1.control(
         &FailingGain,
-        &Vector1::new(0.5),
         &Vector1::new(0.0),
+        &Vector1::new(0.5),
         &Vector1::new(0.0),
         None,
     ) {
@@ -256,12 +256,12 @@ fn feedback_saturates_to_the_input_box() {
     let u_box = BoxSet::cube("U", -0.01, 0.01).unwrap();
     let (x, xs) = (vector![1.5, 0.6], vector![1.0, 1.0]);
     let (u, report) = fb
-        .control(&lv, &x, &xs, &Vector1::new(0.0), Some(&u_box))
+        .control(&lv, &xs, &x, &Vector1::new(0.0), Some(&u_box))
         .unwrap();
     assert!(report.saturated);
     assert!(report.u_unsaturated[0].abs() > 0.01);
     assert_eq!(u[0], 0.01f64.copysign(report.u_unsaturated[0]));
-    let (u2, r2) = fb.control(&lv, &x, &xs, &Vector1::new(0.0), None).unwrap();
+    let (u2, r2) = fb.control(&lv, &xs, &x, &Vector1::new(0.0), None).unwrap();
     assert!(!r2.saturated);
     assert!((u2 - report.u_unsaturated).norm() < 1e-12);
 }

@@ -62,8 +62,8 @@ fn solve_and_control_do_not_allocate() {
         let (u, _) = fb
             .control(
                 &lv,
-                &vector![1.2 + t, 0.9],
                 &vector![1.0, 1.0],
+                &vector![1.2 + t, 0.9],
                 &Vector1::new(0.0),
                 Some(&u_box),
             )

@@ -338,7 +338,7 @@ fn feedback_integral_matches_fine_quadrature_along_the_path() {
         (vector![1.3, 0.8], vector![1.0, 1.0]),
         (vector![0.6, 1.5], vector![0.9, 1.1]),
     ] {
-        let (u, _) = fb.control(&lv, &x, &xs, &Vector1::new(0.25), None).unwrap();
+        let (u, _) = fb.control(&lv, &xs, &x, &Vector1::new(0.25), None).unwrap();
         let path = |t: f64| fb.solver().path_at(t);
         let gl_x = [
             -0.906_179_845_938_664,

@@ -1,74 +1,43 @@
-//! One controller interface for the closed loop, and the contracting-feedback baseline.
+//! The baselines on the same machinery as the CCMPC: the contracting feedback with
+//! feedforward (Cor. cccontroller, Cor. tracking offset) and open loop.
 
 use std::time::Instant;
 
 use ctmpc_metric::ContractionMetric;
-use ctmpc_model::{Forecast, Plant};
+use ctmpc_model::Plant;
 use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
 
-use crate::error::check_finite;
-use crate::{feedforward, Applied, CcMpc, MpcError, PathOracle, StageCost, Status, StepReport};
+use crate::error::{check_finite, in_domain};
+use crate::{
+    feedforward, Applied, Controller, MpcError, PathOracle, Status, StepInput, StepReport,
+};
 
-/// What the closed-loop layer calls at every sampling instant: any of the paper's
-/// controllers and baselines.
-///
-/// `reference_window` is `x*_k, x*_{k+1}, ...` (at least [`Controller::horizon`]` + 1`
-/// states), `forecast` holds `nu_k, nu_hat_{k+1}, ...` (at least `horizon` values, element
-/// 0 the measurement; `nu` is the measurement itself and takes precedence).
-pub trait Controller<const N: usize, const M: usize, const P: usize> {
-    /// A short name for reports and files.
-    fn name(&self) -> &str;
-
-    /// The prediction horizon (1 for a pure feedback).
-    fn horizon(&self) -> usize;
-
-    /// The input to apply at step `k` and the step's report.
-    ///
-    /// # Errors
-    /// [`MpcError`] for bad input (short forecast or window, NaN, a state outside the
-    /// metric's domain) or a failure of a lower layer; not converging is a status.
-    fn step(
-        &mut self,
-        k: usize,
-        x: &SVector<f64, N>,
-        nu: &SVector<f64, P>,
-        forecast: &Forecast<P>,
-        reference_window: &[SVector<f64, N>],
-    ) -> Result<(SVector<f64, M>, StepReport), MpcError>;
-
-    /// Forget warm starts (start of a new run).
-    fn reset(&mut self);
+/// The options of [`FeedbackController`]. `Default`: compensate, saturate, verify (the
+/// baseline of the paper's comparison).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeedbackOptions {
+    /// Feedforward compensation of the measured disturbance: `u*_k` is the least-squares
+    /// feedforward of `nu_k` ([`crate::feedforward`], Cor. tracking offset). Without it
+    /// `u*_k` is the reference input `u*_ref,k` (element 0 of the step's
+    /// `reference_inputs`): the plain contracting feedback about the reference pair.
+    pub compensate: bool,
+    /// Project the input onto the plant's input box `U`.
+    pub saturate: bool,
+    /// Check the one-step contraction `d(x_{k+1}, x*_{k+1}) <= sqrt(1 - beta) d_k`
+    /// (eq. cc_predH, `i = 0`) with a cold geodesic solve, reported as the step's
+    /// `max_contraction_residual`.
+    pub verify: bool,
 }
 
-impl<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> Controller<N, M, P>
-    for CcMpc<Pl, Me, C, O, N, M, P>
-where
-    Pl: Plant<N, M, P>,
-    Me: ContractionMetric<N, M>,
-    C: StageCost<N, M>,
-    O: PathOracle<N, M>,
-{
-    fn name(&self) -> &str {
-        CcMpc::name(self)
-    }
-
-    fn horizon(&self) -> usize {
-        self.settings().horizon
-    }
-
-    fn step(
-        &mut self,
-        k: usize,
-        x: &SVector<f64, N>,
-        nu: &SVector<f64, P>,
-        forecast: &Forecast<P>,
-        reference_window: &[SVector<f64, N>],
-    ) -> Result<(SVector<f64, M>, StepReport), MpcError> {
-        CcMpc::step(self, k, x, nu, forecast, reference_window)
-    }
-
-    fn reset(&mut self) {
-        CcMpc::reset(self);
+impl Default for FeedbackOptions {
+    fn default() -> Self {
+        Self {
+            compensate: true,
+            saturate: true,
+            verify: true,
+        }
     }
 }
 
@@ -77,19 +46,19 @@ where
 ///
 /// ```text
 /// u*_k : x*_{k+1} = f(x*_k) + B_u(x*_k) u*_k + B_nu(x*_k) nu_k   (least squares;
-///        u*_k = u*_ref - nu_k when B_u = B_nu)
+///        u*_k = -nu_k for the paper's plant)       [compensate; else u*_k = u*_ref,k]
 /// u_k  = sat_U( u*_k + int_0^1 K(gamma(s)) gamma_s(s) ds )        (eq. pre ctl int)
 /// ```
 ///
-/// With `compensate = false`, the feedforward ignores the disturbance (`nu = 0` in the
-/// least squares): the plain contracting feedback.
+/// along the geodesic `gamma` from `x*_k` to `x_k`. Under exact measurement of `nu_k` the
+/// closed loop contracts: `d(x_{k+1}, x*_{k+1}) <= sqrt(1 - beta) d(x_k, x*_k)`. It is
+/// also the CCMPC's fallback, computed by the same [`PathOracle::feedback`].
 pub struct FeedbackController<Pl, Me, O, const N: usize, const M: usize, const P: usize> {
     plant: Pl,
     metric: Me,
     oracle: O,
     verifier: O,
-    compensate: bool,
-    verify: bool,
+    options: FeedbackOptions,
     name: String,
 }
 
@@ -100,9 +69,8 @@ where
     Me: ContractionMetric<N, M>,
     O: PathOracle<N, M>,
 {
-    /// A feedback controller; `compensate` selects feedforward compensation of `nu_k`,
-    /// `verify` a cold geodesic check of the one-step contraction (eq. cc_predH, `i = 0`)
-    /// in the report.
+    /// A feedback controller with the given options; named `feedback_ff` with
+    /// compensation, `feedback` without.
     ///
     /// # Errors
     /// Errors of [`PathOracle::duplicate`].
@@ -110,22 +78,46 @@ where
         plant: Pl,
         metric: Me,
         oracle: O,
-        compensate: bool,
-        verify: bool,
+        options: FeedbackOptions,
     ) -> Result<Self, MpcError> {
         Ok(Self {
             plant,
             metric,
             verifier: oracle.duplicate()?,
             oracle,
-            compensate,
-            verify,
-            name: if compensate {
+            options,
+            name: if options.compensate {
                 "feedback_ff".into()
             } else {
                 "feedback".into()
             },
         })
+    }
+
+    /// The options.
+    pub fn options(&self) -> FeedbackOptions {
+        self.options
+    }
+
+    /// The reference input `u*_k` the feedback acts about.
+    fn reference_input(
+        &self,
+        input: &StepInput<'_, N, M, P>,
+        x_star: &SVector<f64, N>,
+        x_star_next: &SVector<f64, N>,
+        nu: &SVector<f64, P>,
+    ) -> Result<SVector<f64, M>, MpcError> {
+        if self.options.compensate {
+            return feedforward(&self.plant, x_star, x_star_next, nu);
+        }
+        let u_ref = input.reference_inputs.first().ok_or(MpcError::TooShort {
+            what: "reference inputs (the feedback without compensation acts about u*_k)",
+            horizon: 1,
+            needed: 1,
+            got: 0,
+        })?;
+        check_finite("reference input", 0, u_ref)?;
+        Ok(*u_ref)
     }
 }
 
@@ -144,57 +136,43 @@ where
         1
     }
 
+    fn reset(&mut self) {}
+
     fn step(
         &mut self,
-        k: usize,
-        x: &SVector<f64, N>,
-        nu: &SVector<f64, P>,
-        _forecast: &Forecast<P>,
-        reference_window: &[SVector<f64, N>],
+        input: &StepInput<'_, N, M, P>,
     ) -> Result<(SVector<f64, M>, StepReport), MpcError> {
         let t0 = Instant::now();
+        let x = input.x;
         check_finite("measured state", 0, x)?;
-        check_finite("measured disturbance", 0, nu)?;
-        let (xs, xs_next) = match reference_window {
-            [a, b, ..] => (a, b),
-            _ => {
-                return Err(MpcError::TooShort {
-                    what: "reference window",
-                    horizon: 1,
-                    needed: 2,
-                    got: reference_window.len(),
-                })
-            }
-        };
-        check_finite("reference state", 0, xs)?;
-        check_finite("reference state", 1, xs_next)?;
-        let nu_ff = if self.compensate {
-            *nu
-        } else {
-            SVector::zeros()
-        };
-        let u_star = feedforward(&self.plant, xs, xs_next, &nu_ff)?;
+        let nu = input.measurement()?;
+        let (x_star, x_star_next) = input.reference_pair()?;
+        let domain = self.metric.domain();
+        in_domain(&domain, "measured state", 0, x)?;
+        in_domain(&domain, "reference state", 0, &x_star)?;
+        let u_star = self.reference_input(input, &x_star, &x_star_next, &nu)?;
         let u_box = self.plant.input_box();
+        let saturate = self.options.saturate.then_some(&u_box);
         let (u, d0) = self
             .oracle
-            .feedback(&self.metric, x, xs, &u_star, Some(&u_box))?;
+            .feedback(&self.metric, &x_star, x, &u_star, saturate)?;
         let mut residual = f64::NAN;
-        if self.verify {
-            let x1 = self.plant.step(x, &u, nu)?;
-            if self.metric.domain().contains(&x1) {
+        if self.options.verify {
+            let x1 = self.plant.step(x, &u, &nu)?;
+            residual = if domain.contains(&x1) {
                 let e = self
                     .verifier
-                    .energy(&self.metric, xs_next, &x1, false)?
+                    .energy(&self.metric, &x_star_next, &x1, false)?
                     .energy;
-                residual = e.max(0.0).sqrt() - (1.0 - self.metric.beta()).sqrt() * d0;
+                e.max(0.0).sqrt() - (1.0 - self.metric.beta()).sqrt() * d0
             } else {
-                residual = f64::INFINITY;
-            }
+                f64::INFINITY
+            };
         }
         Ok((
             u,
             StepReport {
-                k,
+                k: input.k,
                 status: Status::NoProblem,
                 applied: Applied::Feedback,
                 iterations: 0,
@@ -208,6 +186,42 @@ where
             },
         ))
     }
+}
+
+/// Open loop: `u_k = 0` at every step (the first row of the comparison table).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenLoop;
+
+impl<const N: usize, const M: usize, const P: usize> Controller<N, M, P> for OpenLoop {
+    fn name(&self) -> &str {
+        "open_loop"
+    }
+
+    fn horizon(&self) -> usize {
+        1
+    }
 
     fn reset(&mut self) {}
+
+    fn step(
+        &mut self,
+        input: &StepInput<'_, N, M, P>,
+    ) -> Result<(SVector<f64, M>, StepReport), MpcError> {
+        Ok((
+            SVector::zeros(),
+            StepReport {
+                k: input.k,
+                status: Status::NoProblem,
+                applied: Applied::OpenLoop,
+                iterations: 0,
+                qp_iterations: 0,
+                kkt_residual: f64::NAN,
+                cost: 0.0,
+                d0: f64::NAN,
+                max_contraction_residual: f64::NAN,
+                warm_started: false,
+                solve_time: 0.0,
+            },
+        ))
+    }
 }

@@ -62,14 +62,6 @@ pub enum MpcError {
         /// Upper bound of the domain in that component.
         hi: f64,
     },
-    /// A matrix that must be invertible or positive definite is not (for example
-    /// `B_u^T B_u` in the least-squares feedforward of a plant whose input matrix is
-    /// rank deficient).
-    #[error("{what} is singular or not positive definite; check the plant's input matrix or the cost's Hessian")]
-    Singular {
-        /// Which matrix.
-        what: &'static str,
-    },
     /// An error from the geodesic layer (geodesic solve or contracting feedback).
     #[error(transparent)]
     Geodesic(#[from] GeodesicError),
@@ -99,4 +91,29 @@ pub(crate) fn check_finite<const D: usize>(
             value: z[component],
         }),
     }
+}
+
+/// Check that `x` lies in the metric's domain (where the Riemannian distance is defined).
+///
+/// # Errors
+/// [`MpcError::OutsideMetricDomain`] naming the first component outside.
+pub(crate) fn in_domain<const N: usize>(
+    domain: &ctmpc_model::BoxSet<N>,
+    what: &'static str,
+    index: usize,
+    x: &nalgebra::SVector<f64, N>,
+) -> Result<(), MpcError> {
+    for r in 0..N {
+        if x[r] < domain.lo()[r] || x[r] > domain.hi()[r] {
+            return Err(MpcError::OutsideMetricDomain {
+                what,
+                index,
+                component: r,
+                value: x[r],
+                lo: domain.lo()[r],
+                hi: domain.hi()[r],
+            });
+        }
+    }
+    Ok(())
 }

@@ -61,12 +61,12 @@ impl<const N: usize, const M: usize> PathOracle<N, M> for GeodesicOracle<N, M> {
     fn feedback<Me: ContractionMetric<N, M>>(
         &mut self,
         metric: &Me,
-        x: &SVector<f64, N>,
         x_star: &SVector<f64, N>,
+        x: &SVector<f64, N>,
         u_star: &SVector<f64, M>,
         saturate: Option<&BoxSet<M>>,
     ) -> Result<(SVector<f64, M>, f64), MpcError> {
-        let (u, report) = self.feedback.control(metric, x, x_star, u_star, saturate)?;
+        let (u, report) = self.feedback.control(metric, x_star, x, u_star, saturate)?;
         Ok((u, report.geodesic.distance))
     }
 

@@ -60,10 +60,17 @@
 //! which pure feedforward would not guarantee on an open-loop unstable plant. Status
 //! [`Status::OnReference`].
 //!
-//! ## Baselines on the same machinery ([`Controller`])
-//! [`CcMpc`] with `contraction = false` (economic MPC of eq. EMPCini without `r <= 0`),
-//! with [`ForecastUse::HoldMeasurement`] (no forecasts), and [`FeedbackController`]: the
-//! contracting feedback with feedforward compensation (Cor. tracking offset).
+//! ## One controller stack ([`Controller`])
+//! Every controller of ctmpc implements [`Controller`]: a typed [`StepInput`] in (the
+//! measured state, the forecast whose element 0 is the measured `nu_k`, the reference
+//! window), the input and a typed [`StepReport`] out ([`Status`] of the horizon problem,
+//! [`Applied`] input, residuals, timing; [`Controller::fallback_cause`] keeps the error
+//! behind a fallback). The baselines run on the same machinery: [`CcMpc`] with
+//! `contraction = false` (economic MPC of eq. EMPCini without `r <= 0`), with
+//! [`ForecastUse::HoldMeasurement`] (no forecasts), [`FeedbackController`] (the
+//! contracting feedback with feedforward compensation, Cor. tracking offset, options in
+//! [`FeedbackOptions`]) and [`OpenLoop`]. The feedforward least squares is
+//! [`feedforward`], with one documented policy for a rank-deficient `B_u`.
 //!
 //! ## Details that matter for speed and robustness
 //! - **Warm start**: the previous solution shifted by one step and corrected by the change
@@ -95,22 +102,21 @@
 //!
 //! ## Public API for the closed-loop layer
 //! ```text
-//! CcMpc::new(plant, metric, cost, oracle, MpcSettings) -> Result<CcMpc, MpcError>
-//!   oracle = GeodesicOracle::new(GeodesicSettings)         (production)
+//! CcMpc::with_geodesics(plant, metric, cost, MpcSettings) -> Result<CcMpc, MpcError>
+//! CcMpc::new(plant, metric, cost, oracle, MpcSettings)      (any PathOracle)
 //!   cost   = InputEnergy (l = ||u||^2) or any StageCost
-//! FeedbackController::new(plant, metric, oracle, compensate, verify)
-//! Controller::step(&mut self, k, &x_k, &nu_k, &forecast, &reference_window)
-//!     -> Result<(u, StepReport), MpcError>      reference_window = x*_k..x*_{k+N}
-//! Controller::{name, horizon, reset}
+//! FeedbackController::new(plant, metric, oracle, FeedbackOptions)
+//! Controller::step(&mut self, &StepInput { k, x, forecast, reference, reference_inputs })
+//!     -> Result<(u, StepReport), MpcError>   forecast[0] = nu_k, reference = x*_k..x*_{k+N}
+//! Controller::{name, horizon, reset, fallback_cause}
 //! CcMpc::{verified_constraints, predicted_inputs, predicted_states}
 //! ```
 //!
 //! # Example
 //! ```
-//! use ctmpc_geodesic::GeodesicSettings;
 //! use ctmpc_metric::ConstantMetric;
 //! use ctmpc_model::{BoxSet, Forecast, LotkaVolterra, Plant};
-//! use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status};
+//! use ctmpc_mpc::{CcMpc, InputEnergy, MpcSettings, Status, StepInput};
 //! use nalgebra::{matrix, vector, SVector};
 //! // A constant metric on the LV box (a stand-in here; use the synthesised DCCM).
 //! let domain = BoxSet::cube("X", 0.1, 2.0).unwrap();
@@ -118,18 +124,17 @@
 //!     matrix![1.0, 0.0; 0.0, 1.0], matrix![-0.5, 0.0], 0.01, domain,
 //! ).unwrap();
 //! let plant = LotkaVolterra::default();
-//! let oracle = GeodesicOracle::new(GeodesicSettings::default()).unwrap();
-//! let mut mpc = CcMpc::new(plant, metric, InputEnergy, oracle, MpcSettings::default()).unwrap();
+//! let mut mpc = CcMpc::with_geodesics(plant, metric, InputEnergy, MpcSettings::default()).unwrap();
 //! let xs = plant.fixed_point(); // a feasible (constant) reference
 //! let reference: Vec<SVector<f64, 2>> = vec![xs; 6];
 //! let forecast = Forecast::new(vec![vector![0.05]; 5]).unwrap();
 //! // On the reference the feasible set is a point: u_0 = -nu_k (B_u = B_nu).
-//! let (u, report) = mpc.step(0, &xs, &vector![0.05], &forecast, &reference).unwrap();
+//! let (u, report) = mpc.step(&StepInput::new(0, &xs, &forecast, &reference)).unwrap();
 //! assert_eq!(report.status, Status::OnReference);
 //! assert!((u[0] + 0.05).abs() < 1e-9);
 //! // From an offset start the horizon problem is solved and verified.
 //! let x = xs + vector![0.1, -0.05];
-//! let (u, report) = mpc.step(1, &x, &vector![0.05], &forecast, &reference).unwrap();
+//! let (u, report) = mpc.step(&StepInput::new(1, &x, &forecast, &reference)).unwrap();
 //! assert_eq!(report.status, Status::Solved);
 //! assert!(report.max_contraction_residual <= 1e-6 * report.d0);
 //! assert!(plant.input_box().contains(&u));
@@ -137,26 +142,31 @@
 #![deny(missing_docs)]
 
 mod baselines;
-mod controller;
+mod ccmpc;
 mod cost;
 mod error;
+mod feedforward;
 mod geodesic;
 mod linalg;
 mod oracle;
 mod qp;
 mod report;
 mod settings;
+mod step;
 
-pub use baselines::{Controller, FeedbackController};
-pub use controller::{feedforward, CcMpc};
+pub use baselines::{FeedbackController, FeedbackOptions, OpenLoop};
+pub use ccmpc::CcMpc;
 pub use cost::{InputEnergy, StageCost, StageDerivatives};
 pub use error::MpcError;
+pub use feedforward::feedforward;
 pub use geodesic::GeodesicOracle;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
+pub use qp::QpSettings;
 pub use report::{Applied, Status, StepReport};
-pub use settings::{ForecastUse, MpcSettings};
+pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON};
+pub use step::{Controller, StepInput};
 
-/// The usual CCMPC: a polynomial [`ctmpc_metric::Metric`], the paper's stage cost
+/// The usual CCMPC (built by [`CcMpc::with_geodesics`]): a polynomial [`ctmpc_metric::Metric`], the paper's stage cost
 /// `l = |u|^2` ([`InputEnergy`]) and geodesic distances ([`GeodesicOracle`]), for a plant
 /// `Pl` with `N` states, `M` inputs and `P` exogenous inputs.
 pub type Ccmpc<Pl, const N: usize, const M: usize, const P: usize> =
@@ -171,8 +181,9 @@ pub type Ccmpc<Pl, const N: usize, const M: usize, const P: usize> =
 /// [`ctmpc_metric::synthesize`] and its settings.
 pub mod prelude {
     pub use crate::{
-        CcMpc, Ccmpc, Controller, FeedbackController, ForecastUse, GeodesicOracle, InputEnergy,
-        MpcError, MpcSettings, StageCost, Status, StepReport,
+        Applied, CcMpc, Ccmpc, Controller, FeedbackController, FeedbackOptions, ForecastUse,
+        GeodesicOracle, InputEnergy, MpcError, MpcSettings, OpenLoop, StageCost, Status, StepInput,
+        StepReport,
     };
     pub use ctmpc_geodesic::GeodesicSettings;
     pub use ctmpc_metric::{

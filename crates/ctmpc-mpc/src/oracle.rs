@@ -52,8 +52,8 @@ pub trait PathOracle<const N: usize, const M: usize>: Send {
     fn feedback<Me: ContractionMetric<N, M>>(
         &mut self,
         metric: &Me,
-        x: &SVector<f64, N>,
         x_star: &SVector<f64, N>,
+        x: &SVector<f64, N>,
         u_star: &SVector<f64, M>,
         saturate: Option<&BoxSet<M>>,
     ) -> Result<(SVector<f64, M>, f64), MpcError>;
@@ -96,8 +96,8 @@ impl<const N: usize, const M: usize> PathOracle<N, M> for StraightLine {
     fn feedback<Me: ContractionMetric<N, M>>(
         &mut self,
         metric: &Me,
-        x: &SVector<f64, N>,
         x_star: &SVector<f64, N>,
+        x: &SVector<f64, N>,
         u_star: &SVector<f64, M>,
         saturate: Option<&BoxSet<M>>,
     ) -> Result<(SVector<f64, M>, f64), MpcError> {

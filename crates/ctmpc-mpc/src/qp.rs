@@ -28,6 +28,9 @@
 //! the caller's scaling.
 
 use crate::linalg::{cholesky_in_place, cholesky_solve_in_place, norm_inf};
+use serde::{Deserialize, Serialize};
+
+use crate::MpcError;
 
 /// The outcome of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,19 +118,97 @@ pub(crate) struct DenseQp {
     k0: Vec<f64>,
 }
 
-/// Tolerance and iteration cap of the QP solver.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct QpSettings {
-    pub tol: f64,
-    pub max_iter: usize,
+/// Settings of the dense interior-point QP solver of the SQP subproblems: plain data,
+/// `Default` = the values the controller has always used, checked by
+/// [`QpSettings::validate`] (through [`crate::MpcSettings::validate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QpSettings {
+    /// Tolerance on the primal residual and the complementarity `mu`; the dual residual
+    /// is tested against `dual_tolerance_factor * tolerance` relative to the gradient's
+    /// scale. Default `1e-10`.
+    pub tolerance: f64,
+    /// Interior-point iteration cap. Default 60.
+    pub max_iterations: usize,
+    /// Factor on `tolerance` for the (relative) dual residual. Default 10.
+    pub dual_tolerance_factor: f64,
+    /// Floor on the centring target `sigma mu`, as a fraction of `tolerance`: driving `mu`
+    /// far below the tolerance only makes the Newton matrix ill-conditioned. Default 0.01.
+    pub centring_floor: f64,
+    /// Fraction of the step to the boundary of the positive orthant taken. Default 0.99.
+    pub step_to_boundary: f64,
+    /// A solve that stalls is accepted when every residual meets
+    /// `acceptable_factor * tolerance`. Default 100.
+    pub acceptable_factor: f64,
+    /// Diagonal regularisation of the Newton matrix (for a merely semidefinite Hessian),
+    /// and the first shift (relative to its largest diagonal) when it is numerically
+    /// indefinite. Default `1e-12`.
+    pub regularisation: f64,
 }
 
 impl Default for QpSettings {
     fn default() -> Self {
         Self {
-            tol: 1e-10,
-            max_iter: 60,
+            tolerance: 1e-10,
+            max_iterations: 60,
+            dual_tolerance_factor: 10.0,
+            centring_floor: 0.01,
+            step_to_boundary: 0.99,
+            acceptable_factor: 100.0,
+            regularisation: 1e-12,
         }
+    }
+}
+
+impl QpSettings {
+    /// Check the settings.
+    ///
+    /// # Errors
+    /// [`MpcError::InvalidSettings`] naming the first bad field (`qp.` prefix).
+    pub fn validate(&self) -> Result<(), MpcError> {
+        let positive = [
+            ("qp.tolerance", self.tolerance),
+            ("qp.dual_tolerance_factor", self.dual_tolerance_factor),
+            ("qp.acceptable_factor", self.acceptable_factor),
+        ];
+        for (name, value) in positive {
+            if !(value > 0.0 && value.is_finite()) {
+                return Err(MpcError::InvalidSettings {
+                    name,
+                    value,
+                    reason: "must be finite and positive",
+                });
+            }
+        }
+        if self.max_iterations == 0 {
+            return Err(MpcError::InvalidSettings {
+                name: "qp.max_iterations",
+                value: 0.0,
+                reason: "must be at least 1",
+            });
+        }
+        if !(self.centring_floor >= 0.0 && self.centring_floor <= 1.0) {
+            return Err(MpcError::InvalidSettings {
+                name: "qp.centring_floor",
+                value: self.centring_floor,
+                reason: "must lie in [0, 1]",
+            });
+        }
+        if !(self.step_to_boundary > 0.0 && self.step_to_boundary < 1.0) {
+            return Err(MpcError::InvalidSettings {
+                name: "qp.step_to_boundary",
+                value: self.step_to_boundary,
+                reason: "must lie in (0, 1)",
+            });
+        }
+        if !(self.regularisation >= 0.0 && self.regularisation < 1e-3) {
+            return Err(MpcError::InvalidSettings {
+                name: "qp.regularisation",
+                value: self.regularisation,
+                reason: "must lie in [0, 1e-3)",
+            });
+        }
+        Ok(())
     }
 }
 
@@ -274,7 +355,7 @@ impl DenseQp {
         let mut status = QpStatus::MaxIterations;
         let mut iter = 0;
         let mut last = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
-        while iter < settings.max_iter {
+        while iter < settings.max_iterations {
             // Residuals; the dual tolerance is relative to the largest term of the
             // stationarity sum (round-off in H p and A^T y bounds what is attainable).
             matvec(&self.a, n, m, &self.row_len, &self.p, &mut self.av);
@@ -328,7 +409,10 @@ impl DenseQp {
                 break;
             }
             let d_scale = g_scale.max(1.0 + term_max);
-            if dual <= 10.0 * settings.tol * d_scale && prim <= settings.tol && mu <= settings.tol {
+            if dual <= settings.dual_tolerance_factor * settings.tolerance * d_scale
+                && prim <= settings.tolerance
+                && mu <= settings.tolerance
+            {
                 status = QpStatus::Solved;
                 break;
             }
@@ -359,14 +443,14 @@ impl DenseQp {
                     self.k[j * n + i] = self.k[i * n + j];
                 }
                 // Tiny regularisation for a merely semidefinite H.
-                self.k[i * n + i] += 1e-12;
+                self.k[i * n + i] += settings.regularisation;
             }
             // Factor; on a numerically indefinite K (huge barrier weights late in the
             // solve) retry with a growing diagonal shift.
             self.k0.copy_from_slice(&self.k);
             let mut factored = cholesky_in_place(&mut self.k, n);
             let diag_max = (0..n).fold(0.0f64, |m, j| m.max(self.k0[j * n + j].abs()));
-            let mut shift = 1e-12 * (1.0 + diag_max);
+            let mut shift = settings.regularisation * (1.0 + diag_max);
             for _ in 0..4 {
                 if factored {
                     break;
@@ -410,7 +494,7 @@ impl DenseQp {
             let sigma = (mu_aff / mu).powi(3).clamp(0.0, 1.0);
             // Floor on the centring target: driving mu far below the tolerance only makes
             // K ill-conditioned (barrier weights ~ 1/mu) and stalls the dual residual.
-            let target = (sigma * mu).max(0.01 * settings.tol);
+            let target = (sigma * mu).max(settings.centring_floor * settings.tolerance);
             // Corrector: rc = s z + ds_aff dz_aff - sigma mu (on active sides only).
             for j in 0..n {
                 self.rc_blo[j] = corrector(
@@ -433,7 +517,7 @@ impl DenseQp {
                 );
             }
             self.direction();
-            let alpha = (0.99 * self.max_step()).min(1.0);
+            let alpha = (settings.step_to_boundary * self.max_step()).min(1.0);
             for j in 0..n {
                 self.p[j] += alpha * self.dp[j];
                 if self.lo[j].is_finite() {
@@ -459,7 +543,7 @@ impl DenseQp {
         // Stalled at round-off level (ill-conditioned K near the solution): accept an
         // iterate that meets a 100x looser tolerance.
         if status != QpStatus::Solved {
-            let loose = 100.0 * settings.tol;
+            let loose = settings.acceptable_factor * settings.tolerance;
             if last.0 <= loose && last.1 <= loose && last.2 <= loose {
                 status = QpStatus::Solved;
             }

@@ -26,8 +26,32 @@ pub enum Status {
     /// A geodesic solve failed at the iterate (e.g. a predicted state left the metric's
     /// domain).
     OracleFailed,
-    /// The controller has no horizon problem (the contracting feedback baseline).
+    /// The controller has no horizon problem (the contracting feedback baseline, open
+    /// loop).
     NoProblem,
+}
+
+impl Status {
+    /// The status as a short name for records (`solved`, `on_reference`, ...), the same
+    /// as its serde name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Solved => "solved",
+            Status::OnReference => "on_reference",
+            Status::MaxIterations => "max_iterations",
+            Status::TimeBudget => "time_budget",
+            Status::LineSearchFailed => "line_search_failed",
+            Status::QpFailed => "qp_failed",
+            Status::OracleFailed => "oracle_failed",
+            Status::NoProblem => "no_problem",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// Which input was applied, and so why.
@@ -44,6 +68,22 @@ pub enum Applied {
     Fallback,
     /// The contracting feedback is the controller itself (baseline).
     Feedback,
+    /// The zero input (open loop, no controller).
+    OpenLoop,
+}
+
+impl Applied {
+    /// A short name for records (`optimal`, `closed_form`, `fallback`, `feedback`,
+    /// `open_loop`), the same as its serde name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Applied::Optimal => "optimal",
+            Applied::ClosedForm => "closed_form",
+            Applied::Fallback => "fallback",
+            Applied::Feedback => "feedback",
+            Applied::OpenLoop => "open_loop",
+        }
+    }
 }
 
 /// The report of one control step. Plain data (no allocation); the per-stage verified

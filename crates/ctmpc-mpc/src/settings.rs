@@ -2,7 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::MpcError;
+use ctmpc_geodesic::GeodesicSettings;
+
+use crate::{MpcError, QpSettings};
 
 /// Which disturbance sequence the prediction uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -16,7 +18,10 @@ pub enum ForecastUse {
 }
 
 /// Settings of [`crate::CcMpc`]: plain data with defaults, checked by
-/// [`MpcSettings::validate`] when the controller is built.
+/// [`MpcSettings::validate`] when the controller is built. Every constant of the horizon
+/// solver lives here (the SQP's in [`SqpSettings`], the QP's in [`QpSettings`], the
+/// geodesics' in [`GeodesicSettings`]); `Default` is the controller the paper's results
+/// were computed with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MpcSettings {
@@ -35,12 +40,14 @@ pub struct MpcSettings {
     pub forecast_use: ForecastUse,
     /// Stopping tolerance on the KKT residual (max of stationarity, complementarity and
     /// feasibility, infinity norms; the contraction constraints in the scaled form
-    /// `E_{i+1} / ((1-beta)^{i+1} E_0) - 1 <= 0`). Default `1e-6`.
+    /// `E_{i+1} / ((1-beta)^{i+1} E_0) - 1 <= 0`). Default `1e-6`. Scenario files may
+    /// call it `tolerance`.
+    #[serde(alias = "tolerance")]
     pub kkt_tolerance: f64,
     /// SQP iteration cap. Default 25 (warm steps need about 5).
     pub max_iterations: usize,
-    /// Wall-clock budget of one step's NLP solve in seconds (`None`: unlimited).
-    /// Default `Some(0.05)`.
+    /// Wall-clock budget of one step's NLP solve in seconds (`None`: unlimited),
+    /// checked between SQP iterations. Default `Some(0.05)`.
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses
@@ -54,13 +61,18 @@ pub struct MpcSettings {
     /// example with a floor of `1e-10`); the economic gain available within `d_0 <= 1e-4`
     /// is of that order too.
     pub e0_floor: f64,
-    /// Armijo constant of the backtracking line search on the l1 merit function.
-    pub armijo: f64,
-    /// Maximum number of step halvings per line search.
-    pub max_backtracks: usize,
     /// Whether the contraction constraints at the applied input sequence are verified by
     /// fresh, cold-started geodesic solves (reported in [`crate::StepReport`]).
     pub verify: bool,
+    /// The SQP's line search, penalty, stall detection and Hessian shifts.
+    pub sqp: SqpSettings,
+    /// The interior-point QP solver of the SQP subproblems.
+    pub qp: QpSettings,
+    /// The geodesic solver of the controller's path oracles, as built by
+    /// [`crate::CcMpc::with_geodesics`] and by `ctmpc-sim` (`[controller.geodesic]`). A
+    /// controller built by [`crate::CcMpc::new`] with an oracle of its own uses that
+    /// oracle's settings instead.
+    pub geodesic: GeodesicSettings,
 }
 
 impl Default for MpcSettings {
@@ -75,30 +87,158 @@ impl Default for MpcSettings {
             max_iterations: 25,
             time_budget: Some(0.05),
             e0_floor: 1e-8,
-            armijo: 1e-4,
-            max_backtracks: 20,
             verify: true,
+            sqp: SqpSettings::default(),
+            qp: QpSettings::default(),
+            geodesic: GeodesicSettings::default(),
         }
     }
 }
 
-impl MpcSettings {
+/// The SQP's constants (see the algorithm in the crate documentation). `Default` = the
+/// values the paper's results were computed with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SqpSettings {
+    /// Armijo constant of the backtracking line search on the l1 merit function.
+    /// Default `1e-4`.
+    pub armijo: f64,
+    /// Maximum number of step reductions per line search. Default 20.
+    pub max_backtracks: usize,
+    /// Factor by which a rejected step is shortened. Default 0.5.
+    pub backtrack_factor: f64,
+    /// Whether a rejected full step is retried with a second-order correction
+    /// (Maratos effect; Nocedal and Wright, Sec. 18.3). Default `true`.
+    pub second_order_correction: bool,
+    /// The l1 penalty is `rho >= penalty_factor * max multiplier + penalty_floor`.
+    /// Default 1.5.
+    pub penalty_factor: f64,
+    /// See `penalty_factor`. Default `1e-8`.
+    pub penalty_floor: f64,
+    /// Slack of the Armijo test, relative to `1 + |phi_0|` (round-off of the merit
+    /// function). Default `1e-12`.
+    pub merit_slack: f64,
+    /// A step whose length is below this fraction of the QP step counts as small.
+    /// Default 0.01.
+    pub stall_step: f64,
+    /// This many consecutive small steps end the solve (status `LineSearchFailed`): the
+    /// merit function is flat at round-off level or the problem is infeasible. Default 3.
+    pub stall_count: usize,
+    /// First diagonal shift of a Hessian with no Cholesky factor (nonconvex economic
+    /// costs), relative to `1 + max |H_jj|`. Default `1e-8`.
+    pub hessian_shift: f64,
+    /// Growth of the shift per failed factorisation. Default 10.
+    pub hessian_shift_growth: f64,
+    /// Number of shifted factorisations tried. Default 30.
+    pub max_hessian_shifts: usize,
+    /// A side of the state box enters the QP only when the prediction is within this
+    /// fraction of the box's width of it (the merit function and the KKT test see every
+    /// bound). Default 0.25.
+    pub state_screen: f64,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            armijo: 1e-4,
+            max_backtracks: 20,
+            backtrack_factor: 0.5,
+            second_order_correction: true,
+            penalty_factor: 1.5,
+            penalty_floor: 1e-8,
+            merit_slack: 1e-12,
+            stall_step: 0.01,
+            stall_count: 3,
+            hessian_shift: 1e-8,
+            hessian_shift_growth: 10.0,
+            max_hessian_shifts: 30,
+            state_screen: 0.25,
+        }
+    }
+}
+
+fn bad(name: &'static str, value: f64, reason: &'static str) -> Result<(), MpcError> {
+    Err(MpcError::InvalidSettings {
+        name,
+        value,
+        reason,
+    })
+}
+
+impl SqpSettings {
     /// Check the settings.
     ///
     /// # Errors
-    /// [`MpcError::InvalidSettings`] naming the first bad field: horizon 0, `beta` outside
-    /// `(0, 1]`, non-positive or non-finite tolerance, budget, floor or Armijo constant
-    /// outside `(0, 1/2)`, zero iteration cap.
+    /// [`MpcError::InvalidSettings`] naming the first bad field (`sqp.` prefix).
     pub fn validate(&self) -> Result<(), MpcError> {
-        let bad = |name, value: f64, reason| {
-            Err(MpcError::InvalidSettings {
-                name,
-                value,
-                reason,
-            })
-        };
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return bad("sqp.armijo", self.armijo, "must lie in (0, 0.5)");
+        }
+        if !(self.backtrack_factor > 0.0 && self.backtrack_factor < 1.0) {
+            return bad(
+                "sqp.backtrack_factor",
+                self.backtrack_factor,
+                "must lie in (0, 1)",
+            );
+        }
+        if !(self.penalty_factor >= 1.0 && self.penalty_factor.is_finite()) {
+            return bad(
+                "sqp.penalty_factor",
+                self.penalty_factor,
+                "must be finite and at least 1 (an exact penalty needs rho >= max multiplier)",
+            );
+        }
+        for (name, value) in [
+            ("sqp.penalty_floor", self.penalty_floor),
+            ("sqp.merit_slack", self.merit_slack),
+            ("sqp.hessian_shift", self.hessian_shift),
+        ] {
+            if !(value >= 0.0 && value.is_finite()) {
+                return bad(name, value, "must be finite and nonnegative");
+            }
+        }
+        if !(self.stall_step >= 0.0 && self.stall_step < 1.0) {
+            return bad("sqp.stall_step", self.stall_step, "must lie in [0, 1)");
+        }
+        if self.stall_count == 0 {
+            return bad("sqp.stall_count", 0.0, "must be at least 1");
+        }
+        if !(self.hessian_shift_growth > 1.0 && self.hessian_shift_growth.is_finite()) {
+            return bad(
+                "sqp.hessian_shift_growth",
+                self.hessian_shift_growth,
+                "must be finite and above 1",
+            );
+        }
+        if !(self.state_screen > 0.0 && self.state_screen.is_finite()) {
+            return bad(
+                "sqp.state_screen",
+                self.state_screen,
+                "must be finite and positive (a fraction of the box width)",
+            );
+        }
+        Ok(())
+    }
+}
+
+impl MpcSettings {
+    /// Check the settings, the nested ones included.
+    ///
+    /// # Errors
+    /// [`MpcError::InvalidSettings`] naming the first bad field: horizon 0 or above
+    /// 10000, `beta` outside `(0, 1]`, non-positive or non-finite tolerance, budget or
+    /// floor, zero iteration cap; the checks of [`SqpSettings::validate`],
+    /// [`QpSettings::validate`] and of the geodesic settings.
+    pub fn validate(&self) -> Result<(), MpcError> {
         if self.horizon == 0 {
             return bad("horizon", 0.0, "must be at least 1");
+        }
+        if self.horizon > MAX_HORIZON {
+            return bad(
+                "horizon",
+                self.horizon as f64,
+                "must be at most 10000 (the workspace grows with N^2)",
+            );
         }
         if let Some(b) = self.beta {
             if !(b > 0.0 && b <= 1.0) {
@@ -123,12 +263,15 @@ impl MpcSettings {
         if !(self.e0_floor >= 0.0 && self.e0_floor.is_finite()) {
             return bad("e0_floor", self.e0_floor, "must be finite and nonnegative");
         }
-        if !(self.armijo > 0.0 && self.armijo < 0.5) {
-            return bad("armijo", self.armijo, "must lie in (0, 0.5)");
-        }
+        self.sqp.validate()?;
+        self.qp.validate()?;
+        self.geodesic.validate()?;
         Ok(())
     }
 }
+
+/// The longest horizon [`MpcSettings::validate`] accepts.
+pub const MAX_HORIZON: usize = 10_000;
 
 #[cfg(test)]
 mod tests {
@@ -154,10 +297,13 @@ mod tests {
         let cases = [
             (
                 MpcSettings {
-                    armijo: 0.7,
+                    sqp: SqpSettings {
+                        armijo: 0.7,
+                        ..SqpSettings::default()
+                    },
                     ..MpcSettings::default()
                 },
-                "armijo",
+                "sqp.armijo",
             ),
             (
                 MpcSettings {

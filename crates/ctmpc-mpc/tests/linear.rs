@@ -6,11 +6,11 @@
 
 mod common;
 
-use common::{dist, forecast, linear_metric, linear_reference, Linear};
+use common::{dist, forecast, linear_metric, linear_reference, step, Linear};
 use ctmpc_model::Plant;
 use ctmpc_mpc::{
-    Applied, CcMpc, Controller, FeedbackController, GeodesicOracle, InputEnergy, MpcError,
-    MpcSettings, Status, StraightLine,
+    Applied, CcMpc, Controller, FeedbackController, FeedbackOptions, GeodesicOracle, InputEnergy,
+    MpcError, MpcSettings, Status, StepInput, StraightLine,
 };
 use nalgebra::{vector, SVector};
 use proptest::prelude::*;
@@ -44,15 +44,15 @@ fn unconstrained_economic_solution_is_zero() {
     };
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s).unwrap();
     let reference = linear_reference(10);
-    let (u, rep) = mpc
-        .step(
-            0,
-            &vector![1.0, 0.5],
-            &vector![0.2],
-            &forecast(&[0.2; 5]),
-            &reference,
-        )
-        .unwrap();
+    let (u, rep) = step(
+        &mut mpc,
+        0,
+        &vector![1.0, 0.5],
+        &vector![0.2],
+        &forecast(&[0.2; 5]),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::Solved);
     assert!(rep.kkt_residual <= 1e-6);
     assert!(u.norm() < 1e-6, "{u}");
@@ -79,9 +79,7 @@ fn brute_force_horizon_one() {
             settings(1),
         )
         .unwrap();
-        let (u, rep) = mpc
-            .step(0, &x0, &vector![nu], &forecast(&[nu]), &reference)
-            .unwrap();
+        let (u, rep) = step(&mut mpc, 0, &x0, &vector![nu], &forecast(&[nu]), &reference).unwrap();
         assert_eq!(rep.status, Status::Solved, "{rep:?}");
         let d0 = dist(&m, &x0, &reference[0]);
         let bound = (1.0 - BETA).sqrt() * d0;
@@ -111,9 +109,15 @@ fn brute_force_horizon_two() {
     let x0 = vector![3.0, 0.0];
     let nus = [0.8, 0.8];
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(2)).unwrap();
-    let (_, rep) = mpc
-        .step(0, &x0, &vector![nus[0]], &forecast(&nus), &reference)
-        .unwrap();
+    let (_, rep) = step(
+        &mut mpc,
+        0,
+        &x0,
+        &vector![nus[0]],
+        &forecast(&nus),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     let sol = [mpc.predicted_inputs()[0][0], mpc.predicted_inputs()[1][0]];
     let d0 = dist(&m, &x0, &reference[0]);
@@ -168,15 +172,15 @@ fn on_reference_applies_minus_nu() {
     let reference = linear_reference(10);
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
     let nu = [0.3, 0.1, -0.2, 0.0, 0.4];
-    let (u, rep) = mpc
-        .step(
-            0,
-            &reference[0],
-            &vector![nu[0]],
-            &forecast(&nu),
-            &reference,
-        )
-        .unwrap();
+    let (u, rep) = step(
+        &mut mpc,
+        0,
+        &reference[0],
+        &vector![nu[0]],
+        &forecast(&nu),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::OnReference);
     assert_eq!(rep.applied, Applied::ClosedForm);
     assert!((u[0] + 0.3).abs() < 1e-12);
@@ -202,9 +206,15 @@ fn near_reference_converges() {
             ..settings(5)
         };
         let mut mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s).unwrap();
-        let (u, rep) = mpc
-            .step(0, &x0, &vector![nu[0]], &forecast(&nu), &reference)
-            .unwrap();
+        let (u, rep) = step(
+            &mut mpc,
+            0,
+            &x0,
+            &vector![nu[0]],
+            &forecast(&nu),
+            &reference,
+        )
+        .unwrap();
         assert!(
             rep.d0 * rep.d0 > 1e-12 && rep.d0 * rep.d0 < 1e-8,
             "{}",
@@ -247,12 +257,16 @@ fn closed_loop_decays_at_the_certified_rate() {
     let mut iterations = 0;
     for k in 0..steps {
         let f = forecast(&nu_true[k..k + h]);
-        let (u, rep) = mpc
-            .step(k, &x, &vector![nu_true[k]], &f, &reference[k..])
-            .unwrap();
-        let (ug, repg) = mpc_geo
-            .step(k, &x, &vector![nu_true[k]], &f, &reference[k..])
-            .unwrap();
+        let (u, rep) = step(&mut mpc, k, &x, &vector![nu_true[k]], &f, &reference[k..]).unwrap();
+        let (ug, repg) = step(
+            &mut mpc_geo,
+            k,
+            &x,
+            &vector![nu_true[k]],
+            &f,
+            &reference[k..],
+        )
+        .unwrap();
         assert!(u_box.contains(&u));
         assert!(
             (u - ug).norm() < 1e-6,
@@ -291,11 +305,26 @@ fn closed_loop_decays_at_the_certified_rate() {
 fn feedback_baseline_contracts_with_compensation() {
     let (metric, m) = linear_metric(BETA);
     let reference = linear_reference(4);
-    let mut fb = FeedbackController::new(Linear, metric.clone(), StraightLine, true, true).unwrap();
-    let mut plain = FeedbackController::new(Linear, metric, StraightLine, false, true).unwrap();
+    let mut fb = FeedbackController::new(
+        Linear,
+        metric.clone(),
+        StraightLine,
+        FeedbackOptions::default(),
+    )
+    .unwrap();
+    let mut plain = FeedbackController::new(
+        Linear,
+        metric,
+        StraightLine,
+        FeedbackOptions {
+            compensate: false,
+            ..FeedbackOptions::default()
+        },
+    )
+    .unwrap();
     let x0 = reference[0] + vector![0.05, -0.05];
     let nu = vector![0.8];
-    let (u, rep) = fb.step(0, &x0, &nu, &forecast(&[0.8]), &reference).unwrap();
+    let (u, rep) = step(&mut fb, 0, &x0, &nu, &forecast(&[0.8]), &reference).unwrap();
     let x1 = Linear.step(&x0, &u, &nu).unwrap();
     let d0 = dist(&m, &x0, &reference[0]);
     assert!((rep.d0 - d0).abs() < 1e-12);
@@ -304,9 +333,19 @@ fn feedback_baseline_contracts_with_compensation() {
     // u = u* + K (x - x*) with u* = -nu.
     let expect = -0.8 + (common::K * (x0 - reference[0]))[0];
     assert!((u[0] - expect).abs() < 1e-12);
-    let (_, rep_plain) = plain
-        .step(0, &x0, &nu, &forecast(&[0.8]), &reference)
+    // Without compensation the feedback acts about the reference input u*_ref = 0 (the
+    // reference is unforced), which a step input must carry.
+    let f = forecast(&[0.8]);
+    let missing = plain.step(&StepInput::new(0, &x0, &f, &reference));
+    assert!(
+        matches!(missing, Err(MpcError::TooShort { .. })),
+        "{missing:?}"
+    );
+    let u_ref = [vector![0.0]];
+    let (u_plain, rep_plain) = plain
+        .step(&StepInput::new(0, &x0, &f, &reference).with_reference_inputs(&u_ref))
         .unwrap();
+    assert!((u_plain[0] - (common::K * (x0 - reference[0]))[0]).abs() < 1e-12);
     assert!(rep_plain.max_contraction_residual > 0.0);
     assert_eq!(Controller::<2, 1, 1>::name(&fb), "feedback_ff");
 }
@@ -329,7 +368,7 @@ fn bad_input_is_a_typed_error() {
     let nu = vector![0.0];
     let f5 = forecast(&[0.0; 5]);
     assert!(matches!(
-        mpc.step(0, &x, &nu, &forecast(&[0.0; 3]), &reference),
+        step(&mut mpc, 0, &x, &nu, &forecast(&[0.0; 3]), &reference),
         Err(MpcError::TooShort {
             what: "forecast",
             needed: 5,
@@ -338,7 +377,7 @@ fn bad_input_is_a_typed_error() {
         })
     ));
     assert!(matches!(
-        mpc.step(0, &x, &nu, &f5, &reference[..5]),
+        step(&mut mpc, 0, &x, &nu, &f5, &reference[..5]),
         Err(MpcError::TooShort {
             what: "reference window",
             needed: 6,
@@ -347,21 +386,21 @@ fn bad_input_is_a_typed_error() {
         })
     ));
     assert!(matches!(
-        mpc.step(0, &vector![f64::NAN, 0.0], &nu, &f5, &reference),
+        step(&mut mpc, 0, &vector![f64::NAN, 0.0], &nu, &f5, &reference),
         Err(MpcError::NonFinite { .. })
     ));
     assert!(matches!(
-        mpc.step(0, &x, &vector![f64::INFINITY], &f5, &reference),
-        Err(MpcError::NonFinite { .. })
+        step(&mut mpc, 0, &x, &vector![f64::INFINITY], &f5, &reference),
+        Err(MpcError::Model(_))
     ));
     assert!(matches!(
-        mpc.step(0, &vector![7.0, 0.0], &nu, &f5, &reference),
+        step(&mut mpc, 0, &vector![7.0, 0.0], &nu, &f5, &reference),
         Err(MpcError::OutsideMetricDomain { component: 0, .. })
     ));
     let mut bad_ref = reference.clone();
     bad_ref[3] = vector![0.0, f64::NAN];
     assert!(matches!(
-        mpc.step(0, &x, &nu, &f5, &bad_ref),
+        step(&mut mpc, 0, &x, &nu, &f5, &bad_ref),
         Err(MpcError::NonFinite { index: 3, .. })
     ));
     for s in [
@@ -388,7 +427,7 @@ fn bad_input_is_a_typed_error() {
         ));
     }
     // Still usable after errors.
-    assert!(mpc.step(0, &x, &nu, &f5, &reference).is_ok());
+    assert!(step(&mut mpc, 0, &x, &nu, &f5, &reference).is_ok());
     let msg = MpcError::TooShort {
         what: "forecast",
         horizon: 5,
@@ -411,9 +450,15 @@ fn exhausted_budget_falls_back_to_feedback() {
     };
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s).unwrap();
     let x = vector![1.0, 2.0];
-    let (u, rep) = mpc
-        .step(0, &x, &vector![0.1], &forecast(&[0.1; 5]), &reference)
-        .unwrap();
+    let (u, rep) = step(
+        &mut mpc,
+        0,
+        &x,
+        &vector![0.1],
+        &forecast(&[0.1; 5]),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::TimeBudget);
     assert_eq!(rep.applied, Applied::Fallback);
     let expect = -0.1 + (common::K * (x - reference[0]))[0];
@@ -437,7 +482,7 @@ proptest! {
         let reference = linear_reference(10);
         let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(h)).unwrap();
         let x = vector![x1, x2];
-        let (u, rep) = mpc.step(0, &x, &vector![nus[0]], &forecast(&nus[..h]), &reference).unwrap();
+        let (u, rep) = step(&mut mpc, 0, &x, &vector![nus[0]], &forecast(&nus[..h]), &reference).unwrap();
         prop_assert!(Linear.input_box().contains(&u));
         if rep.status == Status::Solved {
             prop_assert!(rep.kkt_residual <= 1e-6);
@@ -467,9 +512,15 @@ fn state_box_is_enforced() {
         ..settings(1)
     };
     let mut mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s1).unwrap();
-    let (u, rep) = mpc
-        .step(0, &x0, &vector![1.0], &forecast(&[1.0]), &reference)
-        .unwrap();
+    let (u, rep) = step(
+        &mut mpc,
+        0,
+        &x0,
+        &vector![1.0],
+        &forecast(&[1.0]),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     let expect = 5.0 - (common::A * x0)[0] - 1.0;
     assert!((u[0] - expect).abs() < 1e-7, "{u} vs {expect}");
@@ -478,9 +529,15 @@ fn state_box_is_enforced() {
         ..settings(5)
     };
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, s5).unwrap();
-    let (_, rep) = mpc
-        .step(0, &x0, &vector![1.0], &forecast(&[1.0; 5]), &reference)
-        .unwrap();
+    let (_, rep) = step(
+        &mut mpc,
+        0,
+        &x0,
+        &vector![1.0],
+        &forecast(&[1.0; 5]),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     let xb = Linear.state_box();
     for x in mpc.predicted_states() {
@@ -511,9 +568,7 @@ fn economic_cost_brute_force() {
     for (x0, nu) in [(vector![2.5, -1.0], -0.4), (vector![0.5, 0.5], 0.2)] {
         let mut mpc =
             CcMpc::new(Linear, metric.clone(), Economic, StraightLine, settings(1)).unwrap();
-        let (u, rep) = mpc
-            .step(0, &x0, &vector![nu], &forecast(&[nu]), &reference)
-            .unwrap();
+        let (u, rep) = step(&mut mpc, 0, &x0, &vector![nu], &forecast(&[nu]), &reference).unwrap();
         assert_eq!(rep.status, Status::Solved, "{rep:?}");
         let d0 = dist(&m, &x0, &reference[0]);
         let cost = |uu: f64| {
@@ -545,9 +600,15 @@ fn below_the_floor_the_feedback_still_contracts() {
     let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(5)).unwrap();
     let x0 = reference[0] + vector![1e-7, -2e-7];
     let nu = 0.2;
-    let (u, rep) = mpc
-        .step(0, &x0, &vector![nu], &forecast(&[nu; 5]), &reference)
-        .unwrap();
+    let (u, rep) = step(
+        &mut mpc,
+        0,
+        &x0,
+        &vector![nu],
+        &forecast(&[nu; 5]),
+        &reference,
+    )
+    .unwrap();
     assert_eq!(rep.status, Status::OnReference);
     let expect = -nu + (common::K * (x0 - reference[0]))[0];
     assert!((u[0] - expect).abs() < 1e-15);

@@ -3,12 +3,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::step;
 use ctmpc_geodesic::{GeodesicSettings, GeodesicSolver, WarmStart};
 use ctmpc_metric::{synthesize_lotka_volterra, ContractionMetric, Metric};
 use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Trajectory};
 use ctmpc_mpc::{
-    Applied, CcMpc, Controller, FeedbackController, ForecastUse, GeodesicOracle, InputEnergy,
-    MpcSettings, Status,
+    Applied, CcMpc, Controller, FeedbackController, FeedbackOptions, ForecastUse, GeodesicOracle,
+    InputEnergy, MpcSettings, Status,
 };
 use nalgebra::{vector, SVector};
 
@@ -71,7 +74,7 @@ fn closed_loop_rate_with_exact_forecasts() {
             .forecast(k, h, &realisation, &mut forecast)
             .unwrap();
         let nu = realisation.actual[k];
-        let (u, rep) = mpc.step(k, &x, &nu, &forecast, &reference[k..]).unwrap();
+        let (u, rep) = step(&mut mpc, k, &x, &nu, &forecast, &reference[k..]).unwrap();
         assert!(lv.input_box().contains(&u), "{u}");
         if rep.status == Status::Solved {
             solved += 1;
@@ -140,7 +143,10 @@ fn baselines_run_through_the_controller_trait() {
             )
             .unwrap(),
         ),
-        Box::new(FeedbackController::new(lv, metric.clone(), oracle(), true, true).unwrap()),
+        Box::new(
+            FeedbackController::new(lv, metric.clone(), oracle(), FeedbackOptions::default())
+                .unwrap(),
+        ),
     ];
     let names: Vec<String> = controllers.iter().map(|c| c.name().to_string()).collect();
     assert_eq!(
@@ -155,7 +161,7 @@ fn baselines_run_through_the_controller_trait() {
                 .forecast(k, h, &realisation, &mut forecast)
                 .unwrap();
             let nu = realisation.actual[k];
-            let (u, rep) = c.step(k, &x, &nu, &forecast, &reference[k..]).unwrap();
+            let (u, rep) = step(c, k, &x, &nu, &forecast, &reference[k..]).unwrap();
             assert!(lv.input_box().contains(&u));
             if rep.status == Status::Solved {
                 assert!(rep.kkt_residual <= 1e-6);
@@ -192,7 +198,7 @@ fn on_and_just_off_the_reference_the_closed_form_plan() {
         let settings = MpcSettings::default();
         let mut mpc = CcMpc::new(lv, metric(), InputEnergy, oracle(), settings).unwrap();
         let x = reference[0] + vector![offset, -offset];
-        let (u, rep) = mpc.step(0, &x, &nu, &forecast, &reference).unwrap();
+        let (u, rep) = step(&mut mpc, 0, &x, &nu, &forecast, &reference).unwrap();
         assert_eq!(rep.status, Status::OnReference);
         assert_eq!(rep.applied, Applied::ClosedForm);
         if offset == 0.0 {

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::{forecast, linear_metric, linear_reference, Linear};
 use ctmpc_model::Plant;
-use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status};
+use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status, StepInput};
 use nalgebra::vector;
 
 struct Counting;
@@ -58,7 +58,7 @@ fn warm_steps_do_not_allocate() {
         let before = ALLOCS.load(Ordering::Relaxed);
         COUNTING.with(|c| c.set(true));
         let (u, rep) = mpc
-            .step(k, &x, &nu, &forecasts[k], &reference[k..])
+            .step(&StepInput::new(k, &x, &forecasts[k], &reference[k..]))
             .unwrap();
         COUNTING.with(|c| c.set(false));
         let during = ALLOCS.load(Ordering::Relaxed) - before;

@@ -4,13 +4,15 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use ctmpc_metric::RiemannianMetric;
+use ctmpc_metric::{Metric, RiemannianMetric};
+use ctmpc_model::Plant;
 
-use crate::compare::{compare, markdown_table, progress_bar, text_table, Row};
+use crate::compare::{compare, progress_bar};
 use crate::output::{write_run, write_text};
 use crate::plot::{write_plots, PlotOptions};
-use crate::scenario::ControllerKind;
-use crate::{obtain_metric, MetricOrigin, Prepared, RunResult, Scenario, ScenarioMetric, SimError};
+use crate::results::{MetricInfo, PlantInfo, ResultsFile, ScenarioResults};
+use crate::scenario::{ControllerKind, PlantRunner};
+use crate::{obtain_metric, MetricOrigin, Prepared, RunResult, Scenario, SimError};
 
 /// Options shared by the commands.
 #[derive(Debug, Clone, Default)]
@@ -25,6 +27,8 @@ pub struct CommonOptions {
     pub allow_unproven_metric: bool,
     /// Hide progress bars.
     pub quiet: bool,
+    /// The command line, recorded in `summary.json` and the results page.
+    pub command: String,
 }
 
 /// Load a scenario and apply the command-line overrides.
@@ -54,7 +58,10 @@ pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimE
 }
 
 /// A few lines describing a metric.
-pub fn metric_report(metric: &ScenarioMetric, origin: &MetricOrigin) -> String {
+pub fn metric_report<const N: usize, const M: usize>(
+    metric: &Metric<N, M>,
+    origin: &MetricOrigin,
+) -> String {
     let b = metric.bounds();
     let mut s = String::new();
     let _ = writeln!(
@@ -146,28 +153,47 @@ fn spinner(msg: &str, quiet: bool) -> indicatif::ProgressBar {
 pub fn synthesize_command(
     scenario: &Scenario,
     opts: &CommonOptions,
-) -> Result<(String, PathBuf, ScenarioMetric), SimError> {
-    let bar = spinner("synthesising the metric", opts.quiet);
-    let (metric, origin) = obtain_metric(scenario)?;
-    bar.finish_and_clear();
-    let path = scenario
-        .output
-        .dir
-        .join(format!("{}_metric.json", scenario.name));
-    let json = metric.to_json()?;
-    write_text(&path, &json)?;
-    let mut report = metric_report(&metric, &origin);
-    let _ = writeln!(report, "  wrote {}", path.display());
-    Ok((report, path, metric))
+) -> Result<(String, PathBuf), SimError> {
+    scenario.dispatch(SynthesizeCommand { opts })
+}
+
+struct SynthesizeCommand<'a> {
+    opts: &'a CommonOptions,
+}
+
+impl PlantRunner for SynthesizeCommand<'_> {
+    type Output = (String, PathBuf);
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<(String, PathBuf), SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        let bar = spinner("synthesising the metric", self.opts.quiet);
+        let (metric, origin) = obtain_metric(scenario, &plant)?;
+        bar.finish_and_clear();
+        let path = scenario
+            .output
+            .dir
+            .join(format!("{}_metric.json", scenario.name));
+        let json = metric.to_json()?;
+        write_text(&path, &json)?;
+        let mut report = metric_report(&metric, &origin);
+        let _ = writeln!(report, "  wrote {}", path.display());
+        Ok((report, path))
+    }
 }
 
 /// Write the CSV, JSON and plots of a run; returns the files.
 ///
 /// # Errors
 /// [`SimError::Io`], [`SimError::Json`], [`SimError::Plot`].
-pub fn write_result(
+pub fn write_result<const N: usize, const M: usize, const P: usize>(
     scenario: &Scenario,
-    result: &RunResult,
+    result: &RunResult<N, M, P>,
     beta: Option<f64>,
 ) -> Result<Vec<PathBuf>, SimError> {
     let o = &scenario.output;
@@ -190,7 +216,9 @@ pub fn write_result(
 }
 
 /// The report of one run: summary, checks, stop message.
-pub fn run_report(result: &RunResult) -> String {
+pub fn run_report<const N: usize, const M: usize, const P: usize>(
+    result: &RunResult<N, M, P>,
+) -> String {
     let s = &result.summary;
     let mut out = String::new();
     let _ = writeln!(
@@ -242,151 +270,82 @@ pub fn run_report(result: &RunResult) -> String {
     out
 }
 
-/// `ctmpc simulate`: run the scenario's controller (or `kind`), write CSV + JSON + plots,
-/// and return the report. With `seeds > 1`, also a Monte Carlo of that controller over
-/// `seeds` realisations (mean and std); files are written for the scenario's own seed.
-///
-/// # Errors
-/// As [`obtain_metric`], [`Prepared::run`], [`write_result`].
-pub fn simulate_command(
-    scenario: &Scenario,
-    kind: Option<ControllerKind>,
+/// One scenario run for the commands: its metric, the controllers over the seeds, the
+/// files, the text report and the data.
+struct ScenarioRun<'a> {
+    kinds: &'a [ControllerKind],
     seeds: usize,
-    opts: &CommonOptions,
-) -> Result<(String, RunResult), SimError> {
-    let kind = kind.unwrap_or(scenario.controller.kind);
-    let mut report = String::new();
-    // The metric is needed by the metric-based controllers, and by every run for the
-    // Riemannian distance in the record; a metric-free controller runs on without it.
-    let bar = spinner("synthesising the metric", opts.quiet);
-    let got = obtain_metric(scenario);
-    bar.finish_and_clear();
-    let metric = match got {
-        Ok((m, origin)) => {
-            report.push_str(&metric_report(&m, &origin));
-            Some(m)
-        }
-        Err(e) if !kind.needs_metric() => {
-            let _ = writeln!(report, "no metric ({e}); distances are Euclidean");
-            None
-        }
-        Err(e) => return Err(e),
-    };
-    let beta = metric.as_ref().map(|m| m.beta);
-    let prepared = Prepared::new(scenario.clone(), metric)?;
-    let n = seeds.max(1);
-    let bar = progress_bar((n * scenario.steps) as u64, kind.as_str(), opts.quiet);
-    let (rows, firsts) = compare(&prepared, &[kind], n, &bar)?;
-    bar.finish_and_clear();
-    let first = firsts
-        .into_iter()
-        .next()
-        .ok_or_else(|| SimError::Unavailable {
-            what: "the run".into(),
-            reason: "no result".into(),
-        })?;
-    report.push_str(&run_report(&first));
-    if n > 1 {
-        let _ = writeln!(
-            report,
-            "Monte Carlo over {n} noise realisations (mean ± std):"
-        );
-        report.push_str(&text_table(&rows));
-    }
-    let files = write_result(scenario, &first, beta)?;
-    let _ = writeln!(
-        report,
-        "wrote {} files to {}",
-        files.len(),
-        scenario.output.dir.display()
-    );
-    Ok((report, first))
+    opts: &'a CommonOptions,
+    /// `simulate`: a controller that needs no metric runs on without one.
+    metric_optional: bool,
 }
 
-/// `ctmpc compare`: the baseline set on each scenario; returns the text report and rows,
-/// and writes one overview plot per scenario and controller. With `results`, also writes
-/// the Markdown table there, headed by `command` (the command that regenerates it).
-///
-/// # Errors
-/// As [`simulate_command`].
-pub fn compare_command(
-    scenarios: &[Scenario],
-    kinds: &[ControllerKind],
-    seeds: usize,
-    opts: &CommonOptions,
-    results: Option<(&Path, &str)>,
-) -> Result<(String, Vec<Row>), SimError> {
-    let mut report = String::new();
-    let mut rows = Vec::new();
-    let mut metric_lines = String::new();
-    let mut checks = String::from(
-        "| scenario | controller | forecast | max_k \\|x_k - x*_k\\| / bound | violations | max_k d_k / ((1-beta)^(k/2) d_0) | violations | sum\\|x - x*\\| / sum\\|nu - nu_hat\\| | alpha |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for scenario in scenarios {
-        let needs = kinds.iter().any(|k| k.needs_metric());
-        let metric = if needs {
-            let bar = spinner("synthesising the metric", opts.quiet);
-            let (m, origin) = obtain_metric(scenario)?;
+/// What [`ScenarioRun`] returns.
+struct ScenarioOutput {
+    report: String,
+    results: ScenarioResults,
+    files: usize,
+}
+
+impl PlantRunner for ScenarioRun<'_> {
+    type Output = ScenarioOutput;
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<ScenarioOutput, SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        let mut report = String::new();
+        let mut metric_info = None;
+        // The metric is needed by the metric-based controllers, and by every run for the
+        // Riemannian distance in the record; a metric-free controller runs on without it.
+        let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {
+            let bar = spinner("synthesising the metric", self.opts.quiet);
+            let got = obtain_metric(scenario, &plant);
             bar.finish_and_clear();
-            let text = metric_report(&m, &origin);
-            let _ = writeln!(
-                metric_lines,
-                "`{}`: {}",
-                scenario.name,
-                text.lines()
-                    .enumerate()
-                    .filter(|(i, l)| {
-                        let l = l.trim_start();
-                        *i < 2 || l.starts_with("proven on") || l.starts_with("NOT PROVEN")
-                    })
-                    .map(|(_, l)| l.trim().trim_start_matches("metric: "))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            );
-            report.push_str(&text);
-            Some(m)
+            match got {
+                Ok((m, origin)) => {
+                    let text = metric_report(&m, &origin);
+                    metric_info = Some(MetricInfo::of(&m, &origin, &text));
+                    report.push_str(&text);
+                    Some(m)
+                }
+                Err(e) if self.metric_optional && !self.kinds.iter().any(|k| k.needs_metric()) => {
+                    let _ = writeln!(report, "no metric ({e}); distances are Euclidean");
+                    None
+                }
+                Err(e) => return Err(e),
+            }
         } else {
             None
         };
         let beta = metric.as_ref().map(|m| m.beta);
-        let prepared = Prepared::new(scenario.clone(), metric)?;
-        let n = seeds.max(1);
+        let plant_info = PlantInfo::of(&plant);
+        let prepared = Prepared::new(scenario.clone(), plant, metric)?;
+        let n = self.seeds.max(1);
+        let label = match self.kinds {
+            [one] => one.as_str(),
+            _ => &scenario.name,
+        };
         let bar = progress_bar(
-            (n * kinds.len() * scenario.steps) as u64,
-            &scenario.name,
-            opts.quiet,
+            (n * self.kinds.len() * scenario.steps) as u64,
+            label,
+            self.opts.quiet,
         );
-        let (r, firsts) = compare(&prepared, kinds, n, &bar)?;
+        let (rows, firsts) = compare(&prepared, self.kinds, n, &bar)?;
         bar.finish_and_clear();
+        let mut files = 0;
         for f in &firsts {
             report.push_str(&run_report(f));
-            write_result(scenario, f, beta)?;
-            if let (Some(t), true) = (&f.theory, f.kind.needs_metric()) {
-                let num = |v: f64| {
-                    if v.is_nan() {
-                        "n/a".to_string()
-                    } else {
-                        format!("{v:.3}")
-                    }
-                };
-                let _ = writeln!(
-                    checks,
-                    "| {} | {} | {:?} | {} | {} | {} | {} | {} | {} |",
-                    scenario.name,
-                    f.kind.as_str(),
-                    f.run.forecast_model,
-                    num(t.euclidean_bound_ratio),
-                    t.euclidean_violations,
-                    num(t.distance_bound_ratio),
-                    t.distance_violations,
-                    num(t.l2_ratio),
-                    t.alpha.map_or("n/a".into(), |a| format!("{a:.4}")),
-                );
-            }
+            files += write_result(scenario, f, beta)?.len();
         }
         let o = &scenario.output;
-        if o.svg || o.png {
-            let runs: Vec<&crate::Run<2, 1, 1>> = firsts.iter().map(|f| &f.run).collect();
+        // `compare` draws every controller of a scenario into one overview.
+        if !self.metric_optional && (o.svg || o.png) {
+            let runs: Vec<&crate::Run<N, M, P>> = firsts.iter().map(|f| &f.run).collect();
             crate::plot::write_comparison(
                 &runs,
                 &PlotOptions {
@@ -399,52 +358,116 @@ pub fn compare_command(
                 },
             )?;
         }
-        rows.extend(r);
+        Ok(ScenarioOutput {
+            report,
+            results: ScenarioResults {
+                scenario: scenario.name.clone(),
+                plant: plant_info,
+                metric: metric_info,
+                rows,
+            },
+            files,
+        })
+    }
+}
+
+/// Write `summary.json` into `dir`; returns its path.
+fn write_summary(dir: &Path, results: &ResultsFile) -> Result<PathBuf, SimError> {
+    let path = dir.join("summary.json");
+    let json = serde_json::to_string_pretty(results).map_err(|source| SimError::Json {
+        path: path.clone(),
+        source,
+    })?;
+    write_text(&path, &json)?;
+    Ok(path)
+}
+
+/// `ctmpc simulate`: run the scenario's controller (or `kind`), write CSV + JSON + plots
+/// and `summary.json`, and return the report and the data. With `seeds > 1`, also a
+/// Monte Carlo of that controller over `seeds` realisations (mean and std); files are
+/// written for the scenario's own seed.
+///
+/// # Errors
+/// As [`obtain_metric`], [`Prepared::run`], [`write_result`].
+pub fn simulate_command(
+    scenario: &Scenario,
+    kind: Option<ControllerKind>,
+    seeds: usize,
+    opts: &CommonOptions,
+) -> Result<(String, ResultsFile), SimError> {
+    let kind = kind.unwrap_or(scenario.controller.kind);
+    let n = seeds.max(1);
+    let out = scenario.dispatch(ScenarioRun {
+        kinds: &[kind],
+        seeds: n,
+        opts,
+        metric_optional: true,
+    })?;
+    let mut report = out.report;
+    let results = ResultsFile {
+        command: opts.command.clone(),
+        seeds: n,
+        threads: rayon::current_num_threads(),
+        scenarios: vec![out.results],
+    };
+    if n > 1 {
+        let _ = writeln!(
+            report,
+            "Monte Carlo over {n} noise realisations (mean ± std):"
+        );
+        report.push_str(&results.text_table());
+    }
+    write_summary(&scenario.output.dir, &results)?;
+    let _ = writeln!(
+        report,
+        "wrote {} files to {}",
+        out.files + 1,
+        scenario.output.dir.display()
+    );
+    Ok((report, results))
+}
+
+/// `ctmpc compare`: the baseline set on each scenario; returns the text report and the
+/// data, writes one overview plot per scenario and controller and `summary.json` (into
+/// the first scenario's output folder). With `results`, also writes the Markdown page
+/// there, headed by `opts.command` (the command that regenerates it).
+///
+/// # Errors
+/// As [`simulate_command`].
+pub fn compare_command(
+    scenarios: &[Scenario],
+    kinds: &[ControllerKind],
+    seeds: usize,
+    opts: &CommonOptions,
+    results: Option<&Path>,
+) -> Result<(String, ResultsFile), SimError> {
+    let mut report = String::new();
+    let n = seeds.max(1);
+    let mut data = ResultsFile {
+        command: opts.command.clone(),
+        seeds: n,
+        threads: rayon::current_num_threads(),
+        scenarios: Vec::new(),
+    };
+    for scenario in scenarios {
+        let out = scenario.dispatch(ScenarioRun {
+            kinds,
+            seeds: n,
+            opts,
+            metric_optional: false,
+        })?;
+        report.push_str(&out.report);
+        data.scenarios.push(out.results);
     }
     report.push('\n');
-    report.push_str(&text_table(&rows));
-    if let Some((path, command)) = results {
-        let mut md = String::new();
-        md.push_str("# Results: the paper's Lotka-Volterra example and baselines\n\n");
-        md.push_str("Generated by a command, never edited by hand. To regenerate:\n\n");
-        let _ = writeln!(md, "```sh\n{command}\n```\n");
-        let n = seeds.max(1);
-        if n > 1 {
-            let _ = writeln!(
-                md,
-                "Mean ± standard deviation over {n} noise realisations (seeds {}..{}); step times are wall-clock per controller call on this machine ({} worker thread(s)).\n",
-                scenarios.first().map_or(0, |s| s.disturbance.seed),
-                scenarios.first().map_or(0, |s| s.disturbance.seed) + n as u64 - 1,
-                rayon::current_num_threads()
-            );
-        } else {
-            md.push_str("One noise realisation (the scenario's seed); step times are wall-clock per controller call.\n\n");
-        }
-        md.push_str(&markdown_table(&rows));
-        md.push_str(
-            "\nSums run over the steps that ran: a run that diverged or left the metric's \
-             domain stopped early, and its sums cover only the steps before (diverged runs, \
-             whose sums are infinite, are left out of the means).\n",
-        );
-        md.push_str("\nReading the table (generated from the numbers above):\n\n");
-        md.push_str(&crate::compare::findings(&rows));
-        md.push_str(
-            "\nChecks of the theory on the scenario's own seed (Cor. cccontroller: \
-             `|x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0|`; eq. shrinking_Rdist: \
-             `d_k <= (1-beta)^(k/2) d_0`; Prop. dd_cc: the L2 ratio against `alpha`). Ratios are \
-             maxima over `k >= 1` of the value over its bound (`<= 1` when the bound holds); \
-             deviations below an absolute 1e-6 are not counted (geodesic accuracy; once \
-             `d_0^2 <= e0_floor` the MPC's plan is the contracting feedback at the feedforward). \
-             `n/a`: the bound is 0 (exact start) or the \
-             forecasts were exact.\n\n",
-        );
-        md.push_str(&checks);
-        md.push_str("\nMetrics:\n\n");
-        for l in metric_lines.lines() {
-            let _ = writeln!(md, "- {l}");
-        }
-        write_text(path, &md)?;
+    report.push_str(&data.text_table());
+    if let Some(first) = scenarios.first() {
+        write_summary(&first.output.dir, &data)?;
+    }
+    if let Some(path) = results {
+        let first_seed = scenarios.first().map_or(0, |s| s.disturbance.seed);
+        write_text(path, &data.markdown(first_seed))?;
         let _ = writeln!(report, "wrote {}", path.display());
     }
-    Ok((report, rows))
+    Ok((report, data))
 }

@@ -7,8 +7,10 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use ctmpc_model::{ForecastModel, Plant};
+
 use crate::scenario::ControllerKind;
-use crate::{Prepared, RunResult, SimError, Summary};
+use crate::{Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
 
 /// Mean and (sample) standard deviation of one column over the runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -75,18 +77,41 @@ pub struct Row {
     pub stop_message: Option<String>,
     /// The steps at which the stopped runs stopped (mean and std), if any stopped.
     pub stopped_at: Option<Stat>,
+    /// Every run's figures, in the order of the seeds (the first is the scenario's own).
+    pub values: Vec<RunValues>,
+    /// The checks of the theory on the scenario's own seed (with a metric).
+    pub theory: Option<TheoryCheck>,
+    /// The forecast model the controller ran with (on the scenario's own seed).
+    pub forecast_model: Option<ForecastModel>,
+}
+
+/// One run of a row: its seed, its figures and how it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunValues {
+    /// The noise seed.
+    pub seed: u64,
+    /// The run's figures (the columns of the table).
+    pub summary: Summary,
+    /// How the run ended.
+    pub outcome: Outcome,
 }
 
 impl Row {
-    fn of(scenario: &str, kind: ControllerKind, results: &[(Summary, Option<String>)]) -> Self {
+    fn of(
+        scenario: &str,
+        kind: ControllerKind,
+        values: Vec<RunValues>,
+        first: Option<(Option<TheoryCheck>, ForecastModel)>,
+    ) -> Self {
         let col = |f: fn(&Summary) -> f64| {
-            Stat::of(&results.iter().map(|(s, _)| f(s)).collect::<Vec<_>>())
+            Stat::of(&values.iter().map(|v| f(&v.summary)).collect::<Vec<_>>())
         };
+        let stopped: Vec<&RunValues> = values.iter().filter(|v| !v.summary.completed).collect();
         Self {
             scenario: scenario.to_string(),
             kind,
-            runs: results.len(),
-            stopped: results.iter().filter(|(s, _)| !s.completed).count(),
+            runs: values.len(),
+            stopped: stopped.len(),
             tracking: col(|s| s.tracking),
             input_energy: col(|s| s.input_energy),
             max_abs_input: col(|s| s.max_abs_input),
@@ -94,16 +119,22 @@ impl Row {
             median_step_time: col(|s| s.median_step_time),
             p95_step_time: col(|s| s.p95_step_time),
             final_error: col(|s| s.final_error),
-            inputs_in_box: results.iter().all(|(s, _)| s.inputs_in_box),
-            stop_message: results.iter().find_map(|(_, m)| m.clone()),
-            stopped_at: {
-                let at: Vec<f64> = results
-                    .iter()
-                    .filter(|(s, _)| !s.completed)
-                    .map(|(s, _)| s.steps as f64)
-                    .collect();
-                (!at.is_empty()).then(|| Stat::of(&at))
-            },
+            inputs_in_box: values.iter().all(|v| v.summary.inputs_in_box),
+            stop_message: values.iter().find_map(|v| match &v.outcome {
+                Outcome::Stopped { message, .. } => Some(message.clone()),
+                Outcome::Completed => None,
+            }),
+            stopped_at: (!stopped.is_empty()).then(|| {
+                Stat::of(
+                    &stopped
+                        .iter()
+                        .map(|v| v.summary.steps as f64)
+                        .collect::<Vec<_>>(),
+                )
+            }),
+            values,
+            theory: first.and_then(|(t, _)| t),
+            forecast_model: first.map(|(_, m)| m),
         }
     }
 }
@@ -126,10 +157,9 @@ pub fn progress_bar(len: u64, message: &str, hidden: bool) -> ProgressBar {
     bar
 }
 
-/// The seeds of a Monte Carlo of `count` realisations: the scenario's seed, then the
-/// following ones.
-pub fn seeds(prepared: &Prepared, count: usize) -> Vec<u64> {
-    let base = prepared.scenario.disturbance.seed;
+/// The seeds of a Monte Carlo of `count` realisations: the scenario's seed `base`, then
+/// the following ones.
+pub fn seeds(base: u64, count: usize) -> Vec<u64> {
     (0..count.max(1) as u64)
         .map(|i| base.wrapping_add(i))
         .collect()
@@ -143,19 +173,22 @@ pub fn seeds(prepared: &Prepared, count: usize) -> Vec<u64> {
 ///
 /// # Errors
 /// The first error of [`Prepared::run`].
-pub fn compare(
-    prepared: &Prepared,
+pub fn compare<Pl, const N: usize, const M: usize, const P: usize>(
+    prepared: &Prepared<Pl, N, M, P>,
     kinds: &[ControllerKind],
     seed_count: usize,
     progress: &ProgressBar,
-) -> Result<(Vec<Row>, Vec<RunResult>), SimError> {
-    let seeds = seeds(prepared, seed_count);
+) -> Result<(Vec<Row>, Vec<RunResult<N, M, P>>), SimError>
+where
+    Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+{
+    let seeds = seeds(prepared.scenario.disturbance.seed, seed_count);
     let jobs: Vec<(usize, ControllerKind, u64)> = kinds
         .iter()
         .enumerate()
         .flat_map(|(i, &k)| seeds.iter().map(move |&s| (i, k, s)))
         .collect();
-    let results: Vec<Result<(usize, u64, RunResult), SimError>> = jobs
+    let results: Vec<Result<(usize, u64, RunResult<N, M, P>), SimError>> = jobs
         .par_iter()
         .map(|&(i, kind, seed)| {
             prepared
@@ -163,23 +196,31 @@ pub fn compare(
                 .map(|r| (i, seed, r))
         })
         .collect();
-    let mut per_kind: Vec<Vec<(Summary, Option<String>)>> = vec![Vec::new(); kinds.len()];
-    let mut firsts: Vec<Option<RunResult>> = vec![None; kinds.len()];
+    let mut per_kind: Vec<Vec<RunValues>> = vec![Vec::new(); kinds.len()];
+    let mut firsts: Vec<Option<RunResult<N, M, P>>> = (0..kinds.len()).map(|_| None).collect();
     for r in results {
         let (i, seed, result) = r?;
-        let msg = match &result.run.outcome {
-            crate::Outcome::Completed => None,
-            crate::Outcome::Stopped { message, .. } => Some(message.clone()),
-        };
-        per_kind[i].push((result.summary, msg));
+        per_kind[i].push(RunValues {
+            seed,
+            summary: result.summary,
+            outcome: result.run.outcome.clone(),
+        });
         if seed == seeds[0] {
             firsts[i] = Some(result);
         }
     }
     let rows = kinds
         .iter()
-        .zip(&per_kind)
-        .map(|(&k, res)| Row::of(&prepared.scenario.name, k, res))
+        .zip(per_kind)
+        .zip(&firsts)
+        .map(|((&k, values), first)| {
+            Row::of(
+                &prepared.scenario.name,
+                k,
+                values,
+                first.as_ref().map(|f| (f.theory, f.run.forecast_model)),
+            )
+        })
         .collect();
     Ok((rows, firsts.into_iter().flatten().collect()))
 }
@@ -331,6 +372,41 @@ pub fn text_table(rows: &[Row]) -> String {
         s.push('\n');
     }
     s
+}
+
+/// The checks of the theory (scenario's own seed) as a Markdown table, one line per
+/// metric-based controller.
+pub fn checks_table(rows: &[Row]) -> String {
+    let mut checks = String::from(
+        "| scenario | controller | forecast | max_k \\|x_k - x*_k\\| / bound | violations | max_k d_k / ((1-beta)^(k/2) d_0) | violations | sum\\|x - x*\\| / sum\\|nu - nu_hat\\| | alpha |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let num = |v: f64| {
+        if v.is_nan() {
+            "n/a".to_string()
+        } else {
+            format!("{v:.3}")
+        }
+    };
+    for r in rows {
+        let (Some(t), true, Some(model)) = (&r.theory, r.kind.needs_metric(), r.forecast_model)
+        else {
+            continue;
+        };
+        let _ = writeln!(
+            checks,
+            "| {} | {} | {:?} | {} | {} | {} | {} | {} | {} |",
+            r.scenario,
+            r.kind.as_str(),
+            model,
+            num(t.euclidean_bound_ratio),
+            t.euclidean_violations,
+            num(t.distance_bound_ratio),
+            t.distance_violations,
+            num(t.l2_ratio),
+            t.alpha.map_or("n/a".into(), |a| format!("{a:.4}")),
+        );
+    }
+    checks
 }
 
 /// Sentences that read the table: per scenario, the input energy of CCMPC against the

@@ -15,12 +15,13 @@ pub trait DistanceMeasure<const N: usize>: Send {
     /// A short name for records.
     fn name(&self) -> &str;
 
-    /// `d(x, x_ref)`.
+    /// `d(x, x*)`, arguments in the order of the whole library: the reference `x_star`
+    /// first, then the state `x`.
     ///
     /// # Errors
     /// A message when the distance cannot be computed (point outside the metric's
     /// domain, solver failure); the runner records it and writes `NaN`.
-    fn distance(&mut self, x: &SVector<f64, N>, x_ref: &SVector<f64, N>) -> Result<f64, String>;
+    fn distance(&mut self, x_star: &SVector<f64, N>, x: &SVector<f64, N>) -> Result<f64, String>;
 }
 
 /// The Euclidean distance `|x - x*|`.
@@ -31,8 +32,8 @@ impl<const N: usize> DistanceMeasure<N> for Euclidean {
     fn name(&self) -> &str {
         "euclidean"
     }
-    fn distance(&mut self, x: &SVector<f64, N>, x_ref: &SVector<f64, N>) -> Result<f64, String> {
-        Ok((x - x_ref).norm())
+    fn distance(&mut self, x_star: &SVector<f64, N>, x: &SVector<f64, N>) -> Result<f64, String> {
+        Ok((x - x_star).norm())
     }
 }
 
@@ -83,11 +84,11 @@ impl<const N: usize, Mt: RiemannianMetric<N>> DistanceMeasure<N> for StraightLin
     fn name(&self) -> &str {
         "straight_line_length"
     }
-    fn distance(&mut self, x: &SVector<f64, N>, x_ref: &SVector<f64, N>) -> Result<f64, String> {
-        let dx = x - x_ref;
+    fn distance(&mut self, x_star: &SVector<f64, N>, x: &SVector<f64, N>) -> Result<f64, String> {
+        let dx = x - x_star;
         let mut len = 0.0;
         for (s, w) in GAUSS_LEGENDRE_8 {
-            let c = x_ref + dx * s;
+            let c = x_star + dx * s;
             let m = self.metric.m(&c).map_err(|e| e.to_string())?;
             len += w * (dx.dot(&(m * dx))).max(0.0).sqrt();
         }
@@ -129,9 +130,9 @@ impl<Mt: RiemannianMetric<N>, const N: usize> DistanceMeasure<N> for GeodesicDis
     fn name(&self) -> &str {
         "geodesic"
     }
-    fn distance(&mut self, x: &SVector<f64, N>, x_ref: &SVector<f64, N>) -> Result<f64, String> {
+    fn distance(&mut self, x_star: &SVector<f64, N>, x: &SVector<f64, N>) -> Result<f64, String> {
         self.solver
-            .solve(&self.metric, x_ref, x, WarmStart::Cold)
+            .solve(&self.metric, x_star, x, WarmStart::Cold)
             .map(|r| r.distance)
             .map_err(|e| e.to_string())
     }
@@ -162,7 +163,7 @@ mod tests {
         let dx = x - xr;
         let m = w.try_inverse().unwrap();
         let exact = dx.dot(&(m * dx)).sqrt();
-        let got = d.distance(&x, &xr).unwrap();
+        let got = d.distance(&xr, &x).unwrap();
         assert!((got - exact).abs() < 1e-12, "{got} vs {exact}");
     }
 }

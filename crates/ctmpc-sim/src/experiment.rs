@@ -8,16 +8,12 @@ use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use ctmpc_mpc::{CcMpc, FeedbackController, ForecastUse, GeodesicOracle, InputEnergy, MpcSettings};
-
-use crate::scenario::ControllerKind;
-use crate::{
-    simulate, Controller, FeedbackFf, GeodesicDistance, MpcController, OpenLoop, Run, RunSetup,
-    Scenario, ScenarioPlant, SimError, Summary, TheoryCheck,
+use ctmpc_mpc::{
+    CcMpc, Controller, FeedbackController, FeedbackOptions, GeodesicOracle, InputEnergy, OpenLoop,
 };
 
-/// The metric every scenario-driven controller and distance uses (`N = 2`, `M = 1`).
-pub type ScenarioMetric = Metric<2, 1>;
+use crate::scenario::ControllerKind;
+use crate::{simulate, GeodesicDistance, Run, RunSetup, Scenario, SimError, Summary, TheoryCheck};
 
 /// Where a metric came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,8 +38,13 @@ pub enum MetricOrigin {
 /// file whose `beta` differs from `metric.beta` is [`SimError::Invalid`]), and the
 /// synthesis errors of the metric layer (infeasible, not certified, ...), which say what
 /// to relax.
-pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigin), SimError> {
-    let plant = scenario.plant()?;
+pub fn obtain_metric<Pl, const N: usize, const M: usize, const P: usize>(
+    scenario: &Scenario,
+    plant: &Pl,
+) -> Result<(Metric<N, M>, MetricOrigin), SimError>
+where
+    Pl: Plant<N, M, P>,
+{
     if let Some(file) = &scenario.metric.file {
         let path = if file.is_absolute() {
             file.clone()
@@ -52,15 +53,15 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
         };
         let text = std::fs::read_to_string(&path).map_err(|e| SimError::io("read", &path, e))?;
         let metric = if scenario.metric.allow_unproven {
-            let m = Metric::<2, 1>::from_json_unproven(&text)?;
+            let m = Metric::<N, M>::from_json_unproven(&text)?;
             if let Err(e) = m.check_proof_record() {
                 log::warn!("using the unproven metric `{}`: {e}", path.display());
             }
-            check_covers(&m, &plant, &path, false)?;
+            check_covers(&m, plant, &path, false)?;
             m
         } else {
-            let m = Metric::<2, 1>::from_json(&text)?;
-            check_covers(&m, &plant, &path, true)?;
+            let m = Metric::<N, M>::from_json(&text)?;
+            check_covers(&m, plant, &path, true)?;
             m
         };
         if (metric.beta - scenario.metric.beta).abs() > 1e-12 {
@@ -84,7 +85,7 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
         ));
     }
     let t0 = std::time::Instant::now();
-    let metric = synthesize(&plant, &settings)?;
+    let metric = synthesize(plant, &settings)?;
     Ok((
         metric,
         MetricOrigin::Synthesised {
@@ -96,12 +97,15 @@ pub fn obtain_metric(scenario: &Scenario) -> Result<(ScenarioMetric, MetricOrigi
 /// A metric file is usable for a plant only if its domain covers the plant's state box and
 /// (with `check_proof`) its proof is for that plant and covers its state, input and
 /// exogenous boxes.
-fn check_covers(
-    metric: &ScenarioMetric,
-    plant: &ScenarioPlant,
+fn check_covers<Pl, const N: usize, const M: usize, const P: usize>(
+    metric: &Metric<N, M>,
+    plant: &Pl,
     path: &std::path::Path,
     check_proof: bool,
-) -> Result<(), SimError> {
+) -> Result<(), SimError>
+where
+    Pl: Plant<N, M, P>,
+{
     let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
     let dom = metric.domain;
     if !dom.covers(&x) {
@@ -152,32 +156,38 @@ fn check_covers(
     }
 }
 
-/// A scenario made ready to run: plant, initial state, reference and metric.
+/// A scenario made ready to run: plant, initial state, reference and metric, for a plant
+/// `Pl` with `N` states, `M` inputs and `P` exogenous inputs.
 #[derive(Debug, Clone)]
-pub struct Prepared {
+pub struct Prepared<Pl, const N: usize, const M: usize, const P: usize> {
     /// The scenario.
     pub scenario: Scenario,
     /// Its plant.
-    pub plant: ScenarioPlant,
+    pub plant: Pl,
     /// `x_0`.
-    pub x0: SVector<f64, 2>,
+    pub x0: SVector<f64, N>,
     /// The reference over `T + N + 1` states.
-    pub reference: Trajectory<2, 1, 1>,
+    pub reference: Trajectory<N, M, P>,
     /// The metric (absent when only metric-free controllers are run).
-    pub metric: Option<ScenarioMetric>,
+    pub metric: Option<Metric<N, M>>,
 }
 
-impl Prepared {
-    /// Prepare a scenario: build the plant, the reference over `T + N` steps, and take the
+impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
+where
+    Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+{
+    /// Prepare a scenario for its plant: the reference over `T + N` steps, and take the
     /// given metric.
     ///
     /// # Errors
-    /// The errors of [`Scenario::plant`], [`Scenario::initial_state`],
-    /// [`Scenario::reference`].
-    pub fn new(scenario: Scenario, metric: Option<ScenarioMetric>) -> Result<Self, SimError> {
-        let plant = scenario.plant()?;
+    /// The errors of [`Scenario::initial_state`] and [`Scenario::reference`].
+    pub fn new(
+        scenario: Scenario,
+        plant: Pl,
+        metric: Option<Metric<N, M>>,
+    ) -> Result<Self, SimError> {
         let x0 = scenario.initial_state()?;
-        let reference = scenario.reference(scenario.steps + scenario.controller.horizon)?;
+        let reference = scenario.reference(&plant, scenario.steps + scenario.controller.horizon)?;
         Ok(Self {
             scenario,
             plant,
@@ -191,7 +201,7 @@ impl Prepared {
     ///
     /// # Errors
     /// [`SimError::Unavailable`].
-    pub fn metric(&self, who: ControllerKind) -> Result<&ScenarioMetric, SimError> {
+    pub fn metric(&self, who: ControllerKind) -> Result<&Metric<N, M>, SimError> {
         self.metric.as_ref().ok_or_else(|| SimError::Unavailable {
             what: format!("controller `{}`", who.as_str()),
             reason: "it needs a contraction metric; give [metric] settings or a metric file".into(),
@@ -207,7 +217,8 @@ impl Prepared {
         }
     }
 
-    /// Build a controller of the given kind with the scenario's settings.
+    /// Build a controller of the given kind with the scenario's settings (wiring only:
+    /// every controller is the MPC layer's).
     ///
     /// # Errors
     /// [`SimError::Unavailable`] when the kind needs a metric and there is none, or a
@@ -215,48 +226,35 @@ impl Prepared {
     pub fn controller(
         &self,
         kind: ControllerKind,
-    ) -> Result<Box<dyn Controller<2, 1, 1>>, SimError> {
+    ) -> Result<Box<dyn Controller<N, M, P> + Send>, SimError> {
         let c = &self.scenario.controller;
         Ok(match kind {
             ControllerKind::OpenLoop => Box::new(OpenLoop),
             ControllerKind::FeedbackFf => {
                 let metric = self.metric(kind)?.clone();
-                if c.saturate {
-                    // The MPC layer's baseline: the same feedback as the CCMPC's fallback.
-                    let oracle = GeodesicOracle::<2, 1>::new(c.geodesic)?;
-                    Box::new(MpcController::new(FeedbackController::new(
-                        self.plant, metric, oracle, true, c.verify,
-                    )?))
-                } else {
-                    Box::new(FeedbackFf::new(
-                        self.plant, metric, c.geodesic, true, false,
-                    )?)
-                }
+                let oracle = GeodesicOracle::<N, M>::new(c.geodesic)?;
+                let options = FeedbackOptions {
+                    compensate: true,
+                    saturate: c.saturate,
+                    verify: c.verify,
+                };
+                Box::new(FeedbackController::new(
+                    self.plant.clone(),
+                    metric,
+                    oracle,
+                    options,
+                )?)
             }
             ControllerKind::Ccmpc | ControllerKind::CcmpcHold | ControllerKind::Empc => {
                 let metric = self.metric(kind)?.clone();
-                let mut settings = MpcSettings {
-                    horizon: c.horizon,
-                    contraction: kind != ControllerKind::Empc,
-                    forecast_use: if kind == ControllerKind::CcmpcHold {
-                        ForecastUse::HoldMeasurement
-                    } else {
-                        ForecastUse::Forecast
-                    },
-                    kkt_tolerance: c.tolerance,
-                    verify: c.verify,
-                    ..MpcSettings::default()
-                };
-                if let Some(it) = c.max_iterations {
-                    settings.max_iterations = it;
-                }
-                if c.time_budget.is_some() {
-                    settings.time_budget = c.time_budget;
-                }
-                let oracle = GeodesicOracle::<2, 1>::new(c.geodesic)?;
-                let mut mpc = CcMpc::new(self.plant, metric, InputEnergy, oracle, settings)?;
+                let mut mpc = CcMpc::with_geodesics(
+                    self.plant.clone(),
+                    metric,
+                    InputEnergy,
+                    c.mpc_settings(kind),
+                )?;
                 mpc.set_name(kind.as_str());
-                Box::new(MpcController::new(mpc))
+                Box::new(mpc)
             }
         })
     }
@@ -265,7 +263,7 @@ impl Prepared {
     ///
     /// # Errors
     /// As [`Scenario::realise`].
-    pub fn realise(&self, seed: Option<u64>) -> Result<Realisation<1>, SimError> {
+    pub fn realise(&self, seed: Option<u64>) -> Result<Realisation<P>, SimError> {
         self.scenario
             .realise(self.scenario.steps + self.scenario.controller.horizon, seed)
     }
@@ -279,7 +277,7 @@ impl Prepared {
         kind: ControllerKind,
         seed: Option<u64>,
         progress: Option<&indicatif::ProgressBar>,
-    ) -> Result<RunResult, SimError> {
+    ) -> Result<RunResult<N, M, P>, SimError> {
         let realisation = self.realise(seed)?;
         let mut controller = self.controller(kind)?;
         let setup = RunSetup {
@@ -322,11 +320,11 @@ impl Prepared {
 
 /// One run with its summary and checks.
 #[derive(Debug, Clone)]
-pub struct RunResult {
+pub struct RunResult<const N: usize, const M: usize, const P: usize> {
     /// The controller kind.
     pub kind: ControllerKind,
     /// The record.
-    pub run: Run<2, 1, 1>,
+    pub run: Run<N, M, P>,
     /// The table columns.
     pub summary: Summary,
     /// The checks of the theory (with a metric).

@@ -23,10 +23,13 @@
 //! `sum |x - x*| / sum |nu - nu_hat|` against `alpha` (Prop. dd_cc, eq. bounded dist
 //! response).
 //!
-//! Scenarios are TOML files ([`Scenario`]); any controller implements the small
-//! [`Controller`] trait (the MPC layer's controllers through [`MpcController`]); plots are
-//! drawn with plotters ([`plot`]); the commands of the `ctmpc` binary are library functions
-//! in [`app`]; the comparison table and its Monte Carlo are in [`compare`].
+//! Scenarios are TOML files ([`Scenario`]); [`Scenario::dispatch`] maps the plant a
+//! scenario names to its type, so every command runs generically over `N, M, P`. The
+//! controllers are the MPC layer's ([`Controller`], re-exported: this crate has no
+//! controller code of its own, only wiring); plots are drawn with plotters ([`plot`]); the
+//! commands of the `ctmpc` binary are library functions in [`app`]; the comparison table
+//! and its Monte Carlo are in [`compare`], and the data behind every table
+//! (`summary.json`) in [`results`].
 //!
 //! # Example
 //! ```
@@ -56,27 +59,22 @@
 
 pub mod app;
 pub mod compare;
-mod controller;
 mod distance;
 mod error;
 pub mod experiment;
-mod feedback;
-mod mpc;
 pub mod output;
 pub mod plot;
+pub mod results;
 mod runner;
 pub mod scenario;
 pub mod series;
 mod summary;
 
-pub use controller::{
-    feedforward_input, Controller, ControllerFailure, Decision, OpenLoop, StepContext,
-};
+pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
-pub use experiment::{obtain_metric, MetricOrigin, Prepared, RunResult, ScenarioMetric};
-pub use feedback::FeedbackFf;
-pub use mpc::{status_name, MpcController};
+pub use experiment::{obtain_metric, MetricOrigin, Prepared, RunResult};
+pub use results::{ResultsFile, ScenarioResults};
 pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
-pub use scenario::{ControllerKind, Scenario, ScenarioPlant};
+pub use scenario::{ControllerKind, PlantRunner, Scenario};
 pub use summary::{quantile, Summary, TheoryCheck};

@@ -9,7 +9,8 @@ use crate::{Run, SimError};
 ///
 /// Columns: `k`, `x1..xN`, `xref1..xrefN`, `u1..uM`, `uref1..urefM`, `nu1..nuP` (actual,
 /// measured), `nu_det1..` (deterministic part), `nu_pred1..` (one-step-ahead forecast),
-/// `distance`, `error_norm`, `status`, `fallback`, `iterations`, `kkt_residual`,
+/// `distance`, `error_norm`, `status` (of the horizon problem), `applied` (which input),
+/// `fallback`, `iterations`, `kkt_residual`,
 /// `contraction_residual`, `step_time_s`,
 /// `state_in_box`, `input_in_box`, `note`.
 pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> String {
@@ -27,7 +28,7 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
             let _ = write!(s, ",{prefix}{i}");
         }
     }
-    s.push_str(",distance,error_norm,status,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,note\n");
+    s.push_str(",distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,note\n");
     for r in &run.steps {
         let _ = write!(s, "{}", r.k);
         let cols = r
@@ -49,10 +50,11 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
             .replace([',', '\n', '"'], " ");
         let _ = writeln!(
             s,
-            ",{:e},{:e},{},{},{},{:e},{:e},{:e},{},{},{}",
+            ",{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{}",
             r.distance,
             r.error_norm,
             r.status,
+            r.applied.as_str(),
             r.fallback,
             r.iterations,
             r.kkt_residual,

@@ -11,16 +11,18 @@
 //! ```
 //!
 //! The record is allocated once before the loop (`T` steps and `T H` forecast values), so
-//! the loop itself does not touch the heap unless a controller reports a note.
+//! the loop itself does not touch the heap unless a step falls back because of an error
+//! (whose cause becomes the step's note) or a distance fails.
 
-use std::borrow::Cow;
 use std::time::Instant;
 
 use ctmpc_model::{Forecast, ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use crate::{Controller, DistanceMeasure, SimError, StepContext};
+use ctmpc_mpc::{Applied, Controller, Status, StepInput};
+
+use crate::{DistanceMeasure, SimError};
 
 /// Everything a closed-loop run needs besides the controller.
 #[derive(Debug, Clone, Copy)]
@@ -71,9 +73,11 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub state_in_box: bool,
     /// Whether `u_k` lies in the plant's input box.
     pub input_in_box: bool,
-    /// The controller's status.
-    pub status: Cow<'static, str>,
-    /// Whether `u_k` was a fallback input.
+    /// The status of the controller's horizon problem.
+    pub status: Status,
+    /// Which input the controller applied (and so why).
+    pub applied: Applied,
+    /// Whether `u_k` was a fallback input (`applied == Applied::Fallback`).
     pub fallback: bool,
     /// Solver iterations.
     pub iterations: usize,
@@ -168,9 +172,9 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
 /// Run the closed loop of `setup` with `controller`, recording `d(x_k, x*_k)` by
 /// `distance`. `progress` is ticked once per step.
 ///
-/// A controller failure with a fallback input continues on that input (the step is
-/// recorded as a fallback step with the failure's message); one without a fallback ends
-/// the run with [`Outcome::Stopped`], as does a plant step that is not finite. Those are
+/// A step on which the controller fell back is recorded as a fallback step (with the
+/// cause, when an error was behind it); a controller error ends the run with
+/// [`Outcome::Stopped`], as does a plant step that is not finite. Those are
 /// outcomes, not errors: the record up to that step is returned.
 ///
 /// # Errors
@@ -245,52 +249,32 @@ where
             .forecast_model
             .forecast(k, h, setup.realisation, &mut forecast)?;
         let xr = setup.reference.states[k];
-        let ctx = StepContext {
-            k,
-            state: &x,
-            forecast: &forecast,
-            reference_states: &setup.reference.states[k..=k + h],
-            reference_inputs: &setup.reference.inputs[k..k + h],
-            reference_exogenous: &setup.reference.exogenous[k..k + h],
-        };
+        let input = StepInput::new(k, &x, &forecast, &setup.reference.states[k..=k + h])
+            .with_reference_inputs(&setup.reference.inputs[k..k + h]);
         let t0 = Instant::now();
-        let result = controller.step(&ctx);
+        let result = controller.step(&input);
         let step_time = t0.elapsed().as_secs_f64();
-        let (u, status, fallback, iterations, kkt, contraction, mut note) = match result {
-            Ok(d) => (
-                d.u,
-                d.status,
-                d.fallback,
-                d.iterations,
-                d.kkt_residual,
-                d.contraction_residual,
-                d.note,
-            ),
-            Err(failure) => match failure.fallback {
-                Some(u) => (
-                    u,
-                    "failed_fallback",
-                    true,
-                    0,
-                    f64::NAN,
-                    f64::NAN,
-                    Some(failure.message),
-                ),
-                None => {
-                    outcome = Outcome::Stopped {
-                        step: k,
-                        message: format!(
-                            "controller `{}` failed at step {k}: {}",
-                            controller.name(),
-                            failure.message
-                        ),
-                    };
-                    break;
-                }
-            },
+        let (u, report) = match result {
+            Ok(step) => step,
+            Err(e) => {
+                outcome = Outcome::Stopped {
+                    step: k,
+                    message: format!("controller `{}` failed at step {k}: {e}", controller.name()),
+                };
+                break;
+            }
+        };
+        let fallback = report.applied == Applied::Fallback;
+        // The cause of a fallback, when an error was behind it (allocates only then).
+        let mut note = if fallback {
+            controller
+                .fallback_cause()
+                .map(|e| format!("fallback ({}): {e}", report.status))
+        } else {
+            None
         };
         let nu = setup.realisation.actual[k];
-        let d = match distance.distance(&x, &xr) {
+        let d = match distance.distance(&xr, &x) {
             Ok(d) => d,
             Err(msg) => {
                 note = Some(match note {
@@ -313,11 +297,12 @@ where
             error_norm: (x - xr).norm(),
             state_in_box: xb.contains(&x),
             input_in_box: ub.contains(&u),
-            status: Cow::Borrowed(status),
+            status: report.status,
+            applied: report.applied,
             fallback,
-            iterations,
-            kkt_residual: kkt,
-            contraction_residual: contraction,
+            iterations: report.iterations,
+            kkt_residual: report.kkt_residual,
+            contraction_residual: report.max_contraction_residual,
             step_time,
             note,
         });
@@ -344,7 +329,7 @@ where
     }
     let final_reference = setup.reference.states[steps.len()];
     let final_distance = if outcome == Outcome::Completed {
-        distance.distance(&x, &final_reference).unwrap_or(f64::NAN)
+        distance.distance(&final_reference, &x).unwrap_or(f64::NAN)
     } else {
         f64::NAN
     };

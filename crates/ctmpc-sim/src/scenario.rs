@@ -25,7 +25,11 @@
 //!
 //! [controller]
 //! kind = "ccmpc"                   # ccmpc | ccmpc_hold | empc | feedback_ff | open_loop
-//! horizon = 5                      # N
+//! horizon = 5                      # N; every key of ctmpc_mpc::MpcSettings may be given
+//! # tolerance = 1e-6               # (kkt_tolerance), max_iterations, time_budget, ...
+//! # saturate = true                # the feedback baseline saturates to U
+//! # [controller.sqp]               # SqpSettings (armijo, max_backtracks, ...)
+//! # [controller.qp]                # QpSettings (tolerance, max_iterations, ...)
 //! # [controller.geodesic]          # the controllers' geodesic solver (GeodesicSettings)
 //! # degree = 10
 //!
@@ -52,10 +56,11 @@ use std::path::{Path, PathBuf};
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
-    BoxSet, Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Real, Realisation,
-    Signal, Trajectory,
+    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Realisation, Signal,
+    Trajectory,
 };
-use nalgebra::{SMatrix, SVector};
+use ctmpc_mpc::{ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
+use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 use crate::series::CsvSource;
@@ -266,43 +271,106 @@ impl ControllerKind {
 }
 
 /// `[controller]`: the controller and its settings.
+///
+/// Besides `kind` and `saturate`, the keys are the fields of the MPC layer's
+/// [`MpcSettings`] (`tolerance` is its `kkt_tolerance`), with its defaults, mapped onto it
+/// by [`ControllerSection::mpc_settings`] and checked by its one validation
+/// ([`MpcSettings::validate`]); `contraction` and `forecast_use` follow from `kind`. The
+/// distance the reports and theory checks measure keeps the default geodesic settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
     /// Which controller.
     pub kind: ControllerKind,
-    /// The prediction horizon `N` (5 in the paper).
-    #[serde(default = "default_horizon")]
-    pub horizon: usize,
-    /// The NLP's KKT tolerance (default `1e-6`).
-    #[serde(default = "default_tolerance")]
-    pub tolerance: f64,
-    /// The NLP's iteration cap per step (default: the MPC layer's).
-    #[serde(default)]
-    pub max_iterations: Option<usize>,
-    /// Wall-clock budget of one MPC step in seconds (default: the MPC layer's, 0.05 s);
-    /// past it the step falls back to the contracting feedback.
-    #[serde(default)]
-    pub time_budget: Option<f64>,
-    /// Verify the contraction constraints at the applied input by fresh geodesic solves
-    /// (default `true`; reported per step by the MPC layer).
-    #[serde(default = "yes")]
-    pub verify: bool,
     /// Saturate the feedback controller's input to the input box (default `true`).
     #[serde(default = "yes")]
     pub saturate: bool,
-    /// The controllers' geodesic solver (`[controller.geodesic]`: `degree`, `nodes`,
-    /// tolerances, ...; every key optional, default the geodesic layer's). The distance
-    /// the reports and theory checks measure keeps the default settings.
+    /// The prediction horizon `N` (5 in the paper); [`MpcSettings::horizon`].
+    #[serde(default = "defaults::horizon")]
+    pub horizon: usize,
+    /// The NLP's KKT tolerance (default `1e-6`); [`MpcSettings::kkt_tolerance`].
+    #[serde(default = "defaults::tolerance", alias = "kkt_tolerance")]
+    pub tolerance: f64,
+    /// The NLP's iteration cap per step (default 25); [`MpcSettings::max_iterations`].
+    #[serde(default = "defaults::max_iterations")]
+    pub max_iterations: usize,
+    /// Wall-clock budget of one MPC step in seconds (default 0.05 s); past it the step
+    /// falls back to the contracting feedback. [`MpcSettings::time_budget`].
+    #[serde(default = "defaults::time_budget")]
+    pub time_budget: Option<f64>,
+    /// The on-reference floor of `E_0` (default `1e-8`); [`MpcSettings::e0_floor`].
+    #[serde(default = "defaults::e0_floor")]
+    pub e0_floor: f64,
+    /// Verify the contraction constraints at the applied input by fresh geodesic solves
+    /// (default `true`); [`MpcSettings::verify`].
+    #[serde(default = "yes")]
+    pub verify: bool,
+    /// The contraction rate of eq. cc_predH (default: the metric's);
+    /// [`MpcSettings::beta`].
+    #[serde(default)]
+    pub beta: Option<f64>,
+    /// Impose the linearised state box (default `true`);
+    /// [`MpcSettings::state_constraints`].
+    #[serde(default = "yes")]
+    pub state_constraints: bool,
+    /// `[controller.sqp]`: the SQP's constants ([`ctmpc_mpc::SqpSettings`]).
+    #[serde(default)]
+    pub sqp: SqpSettings,
+    /// `[controller.qp]`: the QP solver's constants ([`ctmpc_mpc::QpSettings`]).
+    #[serde(default)]
+    pub qp: QpSettings,
+    /// `[controller.geodesic]`: the controllers' geodesic solver (`degree`, `nodes`,
+    /// tolerances, ...; every key optional, default the geodesic layer's).
     #[serde(default)]
     pub geodesic: GeodesicSettings,
 }
 
-fn default_horizon() -> usize {
-    5
+/// The defaults of `[controller]`: the MPC layer's.
+mod defaults {
+    use ctmpc_mpc::MpcSettings;
+
+    pub(super) fn horizon() -> usize {
+        MpcSettings::default().horizon
+    }
+    pub(super) fn tolerance() -> f64 {
+        MpcSettings::default().kkt_tolerance
+    }
+    pub(super) fn max_iterations() -> usize {
+        MpcSettings::default().max_iterations
+    }
+    pub(super) fn time_budget() -> Option<f64> {
+        MpcSettings::default().time_budget
+    }
+    pub(super) fn e0_floor() -> f64 {
+        MpcSettings::default().e0_floor
+    }
 }
-fn default_tolerance() -> f64 {
-    1e-6
+
+impl ControllerSection {
+    /// The MPC settings for a controller kind: this section's values, with
+    /// `contraction` and `forecast_use` as the kind says. (A struct literal without
+    /// defaults: a new MPC setting must be mapped here.)
+    pub fn mpc_settings(&self, kind: ControllerKind) -> MpcSettings {
+        MpcSettings {
+            horizon: self.horizon,
+            beta: self.beta,
+            contraction: kind != ControllerKind::Empc,
+            state_constraints: self.state_constraints,
+            forecast_use: if kind == ControllerKind::CcmpcHold {
+                ForecastUse::HoldMeasurement
+            } else {
+                ForecastUse::Forecast
+            },
+            kkt_tolerance: self.tolerance,
+            max_iterations: self.max_iterations,
+            time_budget: self.time_budget,
+            e0_floor: self.e0_floor,
+            verify: self.verify,
+            sqp: self.sqp,
+            qp: self.qp,
+            geodesic: self.geodesic,
+        }
+    }
 }
 
 /// `[disturbance]`: the actual exogenous input `nu_k`, one channel per exogenous input.
@@ -477,10 +545,6 @@ impl Scenario {
         if self.steps == 0 {
             return Err(SimError::invalid("steps", "must be at least 1"));
         }
-        self.controller
-            .geodesic
-            .validate()
-            .map_err(|e| SimError::invalid("controller.geodesic", e.to_string()))?;
         if self.name.trim().is_empty()
             || self
                 .name
@@ -514,9 +578,8 @@ impl Scenario {
             }
             _ => {}
         }
-        // Both plant kinds are Plant<2, 1, 1>; the parameters are checked here.
-        self.plant()?;
-        let (n, m, p) = (2usize, 1usize, 1usize);
+        // The plant's parameters are checked here, and its dimensions come from its type.
+        let (n, m, p) = self.dispatch(Dimensions)?;
         dim("initial.state", n, self.initial.state.len())?;
         dim("reference.start", n, self.reference.start.len())?;
         if !self.reference.input.is_empty() {
@@ -570,33 +633,21 @@ impl Scenario {
             .settings(self.plant.kind)
             .validate()
             .map_err(|e| SimError::invalid("metric.synthesis", e.to_string()))?;
-        let c = &self.controller;
-        if c.horizon == 0 {
-            return Err(SimError::invalid(
-                "controller.horizon",
-                "must be at least 1",
-            ));
-        }
-        if !(c.tolerance.is_finite() && c.tolerance > 0.0) {
-            return Err(SimError::invalid(
-                "controller.tolerance",
-                format!("= {} must be finite and positive", c.tolerance),
-            ));
-        }
-        if let Some(t) = c.time_budget {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(SimError::invalid(
-                    "controller.time_budget",
-                    format!("= {t} must be finite and positive (seconds)"),
-                ));
-            }
-        }
-        if c.max_iterations == Some(0) {
-            return Err(SimError::invalid(
-                "controller.max_iterations",
-                "must be at least 1",
-            ));
-        }
+        self.controller
+            .mpc_settings(self.controller.kind)
+            .validate()
+            .map_err(|e| match e {
+                MpcError::InvalidSettings { name, .. } => {
+                    let key = if name == "kkt_tolerance" {
+                        "tolerance"
+                    } else {
+                        name
+                    };
+                    SimError::invalid(format!("controller.{key}"), e.to_string())
+                }
+                MpcError::Geodesic(_) => SimError::invalid("controller.geodesic", e.to_string()),
+                other => SimError::invalid("controller", other.to_string()),
+            })?;
         dim("disturbance.channels", p, self.disturbance.channels.len())?;
         for (i, ch) in self.disturbance.channels.iter().enumerate() {
             let key = format!("disturbance.channels[{i}]");
@@ -628,61 +679,93 @@ impl Scenario {
         Ok(())
     }
 
-    /// The plant, with its parameters checked.
+    /// The Lotka-Volterra plant of a `plant.kind = "lotka_volterra"` scenario, with its
+    /// parameters checked.
     ///
     /// # Errors
-    /// [`SimError::Model`] for invalid parameters.
-    pub fn plant(&self) -> Result<ScenarioPlant, SimError> {
-        Ok(match self.plant.kind {
-            PlantKind::LotkaVolterra => {
-                let p = self.plant.lotka_volterra.unwrap_or_default();
-                p.validate()?;
-                ScenarioPlant::LotkaVolterra(p)
-            }
-            PlantKind::Cstr => {
-                let p = self.plant.cstr.unwrap_or_default();
-                p.validate()?;
-                ScenarioPlant::Cstr(p)
-            }
-        })
+    /// [`SimError::Invalid`] for another plant kind, [`SimError::Model`] for invalid
+    /// parameters.
+    pub fn lotka_volterra(&self) -> Result<LotkaVolterra, SimError> {
+        self.expect_kind(PlantKind::LotkaVolterra)?;
+        let p = self.plant.lotka_volterra.unwrap_or_default();
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The CSTR of a `plant.kind = "cstr"` scenario, with its parameters checked.
+    ///
+    /// # Errors
+    /// As [`Scenario::lotka_volterra`].
+    pub fn cstr(&self) -> Result<Cstr, SimError> {
+        self.expect_kind(PlantKind::Cstr)?;
+        let p = self.plant.cstr.unwrap_or_default();
+        p.validate()?;
+        Ok(p)
+    }
+
+    fn expect_kind(&self, kind: PlantKind) -> Result<(), SimError> {
+        if self.plant.kind == kind {
+            Ok(())
+        } else {
+            Err(SimError::invalid(
+                "plant.kind",
+                format!("is {:?}, not {kind:?}", self.plant.kind),
+            ))
+        }
+    }
+
+    /// Run `runner` with the scenario's plant: the one place that maps a plant kind to a
+    /// plant type (and so to its dimensions `N, M, P`). A new plant kind is one arm here.
+    ///
+    /// # Errors
+    /// The plant's parameter errors, and the runner's.
+    pub fn dispatch<R: PlantRunner>(&self, runner: R) -> Result<R::Output, SimError> {
+        match self.plant.kind {
+            PlantKind::LotkaVolterra => runner.run(self, self.lotka_volterra()?),
+            PlantKind::Cstr => runner.run(self, self.cstr()?),
+        }
     }
 
     /// The plant's initial state `x_0`.
     ///
     /// # Errors
     /// [`SimError::Dimension`] for a wrong length.
-    pub fn initial_state(&self) -> Result<SVector<f64, 2>, SimError> {
-        vec2("initial.state", &self.initial.state)
+    pub fn initial_state<const N: usize>(&self) -> Result<SVector<f64, N>, SimError> {
+        vector_of("initial.state", &self.initial.state)
     }
 
-    /// The reference `x*_0, ..., x*_len` (`len` steps; the runner asks for `T + N`).
+    /// The reference `x*_0, ..., x*_len` of `plant` (`len` steps; the runner asks for
+    /// `T + N`).
     ///
     /// # Errors
     /// [`SimError::Dimension`], [`SimError::Model`] when the reference leaves the plant's
     /// boxes (with `require_box`) or is not finite.
-    pub fn reference(&self, len: usize) -> Result<Trajectory<2, 1, 1>, SimError> {
-        let plant = self.plant()?;
-        let x0 = vec2("reference.start", &self.reference.start)?;
-        let input = self
-            .reference
-            .input
-            .first()
-            .cloned()
-            .unwrap_or(Signal::Zero);
-        let exo = self
-            .reference
-            .exogenous
-            .first()
-            .cloned()
-            .unwrap_or(Signal::Zero);
-        for (key, s) in [("reference.input", &input), ("reference.exogenous", &exo)] {
-            if let Signal::Series { values } = s {
-                if values.len() < len {
-                    return Err(SimError::TooShort {
-                        what: format!("recorded series `{key}`"),
-                        needed: len,
-                        got: values.len(),
-                    });
+    pub fn reference<Pl, const N: usize, const M: usize, const P: usize>(
+        &self,
+        plant: &Pl,
+        len: usize,
+    ) -> Result<Trajectory<N, M, P>, SimError>
+    where
+        Pl: Plant<N, M, P>,
+    {
+        let x0 = vector_of("reference.start", &self.reference.start)?;
+        let signals = |given: &[Signal], count: usize| -> Vec<Signal> {
+            (0..count)
+                .map(|i| given.get(i).cloned().unwrap_or(Signal::Zero))
+                .collect()
+        };
+        let input = signals(&self.reference.input, M);
+        let exo = signals(&self.reference.exogenous, P);
+        for (key, list) in [("reference.input", &input), ("reference.exogenous", &exo)] {
+            for s in list {
+                if let Signal::Series { values } = s {
+                    if values.len() < len {
+                        return Err(SimError::TooShort {
+                            what: format!("recorded series `{key}`"),
+                            needed: len,
+                            got: values.len(),
+                        });
+                    }
                 }
             }
         }
@@ -690,11 +773,11 @@ impl Scenario {
         // NaN would be reported by the reference generator as a non-finite input).
         let value = |s: &Signal, k: usize| s.value(k).unwrap_or(f64::NAN);
         let traj = Trajectory::generate(
-            &plant,
+            plant,
             &x0,
             len,
-            |k| SVector::<f64, 1>::new(value(&input, k)),
-            |k| SVector::<f64, 1>::new(value(&exo, k)),
+            |k| SVector::<f64, M>::from_fn(|i, _| value(&input[i], k)),
+            |k| SVector::<f64, P>::from_fn(|i, _| value(&exo[i], k)),
             self.reference.require_box,
         )?;
         Ok(traj)
@@ -736,7 +819,11 @@ impl Scenario {
     /// # Errors
     /// [`SimError::TooShort`] when a recorded series is shorter than `len`, and the
     /// errors of [`Scenario::disturbance`].
-    pub fn realise(&self, len: usize, seed: Option<u64>) -> Result<Realisation<1>, SimError> {
+    pub fn realise<const P: usize>(
+        &self,
+        len: usize,
+        seed: Option<u64>,
+    ) -> Result<Realisation<P>, SimError> {
         let mut d = self.disturbance()?;
         if let Some(seed) = seed {
             d.seed = seed;
@@ -752,7 +839,7 @@ impl Scenario {
                 }
             }
         }
-        Ok(d.realise::<1>(len)?)
+        Ok(d.realise::<P>(len)?)
     }
 }
 
@@ -768,62 +855,52 @@ fn dim(key: &str, expected: usize, got: usize) -> Result<(), SimError> {
     }
 }
 
-fn vec2(key: &str, v: &[f64]) -> Result<SVector<f64, 2>, SimError> {
-    match v {
-        [a, b] => Ok(SVector::<f64, 2>::new(*a, *b)),
-        _ => Err(SimError::Dimension {
+fn vector_of<const D: usize>(key: &str, v: &[f64]) -> Result<SVector<f64, D>, SimError> {
+    if v.len() == D {
+        Ok(SVector::<f64, D>::from_column_slice(v))
+    } else {
+        Err(SimError::Dimension {
             key: key.to_string(),
-            expected: 2,
+            expected: D,
             got: v.len(),
-        }),
+        })
     }
 }
 
-/// The plants a scenario can name. Both are `Plant<2, 1, 1>`, so scenario-driven code is
-/// monomorphic; code for other plants uses the generic runner directly.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum ScenarioPlant {
-    /// The paper's Lotka-Volterra model.
-    LotkaVolterra(LotkaVolterra),
-    /// The CSTR.
-    Cstr(Cstr),
+/// Code that runs with a scenario's plant, generic over the plant's type and dimensions
+/// ([`Scenario::dispatch`] calls it with the plant the scenario names).
+pub trait PlantRunner {
+    /// What the runner returns.
+    type Output;
+
+    /// Run with `plant` (parameters checked) for `scenario`.
+    ///
+    /// # Errors
+    /// The runner's own.
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<Self::Output, SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static;
 }
 
-macro_rules! delegate {
-    ($self:ident, $p:ident => $e:expr) => {
-        match $self {
-            ScenarioPlant::LotkaVolterra($p) => $e,
-            ScenarioPlant::Cstr($p) => $e,
-        }
-    };
-}
+/// The plant's dimensions `(N, M, P)`.
+#[derive(Debug, Clone, Copy)]
+pub struct Dimensions;
 
-impl Plant<2, 1, 1> for ScenarioPlant {
-    fn name(&self) -> &str {
-        delegate!(self, p => p.name())
-    }
-    fn drift<T: Real>(&self, x: &SVector<T, 2>) -> SVector<T, 2> {
-        delegate!(self, p => p.drift(x))
-    }
-    fn input_matrix<T: Real>(&self, x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
-        delegate!(self, p => p.input_matrix(x))
-    }
-    fn exogenous_matrix<T: Real>(&self, x: &SVector<T, 2>) -> SMatrix<T, 2, 1> {
-        delegate!(self, p => p.exogenous_matrix(x))
-    }
-    fn state_box(&self) -> BoxSet<2> {
-        delegate!(self, p => p.state_box())
-    }
-    fn input_box(&self) -> BoxSet<1> {
-        delegate!(self, p => p.input_box())
-    }
-    fn exogenous_box(&self) -> BoxSet<1> {
-        delegate!(self, p => p.exogenous_box())
-    }
-    fn nominal_exogenous(&self) -> SVector<f64, 1> {
-        delegate!(self, p => p.nominal_exogenous())
-    }
-    fn state_labels(&self) -> Vec<String> {
-        delegate!(self, p => p.state_labels())
+impl PlantRunner for Dimensions {
+    type Output = (usize, usize, usize);
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        _scenario: &Scenario,
+        _plant: Pl,
+    ) -> Result<(usize, usize, usize), SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        Ok((N, M, P))
     }
 }

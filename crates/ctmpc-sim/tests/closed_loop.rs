@@ -5,17 +5,19 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use ctmpc_metric::Metric;
 use ctmpc_model::{
     Channel, Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Signal,
     Trajectory,
 };
+use ctmpc_mpc::{Applied, MpcError, Status, StepReport};
 use ctmpc_sim::plot::{write_plots, PlotOptions};
 use ctmpc_sim::scenario::ControllerKind;
 use ctmpc_sim::{
-    obtain_metric, simulate, Controller, ControllerFailure, Decision, Euclidean, OpenLoop, Outcome,
-    Prepared, RunSetup, Scenario, ScenarioMetric, SimError, StepContext, Summary, TheoryCheck,
+    obtain_metric, simulate, Controller, Euclidean, OpenLoop, Outcome, Prepared, RunSetup,
+    Scenario, SimError, StepInput, Summary, TheoryCheck,
 };
-use nalgebra::{vector, SVector};
+use nalgebra::{vector, SMatrix, SVector};
 
 fn scenario(file: &str, steps: usize) -> Scenario {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios");
@@ -25,17 +27,18 @@ fn scenario(file: &str, steps: usize) -> Scenario {
 }
 
 /// The paper's metric, synthesised once per test binary (about a second).
-fn metric() -> &'static ScenarioMetric {
-    static METRIC: OnceLock<ScenarioMetric> = OnceLock::new();
+fn metric() -> &'static Metric<2, 1> {
+    static METRIC: OnceLock<Metric<2, 1>> = OnceLock::new();
     METRIC.get_or_init(|| {
-        obtain_metric(&scenario("lotka_volterra.toml", 1))
-            .unwrap()
-            .0
+        let s = scenario("lotka_volterra.toml", 1);
+        obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap().0
     })
 }
 
-fn prepared(file: &str, steps: usize) -> Prepared {
-    Prepared::new(scenario(file, steps), Some(metric().clone())).unwrap()
+fn prepared(file: &str, steps: usize) -> Prepared<LotkaVolterra, 2, 1, 1> {
+    let s = scenario(file, steps);
+    let plant = s.lotka_volterra().unwrap();
+    Prepared::new(s, plant, Some(metric().clone())).unwrap()
 }
 
 #[test]
@@ -190,12 +193,39 @@ impl Small {
     }
 }
 
-/// A controller that fails at step `at`, with or without a fallback input; otherwise it
-/// applies `-nu_k` and checks what it is given.
+/// A controller that fails at step `at` (an error without a fallback input, or a
+/// fallback step whose cause is an error); otherwise it applies `-nu_k` and checks what it
+/// is given.
 struct Failing {
     at: usize,
     fallback: Option<f64>,
     horizon: usize,
+    cause: Option<MpcError>,
+}
+
+fn exploded() -> MpcError {
+    MpcError::NonFinite {
+        what: "solver exploded",
+        index: 0,
+        component: 0,
+        value: f64::NAN,
+    }
+}
+
+fn report(k: usize, status: Status, applied: Applied) -> StepReport {
+    StepReport {
+        k,
+        status,
+        applied,
+        iterations: 0,
+        qp_iterations: 0,
+        kkt_residual: f64::NAN,
+        cost: f64::NAN,
+        d0: f64::NAN,
+        max_contraction_residual: f64::NAN,
+        warm_started: false,
+        solve_time: 0.0,
+    }
 }
 
 impl Controller<2, 1, 1> for Failing {
@@ -205,20 +235,34 @@ impl Controller<2, 1, 1> for Failing {
     fn horizon(&self) -> usize {
         self.horizon
     }
+    fn reset(&mut self) {}
     fn step(
         &mut self,
-        ctx: &StepContext<'_, 2, 1, 1>,
-    ) -> Result<Decision<1>, ControllerFailure<1>> {
-        assert_eq!(ctx.forecast.horizon(), self.horizon);
-        assert_eq!(ctx.reference_states.len(), self.horizon + 1);
-        assert_eq!(ctx.reference_inputs.len(), self.horizon);
-        if ctx.k == self.at {
-            return Err(ControllerFailure {
-                message: "solver exploded".into(),
-                fallback: self.fallback.map(SVector::<f64, 1>::new),
-            });
+        input: &StepInput<'_, 2, 1, 1>,
+    ) -> Result<(SVector<f64, 1>, StepReport), MpcError> {
+        assert_eq!(input.forecast.horizon(), self.horizon);
+        assert_eq!(input.reference.len(), self.horizon + 1);
+        assert_eq!(input.reference_inputs.len(), self.horizon);
+        self.cause = None;
+        if input.k == self.at {
+            return match self.fallback {
+                None => Err(exploded()),
+                Some(u) => {
+                    self.cause = Some(exploded());
+                    Ok((
+                        SVector::<f64, 1>::new(u),
+                        report(input.k, Status::OracleFailed, Applied::Fallback),
+                    ))
+                }
+            };
         }
-        Ok(Decision::new(-ctx.measured(), "ok", 0))
+        Ok((
+            -input.measurement()?,
+            report(input.k, Status::NoProblem, Applied::Feedback),
+        ))
+    }
+    fn fallback_cause(&self) -> Option<&MpcError> {
+        self.cause.as_ref()
     }
 }
 
@@ -229,6 +273,7 @@ fn controller_failure_without_fallback_stops_the_run() {
         at: 7,
         fallback: None,
         horizon: 3,
+        cause: None,
     };
     let run = simulate(
         &sm.setup(20, ForecastModel::Deterministic),
@@ -255,6 +300,7 @@ fn controller_failure_with_fallback_continues() {
         at: 4,
         fallback: Some(0.25),
         horizon: 2,
+        cause: None,
     };
     let run = simulate(
         &sm.setup(20, ForecastModel::HoldLast),
@@ -317,6 +363,7 @@ fn short_inputs_are_errors() {
             at: usize::MAX,
             fallback: None,
             horizon: 2,
+            cause: None,
         },
         &mut Euclidean,
         None,
@@ -445,22 +492,60 @@ fn csv_and_json_of_a_run() {
     assert_eq!(back.steps[3].state, r.run.steps[3].state);
 }
 
+/// The contracting feedback with feedforward, written out here independently of the MPC
+/// layer (the geodesic layer's integrated feedback, eq. pre ctl int, at a least-squares
+/// feedforward computed with nalgebra's Cholesky), for the agreement test below.
+struct IndependentFeedback {
+    plant: LotkaVolterra,
+    metric: Metric<2, 1>,
+    feedback: ctmpc_geodesic::ContractingFeedback<2, 1>,
+}
+
+impl Controller<2, 1, 1> for IndependentFeedback {
+    fn name(&self) -> &str {
+        "independent"
+    }
+    fn horizon(&self) -> usize {
+        1
+    }
+    fn reset(&mut self) {
+        self.feedback.reset();
+    }
+    fn step(
+        &mut self,
+        input: &StepInput<'_, 2, 1, 1>,
+    ) -> Result<(SVector<f64, 1>, StepReport), MpcError> {
+        let (xs, xs_next) = (input.reference[0], input.reference[1]);
+        let nu = input.forecast.as_slice()[0];
+        let bu: SMatrix<f64, 2, 1> = self.plant.input_matrix(&xs);
+        let residual = xs_next - self.plant.step_unchecked(&xs, &SVector::zeros(), &nu);
+        let u_star = (bu.transpose() * bu)
+            .cholesky()
+            .unwrap()
+            .solve(&(bu.transpose() * residual));
+        let ub = self.plant.input_box();
+        let (u, _) = self
+            .feedback
+            .control(&self.metric, &xs, input.x, &u_star, Some(&ub))?;
+        Ok((u, report(input.k, Status::NoProblem, Applied::Feedback)))
+    }
+}
+
 #[test]
-fn the_two_feedback_implementations_agree() {
-    // The MPC layer's FeedbackController and this crate's FeedbackFf implement the same
-    // law (eq. pre ctl int with least-squares feedforward, saturated to U) with separate
-    // feedforward code: same inputs to round-off.
+fn the_feedback_baseline_agrees_with_an_independent_implementation() {
+    // The scenario's feedback_ff (the MPC layer's FeedbackController) against the same
+    // law written out above: same inputs to round-off.
     let p = prepared("lotka_volterra_offset.toml", 40);
     let theirs = p.run(ControllerKind::FeedbackFf, Some(5), None).unwrap();
     let real = p.realise(Some(5)).unwrap();
-    let mut ours = ctmpc_sim::FeedbackFf::new(
-        p.plant,
-        metric().clone(),
-        ctmpc_geodesic::GeodesicSettings::default(),
-        true,
-        true,
-    )
-    .unwrap();
+    let mut ours = IndependentFeedback {
+        plant: p.plant,
+        metric: metric().clone(),
+        feedback: ctmpc_geodesic::ContractingFeedback::new(
+            ctmpc_geodesic::GeodesicSettings::default(),
+        )
+        .unwrap(),
+    };
     let setup = RunSetup {
         scenario: "same",
         plant: &p.plant,
@@ -471,6 +556,7 @@ fn the_two_feedback_implementations_agree() {
         forecast_model: ForecastModel::Deterministic,
     };
     let run = simulate(&setup, &mut ours, &mut Euclidean, None).unwrap();
+    assert!(run.completed() && theirs.run.completed());
     for (a, b) in run.steps.iter().zip(&theirs.run.steps) {
         assert!(
             (a.input[0] - b.input[0]).abs() < 1e-10,

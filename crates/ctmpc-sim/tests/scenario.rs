@@ -49,13 +49,13 @@ fn shipped_scenarios_are_the_papers_case() {
             })
         );
         // The realisation is the paper's: deterministic part 0.1 sin(0.1 k).
-        let r = s.realise(305, None).unwrap();
+        let r = s.realise::<1>(305, None).unwrap();
         for k in [0, 7, 123, 304] {
             let det = 0.1 * (0.1 * k as f64).sin();
             assert!((r.deterministic[k][0] - det).abs() < 1e-15);
         }
         // And the reference is the paper's orbit (u* = nu* = 0) from (0.99, 0.99).
-        let reference = s.reference(305).unwrap();
+        let reference = s.reference(&s.lotka_volterra().unwrap(), 305).unwrap();
         assert_eq!(reference.states.len(), 306);
         assert!(reference.inputs.iter().all(|u| u[0] == 0.0));
     }
@@ -297,7 +297,7 @@ fn recorded_series_from_csv() {
         csv.push_str(&format!("{k},{}\n", 0.01 * k as f64));
     }
     let s = csv_scenario(&dir, &csv, 10).unwrap();
-    let r = s.realise(15, None).unwrap();
+    let r = s.realise::<1>(15, None).unwrap();
     assert_eq!(r.actual[12][0], 0.12);
     assert_eq!(r.actual[3], r.deterministic[3]);
 }
@@ -306,7 +306,7 @@ fn recorded_series_from_csv() {
 fn malformed_csv_line_is_named() {
     let dir = temp_dir("csv-bad");
     let s = csv_scenario(&dir, "k,nu\n0,0.1\n1,zero\n2,0.3\n", 1).unwrap();
-    let err = s.realise(2, None).unwrap_err();
+    let err = s.realise::<1>(2, None).unwrap_err();
     match &err {
         SimError::Csv { line, reason, path } => {
             assert_eq!(*line, 3, "{err}");
@@ -322,7 +322,7 @@ fn missing_csv_file() {
     let dir = temp_dir("csv-missing");
     let s = csv_scenario(&dir, "nu\n0.1\n", 1).unwrap();
     std::fs::remove_file(dir.join("nu.csv")).unwrap();
-    let err = s.realise(1, None).unwrap_err();
+    let err = s.realise::<1>(1, None).unwrap_err();
     assert!(matches!(err, SimError::Io { .. }), "{err}");
 }
 
@@ -334,7 +334,7 @@ fn series_too_short_for_the_forecast() {
         .chain((0..12).map(|k| format!("{}\n", 0.01 * k as f64)))
         .collect();
     let s = csv_scenario(&dir, &csv, 10).unwrap();
-    let err = s.realise(15, None).unwrap_err();
+    let err = s.realise::<1>(15, None).unwrap_err();
     match &err {
         SimError::TooShort { needed, got, .. } => assert_eq!((*needed, *got), (15, 12)),
         other => panic!("unexpected {other:?}"),
@@ -346,14 +346,18 @@ fn series_too_short_for_the_forecast() {
 fn reference_leaving_the_box_is_an_error() {
     let text = paper_text().replace("start = [0.99, 0.99]", "start = [1.99, 0.11]");
     let s = parse(&text).unwrap();
-    assert!(matches!(s.reference(300).unwrap_err(), SimError::Model(_)));
+    let lv = s.lotka_volterra().unwrap();
+    assert!(matches!(
+        s.reference(&lv, 300).unwrap_err(),
+        SimError::Model(_)
+    ));
 }
 
 #[test]
 fn shipped_cstr_scenario_loads() {
     let s = Scenario::load(&scenarios_dir().join("cstr.toml")).unwrap();
     assert_eq!(s.plant.kind, ctmpc_sim::scenario::PlantKind::Cstr);
-    let r = s.reference(10).unwrap();
+    let r = s.reference(&s.cstr().unwrap(), 10).unwrap();
     assert_eq!(r.inputs[3][0], 300.0);
     assert_eq!(s.metric.settings(s.plant.kind).beta, 0.05);
 }
@@ -408,14 +412,14 @@ fn unproven_metric_files_are_refused_unless_allowed() {
     std::fs::copy(&fixture, dir.join("m.json")).unwrap();
     let with_file = paper_text().replace("[metric]\n", "[metric]\nfile = \"m.json\"\n");
     let s = Scenario::parse(&with_file, "f.toml", &dir).unwrap();
-    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    let err = ctmpc_sim::obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap_err();
     assert!(
         err.to_string().contains("not proven") && err.to_string().contains("allow"),
         "{err}"
     );
     let allowed = with_file.replace("[metric]\n", "[metric]\nallow_unproven = true\n");
     let s = Scenario::parse(&allowed, "f.toml", &dir).unwrap();
-    let (metric, origin) = ctmpc_sim::obtain_metric(&s).unwrap();
+    let (metric, origin) = ctmpc_sim::obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap();
     assert!(metric.proof.is_none());
     let report = ctmpc_sim::app::metric_report(&metric, &origin);
     assert!(report.contains("NOT PROVEN"), "{report}");
@@ -427,18 +431,18 @@ fn unproven_metric_files_are_refused_unless_allowed() {
         .replace("[metric]\n", "[metric]\nfile = \"p.json\"\n")
         .replace("u_max = 1.0", "u_max = 1.5");
     let s = Scenario::parse(&other, "p.toml", &dir).unwrap();
-    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    let err = ctmpc_sim::obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap_err();
     assert!(err.to_string().contains("does not cover"), "{err}");
     // Same name and boxes, another sampling time: the plant fingerprint differs.
     let retuned = paper_text()
         .replace("[metric]\n", "[metric]\nfile = \"p.json\"\n")
         .replace("tau = 0.1", "tau = 0.11");
     let s = Scenario::parse(&retuned, "p.toml", &dir).unwrap();
-    let err = ctmpc_sim::obtain_metric(&s).unwrap_err();
+    let err = ctmpc_sim::obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap_err();
     assert!(err.to_string().contains("plant fingerprint"), "{err}");
     let same = paper_text().replace("[metric]\n", "[metric]\nfile = \"p.json\"\n");
     let s = Scenario::parse(&same, "p.toml", &dir).unwrap();
-    let (m, _) = ctmpc_sim::obtain_metric(&s).unwrap();
+    let (m, _) = ctmpc_sim::obtain_metric(&s, &s.lotka_volterra().unwrap()).unwrap();
     assert_eq!(m, proven);
 }
 

@@ -84,3 +84,25 @@ pub fn dist(m: &Matrix2<f64>, x: &SVector<f64, 2>, y: &SVector<f64, 2>) -> f64 {
     let d = x - y;
     d.dot(&(m * d)).sqrt()
 }
+
+/// One controller step with the measurement `nu` as element 0 of the forecast (the
+/// forecast's other values as given), without reference inputs.
+pub fn step<C, const N: usize, const M: usize, const P: usize>(
+    controller: &mut C,
+    k: usize,
+    x: &SVector<f64, N>,
+    nu: &SVector<f64, P>,
+    forecast: &Forecast<P>,
+    reference: &[SVector<f64, N>],
+) -> Result<(SVector<f64, M>, ctmpc_mpc::StepReport), ctmpc_mpc::MpcError>
+where
+    C: ctmpc_mpc::Controller<N, M, P> + ?Sized,
+{
+    let mut values = forecast.as_slice().to_vec();
+    match values.first_mut() {
+        Some(v) => *v = *nu,
+        None => values.push(*nu),
+    }
+    let forecast = Forecast::new(values)?;
+    controller.step(&ctmpc_mpc::StepInput::new(k, x, &forecast, reference))
+}

@@ -106,17 +106,22 @@ enum Command {
 }
 
 fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
+    let command = std::env::args().skip(1).fold(
+        String::from("cargo run --release -p ctmpc-sim --bin ctmpc --"),
+        |acc, a| acc + " " + &a,
+    );
     let opts = CommonOptions {
         out: cli.out,
         steps: cli.steps,
         metric: cli.metric,
         allow_unproven_metric: cli.allow_unproven_metric,
         quiet: cli.quiet,
+        command,
     };
     match cli.command {
         Command::Synthesize { scenario } => {
             let s = load_scenario(&scenario, &opts)?;
-            let (report, _, _) = synthesize_command(&s, &opts)?;
+            let (report, _) = synthesize_command(&s, &opts)?;
             print!("{report}");
         }
         Command::Simulate {
@@ -125,9 +130,16 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
             seeds,
         } => {
             let s = load_scenario(&scenario, &opts)?;
-            let (report, result) = simulate_command(&s, controller.map(Into::into), seeds, &opts)?;
+            let (report, results) = simulate_command(&s, controller.map(Into::into), seeds, &opts)?;
             print!("{report}");
-            if let ctmpc_sim::Outcome::Stopped { step, message } = &result.run.outcome {
+            let own_seed = results
+                .scenarios
+                .first()
+                .and_then(|sc| sc.rows.first())
+                .and_then(|row| row.values.first());
+            if let Some(ctmpc_sim::Outcome::Stopped { step, message }) =
+                own_seed.map(|v| &v.outcome)
+            {
                 return Err(ctmpc_sim::SimError::Stopped {
                     step: *step,
                     message: message.clone(),
@@ -149,17 +161,7 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
             } else {
                 controllers.into_iter().map(Into::into).collect()
             };
-            let command = std::env::args().skip(1).fold(
-                String::from("cargo run --release -p ctmpc-sim --bin ctmpc --"),
-                |acc, a| acc + " " + &a,
-            );
-            let (report, _) = compare_command(
-                &loaded,
-                &kinds,
-                seeds,
-                &opts,
-                results.as_deref().map(|p| (p, command.as_str())),
-            )?;
+            let (report, _) = compare_command(&loaded, &kinds, seeds, &opts, results.as_deref())?;
             print!("{report}");
         }
     }

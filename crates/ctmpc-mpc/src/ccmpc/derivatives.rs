@@ -1,0 +1,233 @@
+//! Energies of the predicted states and the derivatives of the horizon problem.
+
+use ctmpc_metric::ContractionMetric;
+use ctmpc_model::Plant;
+use nalgebra::SVector;
+
+use super::CcMpc;
+use crate::error::in_domain;
+use crate::linalg::cholesky_in_place;
+use crate::{MpcError, PathOracle, StageCost};
+
+impl<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> CcMpc<Pl, Me, C, O, N, M, P>
+where
+    Pl: Plant<N, M, P>,
+    Me: ContractionMetric<N, M>,
+    C: StageCost<N, M>,
+    O: PathOracle<N, M>,
+{
+    /// Energies `E(x*_{i+1}, x_{i+1})` and their gradients at the predicted states (of the
+    /// trial point when `trial`).
+    pub(super) fn energies(&mut self, trial: bool) -> Result<(), MpcError> {
+        let ws = &mut self.ws;
+        let (x, e, q) = if trial {
+            (&ws.x_trial, &mut ws.energy_trial, &mut ws.energy_grad_trial)
+        } else {
+            (&ws.x, &mut ws.energy, &mut ws.energy_grad)
+        };
+        if !self.settings.contraction {
+            // The economic MPC baseline needs no geodesics.
+            e.iter_mut().for_each(|v| *v = 0.0);
+            q.iter_mut().for_each(|v| *v = SVector::zeros());
+            return Ok(());
+        }
+        for i in 0..ws.horizon {
+            in_domain(&self.metric.domain(), "predicted state", i + 1, &x[i + 1])?;
+            let v = self.stage[i].energy(&self.metric, &ws.x_ref[i + 1], &x[i + 1], true)?;
+            e[i] = v.energy;
+            q[i] = v.de_dx;
+        }
+        Ok(())
+    }
+
+    /// Sensitivities, gradients and the Gauss-Newton Hessian at the current iterate;
+    /// returns the horizon cost. Four stages: the rollout sensitivities, the cost's
+    /// derivatives, the contraction constraints' values, gradients and curvature, and a
+    /// shift that makes the Hessian positive definite.
+    pub(super) fn derivatives(&mut self) -> Result<f64, MpcError> {
+        self.sensitivities();
+        let f = self.cost_derivatives();
+        self.constraint_derivatives()?;
+        self.convexify();
+        Ok(f)
+    }
+
+    /// The Jacobians `A_i, B_i` along the prediction and the rollout sensitivities
+    /// `S_{i+1} = dx_{i+1}/du = A_i S_i + B_i E_i` (row-major, `N x N M` per stage; a
+    /// stage-`i` row has support on the first `(i + 1) M` inputs).
+    fn sensitivities(&mut self) {
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        // Jacobians and sensitivities S_{i+1} = A_i S_i + B_i E_i.
+        ws.sensitivity[..N * n].iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..h {
+            let jac = self.plant.jacobians(&ws.x[i], &ws.u[i], &ws.nu[i]);
+            ws.jac_a[i] = jac.a;
+            ws.jac_bu[i] = jac.b_u;
+            let (prev, next) = ws.sensitivity.split_at_mut((i + 1) * N * n);
+            let prev = &prev[i * N * n..];
+            let next = &mut next[..N * n];
+            let filled = i * M;
+            for r in 0..N {
+                let row = &mut next[r * n..(r + 1) * n];
+                row.iter_mut().for_each(|v| *v = 0.0);
+                for j in 0..N {
+                    let a = jac.a[(r, j)];
+                    if a != 0.0 {
+                        let src = &prev[j * n..j * n + filled];
+                        for c in 0..filled {
+                            row[c] += a * src[c];
+                        }
+                    }
+                }
+                for c in 0..M {
+                    row[filled + c] = jac.b_u[(r, c)];
+                }
+            }
+        }
+    }
+
+    /// The horizon cost, its gradient `sum_i S_i^T l_x + E_i^T l_u` and its Gauss-Newton
+    /// Hessian (the cost's own second derivatives chained through `S_i`), written to the
+    /// workspace's `cost_grad` and `hessian`.
+    fn cost_derivatives(&mut self) -> f64 {
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        // Cost: gradient and Gauss-Newton Hessian.
+        ws.cost_grad.iter_mut().for_each(|v| *v = 0.0);
+        ws.hessian.iter_mut().for_each(|v| *v = 0.0);
+        let mut f = 0.0;
+        for i in 0..=h {
+            let (value, gx, gu, hxx, hxu, huu) = if i < h {
+                let d = self.cost.derivatives(&ws.x[i], &ws.u[i]);
+                (d.value, d.gx, Some(d.gu), d.hxx, Some(d.hxu), Some(d.huu))
+            } else {
+                let (v, gx, hxx) = self.cost.terminal_derivatives(&ws.x[i]);
+                (v, gx, None, hxx, None, None)
+            };
+            f += value;
+            let off = i * N * n;
+            if gx.iter().any(|v| *v != 0.0) {
+                for r in 0..N {
+                    for c in 0..n {
+                        ws.cost_grad[c] += ws.sensitivity[off + r * n + c] * gx[r];
+                    }
+                }
+            }
+            if hxx.iter().any(|v| *v != 0.0) {
+                for r in 0..N {
+                    for s in 0..N {
+                        let w = hxx[(r, s)];
+                        if w != 0.0 {
+                            for a in 0..n {
+                                let sa = ws.sensitivity[off + r * n + a] * w;
+                                if sa != 0.0 {
+                                    for b in 0..n {
+                                        ws.hessian[a * n + b] +=
+                                            sa * ws.sensitivity[off + s * n + b];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            if let (Some(gu), Some(hxu), Some(huu)) = (gu, hxu, huu) {
+                let base = i * M;
+                for j in 0..M {
+                    ws.cost_grad[base + j] += gu[j];
+                    for l in 0..M {
+                        ws.hessian[(base + j) * n + base + l] += huu[(j, l)];
+                    }
+                }
+                if hxu.iter().any(|v| *v != 0.0) {
+                    for a in 0..n {
+                        for j in 0..M {
+                            let mut s = 0.0;
+                            for r in 0..N {
+                                s += ws.sensitivity[off + r * n + a] * hxu[(r, j)];
+                            }
+                            ws.hessian[a * n + base + j] += s;
+                            ws.hessian[(base + j) * n + a] += s;
+                        }
+                    }
+                }
+            }
+        }
+        f
+    }
+
+    /// The scaled contraction constraints `c_i = E_{i+1}/r_i - 1`, their gradients
+    /// `S_{i+1}^T dE/dx / r_i`, and the Gauss-Newton curvature
+    /// `lambda_i S^T 2 M(x_{i+1}) S / r_i` added to the Hessian.
+    fn constraint_derivatives(&mut self) -> Result<(), MpcError> {
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        // Contraction constraints: c_i = E_{i+1}/r_i - 1, grad = S_{i+1}^T q_i / r_i, and
+        // the Gauss-Newton curvature lam_i S^T 2 M(x_{i+1}) S / r_i.
+        for i in 0..h {
+            let r_i = ws.energy_bound[i];
+            ws.constraint[i] = if self.settings.contraction {
+                ws.energy[i] / r_i - 1.0
+            } else {
+                -1.0
+            };
+            let off = (i + 1) * N * n;
+            let row = &mut ws.constraint_grad[i * n..(i + 1) * n];
+            row.iter_mut().for_each(|v| *v = 0.0);
+            for r in 0..N {
+                let w = ws.energy_grad[i][r] / r_i;
+                for c in 0..n {
+                    row[c] += ws.sensitivity[off + r * n + c] * w;
+                }
+            }
+            let lam = ws.lambda[i];
+            if self.settings.contraction && lam > 0.0 {
+                let m = self.metric.m(&ws.x[i + 1])?;
+                let scale = 2.0 * lam / r_i;
+                for r in 0..N {
+                    for s in 0..N {
+                        let w = m[(r, s)] * scale;
+                        for a in 0..n {
+                            let sa = ws.sensitivity[off + r * n + a] * w;
+                            if sa != 0.0 {
+                                for b in 0..n {
+                                    ws.hessian[a * n + b] += sa * ws.sensitivity[off + s * n + b];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Positive definiteness (nonconvex economic costs): shift the diagonal until a
+    /// Cholesky factor exists (`sqp.hessian_shift`, growing by `sqp.hessian_shift_growth`).
+    fn convexify(&mut self) {
+        let ws = &mut self.ws;
+        let n = ws.n_vars;
+        let diag_max = (0..n).fold(0.0f64, |m, j| m.max(ws.hessian[j * n + j].abs()));
+        let mut shift = 0.0;
+        for _ in 0..self.settings.sqp.max_hessian_shifts {
+            ws.hessian_factor.copy_from_slice(&ws.hessian);
+            for j in 0..n {
+                ws.hessian_factor[j * n + j] += shift;
+            }
+            if cholesky_in_place(&mut ws.hessian_factor, n) {
+                break;
+            }
+            shift = if shift == 0.0 {
+                self.settings.sqp.hessian_shift * (1.0 + diag_max)
+            } else {
+                shift * self.settings.sqp.hessian_shift_growth
+            };
+        }
+        if shift > 0.0 {
+            for j in 0..n {
+                ws.hessian[j * n + j] += shift;
+            }
+        }
+    }
+}

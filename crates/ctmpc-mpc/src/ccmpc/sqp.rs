@@ -1,0 +1,370 @@
+//! The SQP iterations: KKT test, QP subproblem, multipliers, l1-merit line search with a
+//! second-order correction.
+
+use std::time::Instant;
+
+use ctmpc_metric::ContractionMetric;
+use ctmpc_model::Plant;
+use nalgebra::SVector;
+
+use super::workspace::Kkt;
+use super::{horizon_cost, rollout, CcMpc};
+use crate::linalg::{dot, norm_inf};
+use crate::qp::QpStatus;
+use crate::{PathOracle, StageCost, Status, StepReport};
+
+impl<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> CcMpc<Pl, Me, C, O, N, M, P>
+where
+    Pl: Plant<N, M, P>,
+    Me: ContractionMetric<N, M>,
+    C: StageCost<N, M>,
+    O: PathOracle<N, M>,
+{
+    /// The SQP iterations from the current iterate (whose energies are evaluated):
+    ///
+    /// ```text
+    /// loop: KKT <= tol -> Solved;  iteration cap, time budget -> MaxIterations, TimeBudget
+    ///       QP at the iterate -> step p and multipliers (QpFailed if it fails)
+    ///       rho = max(rho, penalty_factor max multiplier + penalty_floor)
+    ///       backtracking line search on phi = f + rho violation (LineSearchFailed)
+    ///       stall_count steps below stall_step of p in a row -> LineSearchFailed
+    ///       accept; derivatives at the new iterate (OracleFailed if a geodesic fails)
+    /// ```
+    pub(super) fn sqp(&mut self, t0: Instant, report: &mut StepReport) -> Status {
+        self.ws.state_mult_lo.iter_mut().for_each(|v| *v = 0.0);
+        self.ws.state_mult_hi.iter_mut().for_each(|v| *v = 0.0);
+        self.ws.input_mult_lo.iter_mut().for_each(|v| *v = 0.0);
+        self.ws.input_mult_hi.iter_mut().for_each(|v| *v = 0.0);
+        if !self.settings.contraction {
+            self.ws.lambda.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let mut f = match self.derivatives() {
+            Ok(f) => f,
+            Err(e) => {
+                self.cause = Some(e);
+                return Status::OracleFailed;
+            }
+        };
+        let sqp = self.settings.sqp;
+        let mut rho = 0.0f64;
+        let mut small_steps = 0usize;
+        let mut status = Status::MaxIterations;
+        let mut iter = 0;
+        loop {
+            let kkt = self.kkt();
+            report.kkt_residual = kkt.residual();
+            report.cost = f;
+            if kkt.residual() <= self.settings.kkt_tolerance {
+                status = Status::Solved;
+                break;
+            }
+            if iter >= self.settings.max_iterations {
+                break;
+            }
+            if let Some(budget) = self.settings.time_budget {
+                if t0.elapsed().as_secs_f64() > budget {
+                    status = Status::TimeBudget;
+                    break;
+                }
+            }
+            iter += 1;
+            self.build_qp();
+            let (qs, qit) = self.ws.qp.solve(&self.settings.qp);
+            report.qp_iterations += qit;
+            if qs != QpStatus::Solved {
+                status = Status::QpFailed;
+                break;
+            }
+            let multiplier_max = self.take_multipliers();
+            rho = rho.max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor);
+            let Some(alpha) = self.line_search(f, rho, report) else {
+                status = Status::LineSearchFailed;
+                break;
+            };
+            small_steps = if alpha < sqp.stall_step {
+                small_steps + 1
+            } else {
+                0
+            };
+            if small_steps >= sqp.stall_count {
+                status = Status::LineSearchFailed;
+                break;
+            }
+            self.accept_trial();
+            f = match self.derivatives() {
+                Ok(f) => f,
+                Err(e) => {
+                    self.cause = Some(e);
+                    status = Status::OracleFailed;
+                    break;
+                }
+            };
+        }
+        report.iterations = iter;
+        status
+    }
+
+    /// The QP's multipliers become the SQP's estimates; returns the largest (for the
+    /// penalty parameter).
+    fn take_multipliers(&mut self) -> f64 {
+        let ws = &mut self.ws;
+        let h = ws.horizon;
+        let mut multiplier_max: f64 = 0.0;
+        for i in 0..h {
+            ws.lambda[i] = if self.settings.contraction {
+                ws.qp.y_hi[i]
+            } else {
+                0.0
+            };
+            multiplier_max = multiplier_max.max(ws.lambda[i]);
+        }
+        for idx in 0..h * N {
+            ws.state_mult_lo[idx] = ws.qp.y_lo[h + idx];
+            ws.state_mult_hi[idx] = ws.qp.y_hi[h + idx];
+            multiplier_max = multiplier_max
+                .max(ws.state_mult_lo[idx])
+                .max(ws.state_mult_hi[idx]);
+        }
+        ws.input_mult_lo.copy_from_slice(&ws.qp.z_lo);
+        ws.input_mult_hi.copy_from_slice(&ws.qp.z_hi);
+        multiplier_max
+    }
+
+    /// Backtracking line search on the l1 merit `phi = f + rho * violation` along the QP
+    /// step, with one second-order correction when the full step is rejected (Maratos
+    /// effect). Returns the accepted step length (the trial point is in the workspace's
+    /// trial storage), or `None` when no step decreases the merit enough.
+    fn line_search(&mut self, f: f64, rho: f64, report: &mut StepReport) -> Option<f64> {
+        let sqp = self.settings.sqp;
+        self.ws.qp_step.copy_from_slice(&self.ws.qp.p);
+        let viol0 = self.violation(&self.ws.x, &self.ws.energy);
+        let phi0 = f + rho * viol0;
+        let dphi = (dot(&self.ws.cost_grad, &self.ws.qp_step) - rho * viol0).min(0.0);
+        let slack = sqp.merit_slack * (1.0 + phi0.abs());
+        let armijo = sqp.armijo;
+        let mut alpha = 1.0;
+        for attempt in 0..=sqp.max_backtracks {
+            let full_ok = self.trial(false, alpha, rho);
+            if let Some(phit) = full_ok {
+                if phit <= phi0 + armijo * alpha * dphi + slack {
+                    return Some(alpha);
+                }
+            }
+            if attempt == 0
+                && sqp.second_order_correction
+                && full_ok.is_some()
+                && (self.settings.contraction || self.settings.state_constraints)
+            {
+                if let Some((phit, qit)) = self.second_order_correction(rho) {
+                    report.qp_iterations += qit;
+                    if phit <= phi0 + armijo * dphi + slack {
+                        return Some(alpha);
+                    }
+                }
+            }
+            alpha *= sqp.backtrack_factor;
+        }
+        None
+    }
+
+    /// Make the accepted trial point the iterate.
+    fn accept_trial(&mut self) {
+        let ws = &mut self.ws;
+        std::mem::swap(&mut ws.u, &mut ws.u_trial);
+        std::mem::swap(&mut ws.x, &mut ws.x_trial);
+        std::mem::swap(&mut ws.energy, &mut ws.energy_trial);
+        std::mem::swap(&mut ws.energy_grad, &mut ws.energy_grad_trial);
+    }
+
+    /// Scaled constraint values `c_i = E_{i+1} / r_i - 1` and the l1 violation of the
+    /// contraction and state-box constraints.
+    fn violation(&self, x: &[SVector<f64, N>], e: &[f64]) -> f64 {
+        let mut v = 0.0;
+        if self.settings.contraction {
+            for i in 0..self.ws.horizon {
+                v += (e[i] / self.ws.energy_bound[i] - 1.0).max(0.0);
+            }
+        }
+        if self.settings.state_constraints {
+            for xi in x.iter().skip(1) {
+                for r in 0..N {
+                    v += (xi[r] - self.x_box.hi()[r]).max(0.0)
+                        + (self.x_box.lo()[r] - xi[r]).max(0.0);
+                }
+            }
+        }
+        v
+    }
+
+    /// The KKT residual at the current iterate with the current multipliers.
+    fn kkt(&mut self) -> Kkt {
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        ws.stationarity.copy_from_slice(&ws.cost_grad);
+        let mut feas: f64 = 0.0;
+        let mut comp: f64 = 0.0;
+        if self.settings.contraction {
+            for i in 0..h {
+                let lam = ws.lambda[i];
+                if lam != 0.0 {
+                    for c in 0..n {
+                        ws.stationarity[c] += lam * ws.constraint_grad[i * n + c];
+                    }
+                }
+                feas = feas.max(ws.constraint[i]);
+                comp = comp.max((lam * ws.constraint[i]).abs());
+            }
+        }
+        if self.settings.state_constraints {
+            for i in 0..h {
+                for r in 0..N {
+                    let idx = i * N + r;
+                    let w = ws.state_mult_hi[idx] - ws.state_mult_lo[idx];
+                    if w != 0.0 {
+                        let off = ((i + 1) * N + r) * n;
+                        for c in 0..n {
+                            ws.stationarity[c] += w * ws.sensitivity[off + c];
+                        }
+                    }
+                    let xv = ws.x[i + 1][r];
+                    let (lo, hi) = (self.x_box.lo()[r], self.x_box.hi()[r]);
+                    feas = feas.max(xv - hi).max(lo - xv);
+                    comp = comp
+                        .max((ws.state_mult_hi[idx] * (hi - xv)).abs())
+                        .max((ws.state_mult_lo[idx] * (xv - lo)).abs());
+                }
+            }
+        }
+        for i in 0..h {
+            for j in 0..M {
+                let c = i * M + j;
+                ws.stationarity[c] += ws.input_mult_hi[c] - ws.input_mult_lo[c];
+                let (lo, hi) = (self.u_box.lo()[j], self.u_box.hi()[j]);
+                let uv = ws.u[i][j];
+                feas = feas.max(uv - hi).max(lo - uv);
+                comp = comp
+                    .max((ws.input_mult_hi[c] * (hi - uv)).abs())
+                    .max((ws.input_mult_lo[c] * (uv - lo)).abs());
+            }
+        }
+        Kkt {
+            stationarity: norm_inf(&ws.stationarity),
+            feasibility: feas.max(0.0),
+            complementarity: comp,
+        }
+    }
+
+    /// Fill the QP subproblem at the current iterate.
+    fn build_qp(&mut self) {
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        let qp = &mut ws.qp;
+        qp.h.copy_from_slice(&ws.hessian);
+        qp.g.copy_from_slice(&ws.cost_grad);
+        for i in 0..h {
+            for j in 0..M {
+                let c = i * M + j;
+                qp.lo[c] = self.u_box.lo()[j] - ws.u[i][j];
+                qp.hi[c] = self.u_box.hi()[j] - ws.u[i][j];
+            }
+        }
+        for i in 0..h {
+            qp.a[i * n..(i + 1) * n].copy_from_slice(&ws.constraint_grad[i * n..(i + 1) * n]);
+            qp.row_len[i] = (i + 1) * M;
+            qp.rl[i] = f64::NEG_INFINITY;
+            qp.ru[i] = if self.settings.contraction {
+                -ws.constraint[i]
+            } else {
+                f64::INFINITY
+            };
+        }
+        for i in 0..h {
+            for r in 0..N {
+                let row = h + i * N + r;
+                let off = ((i + 1) * N + r) * n;
+                qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sensitivity[off..off + n]);
+                qp.row_len[row] = (i + 1) * M;
+                let (lo, hi) = (self.x_box.lo()[r], self.x_box.hi()[r]);
+                let xv = ws.x[i + 1][r];
+                // Screening: a side of the state box enters the QP only when the
+                // prediction is within a quarter of the box width of it (the KKT test and
+                // the merit function still see every bound, so a screened bound that is
+                // approached enters at the next iteration).
+                let margin = self.settings.sqp.state_screen * (hi - lo);
+                let use_lo = self.settings.state_constraints && xv - lo <= margin;
+                let use_hi = self.settings.state_constraints && hi - xv <= margin;
+                qp.rl[row] = if use_lo { lo - xv } else { f64::NEG_INFINITY };
+                qp.ru[row] = if use_hi { hi - xv } else { f64::INFINITY };
+            }
+        }
+    }
+
+    /// Evaluate the trial point `u + alpha * step` (or `u + soc` when `soc`): rollout,
+    /// energies, merit `f + rho * violation`. `None` when a geodesic solve failed.
+    fn trial(&mut self, soc: bool, alpha: f64, rho: f64) -> Option<f64> {
+        {
+            let ws = &mut self.ws;
+            let dir = if soc {
+                &ws.correction_step
+            } else {
+                &ws.qp_step
+            };
+            for i in 0..ws.horizon {
+                for j in 0..M {
+                    ws.u_trial[i][j] = (ws.u[i][j] + alpha * dir[i * M + j])
+                        .clamp(self.u_box.lo()[j], self.u_box.hi()[j]);
+                }
+            }
+            rollout(&self.plant, &ws.u_trial, &ws.nu, &mut ws.x_trial);
+        }
+        if let Err(e) = self.energies(true) {
+            // A trial point whose prediction left the metric's domain: rejected by the
+            // line search; kept as the cause should the solve end in a fallback.
+            self.cause = Some(e);
+            return None;
+        }
+        let ft = horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial);
+        let phit = ft + rho * self.violation(&self.ws.x_trial, &self.ws.energy_trial);
+        phit.is_finite().then_some(phit)
+    }
+
+    /// Second-order correction: re-solve the QP at `u` with the constraints shifted to
+    /// their values at the rejected full step, `c(u + p) + grad c^T (p' - p) <= 0`
+    /// (Nocedal and Wright, Sec. 18.3), and evaluate `u + p'`. Needs the trial data of
+    /// the full step in the workspace. Returns the merit and the QP iterations.
+    fn second_order_correction(&mut self, rho: f64) -> Option<(f64, usize)> {
+        self.build_qp();
+        {
+            let ws = &mut self.ws;
+            let (h, n) = (ws.horizon, ws.n_vars);
+            if self.settings.contraction {
+                for i in 0..h {
+                    let ct = ws.energy_trial[i] / ws.energy_bound[i] - 1.0;
+                    ws.qp.ru[i] = -ct + dot(&ws.constraint_grad[i * n..(i + 1) * n], &ws.qp_step);
+                }
+            }
+            if self.settings.state_constraints {
+                for i in 0..h {
+                    for r in 0..N {
+                        let row = h + i * N + r;
+                        let off = ((i + 1) * N + r) * n;
+                        let sp = dot(&ws.sensitivity[off..off + n], &ws.qp_step);
+                        if ws.qp.rl[row].is_finite() {
+                            ws.qp.rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
+                        }
+                        if ws.qp.ru[row].is_finite() {
+                            ws.qp.ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
+                        }
+                    }
+                }
+            }
+        }
+        let (qs, qit) = self.ws.qp.solve(&self.settings.qp);
+        if qs != QpStatus::Solved {
+            return None;
+        }
+        let ws = &mut self.ws;
+        ws.correction_step.copy_from_slice(&ws.qp.p);
+        self.trial(true, 1.0, rho).map(|phi| (phi, qit))
+    }
+}

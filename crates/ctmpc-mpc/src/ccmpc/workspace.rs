@@ -1,0 +1,150 @@
+//! The horizon solver's per-step data and scratch, allocated once in
+//! [`super::CcMpc::new`].
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::qp::DenseQp;
+
+/// Per-step data and scratch of the horizon solver. Vectors of length `N_h` (the horizon)
+/// are indexed by stage `i = 0..N_h` unless said otherwise; flat `f64` vectors are
+/// row-major over the `N_h M` input variables.
+pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
+    /// The horizon `N_h`.
+    pub(super) horizon: usize,
+    /// The number of decision variables `N_h M`.
+    pub(super) n_vars: usize,
+    /// The iterate `u_0..u_{N_h-1}`.
+    pub(super) u: Vec<SVector<f64, M>>,
+    /// The line search's trial inputs.
+    pub(super) u_trial: Vec<SVector<f64, M>>,
+    /// The previous step's solution (for the shifted warm start).
+    pub(super) u_prev: Vec<SVector<f64, M>>,
+    /// The previous step's feedforward `u*_i` (for the warm start's correction).
+    pub(super) u_ff_prev: Vec<SVector<f64, M>>,
+    /// Whether `u_prev` holds a solution.
+    pub(super) have_prev: bool,
+    /// Multipliers `lambda_i` of the contraction constraints.
+    pub(super) lambda: Vec<f64>,
+    /// The previous step's `lambda_i`.
+    pub(super) lambda_prev: Vec<f64>,
+    /// Multipliers of the lower state bounds, `N_h N` (stage-major).
+    pub(super) state_mult_lo: Vec<f64>,
+    /// Multipliers of the upper state bounds, `N_h N`.
+    pub(super) state_mult_hi: Vec<f64>,
+    /// Multipliers of the lower input bounds, `N_h M`.
+    pub(super) input_mult_lo: Vec<f64>,
+    /// Multipliers of the upper input bounds, `N_h M`.
+    pub(super) input_mult_hi: Vec<f64>,
+    /// Predicted states `x_0..x_{N_h}` of the iterate.
+    pub(super) x: Vec<SVector<f64, N>>,
+    /// Predicted states of the trial point.
+    pub(super) x_trial: Vec<SVector<f64, N>>,
+    /// The disturbance sequence of the prediction, `nu_0 = nu_k`.
+    pub(super) nu: Vec<SVector<f64, P>>,
+    /// The reference window `x*_k..x*_{k+N_h}`.
+    pub(super) x_ref: Vec<SVector<f64, N>>,
+    /// The least-squares feedforward `u*_i` of each stage (Cor. tracking offset).
+    pub(super) u_ff: Vec<SVector<f64, M>>,
+    /// Energies `E(x*_{i+1}, x_{i+1})` of the iterate.
+    pub(super) energy: Vec<f64>,
+    /// Energies of the trial point.
+    pub(super) energy_trial: Vec<f64>,
+    /// `dE/dx` at `x_{i+1}` (first variation) of the iterate.
+    pub(super) energy_grad: Vec<SVector<f64, N>>,
+    /// `dE/dx` of the trial point.
+    pub(super) energy_grad_trial: Vec<SVector<f64, N>>,
+    /// The bounds `r_i = (1 - beta)^{i+1} E_0` of eq. cc_predH (squared form).
+    pub(super) energy_bound: Vec<f64>,
+    /// The scaled constraint values `c_i = E_{i+1} / r_i - 1`.
+    pub(super) constraint: Vec<f64>,
+    /// Jacobians `A_i = df/dx` along the prediction.
+    pub(super) jac_a: Vec<SMatrix<f64, N, N>>,
+    /// Input matrices `B_u(x_i)` along the prediction.
+    pub(super) jac_bu: Vec<SMatrix<f64, N, M>>,
+    /// Rollout sensitivities `S_i = dx_i/du`, `(N_h + 1) N x N_h M`, row-major per stage.
+    pub(super) sensitivity: Vec<f64>,
+    /// Gradient of the horizon cost in `u`.
+    pub(super) cost_grad: Vec<f64>,
+    /// The QP's step `p`.
+    pub(super) qp_step: Vec<f64>,
+    /// The second-order correction's step.
+    pub(super) correction_step: Vec<f64>,
+    /// Gradients of `c_i` in `u`, `N_h x N_h M` row-major.
+    pub(super) constraint_grad: Vec<f64>,
+    /// The Gauss-Newton Hessian, `N_h M x N_h M`.
+    pub(super) hessian: Vec<f64>,
+    /// Scratch for its Cholesky factor (the convexifying shift).
+    pub(super) hessian_factor: Vec<f64>,
+    /// The stationarity residual of the KKT test.
+    pub(super) stationarity: Vec<f64>,
+    /// Verified residuals of eq. cc_predH of the last step.
+    pub(super) verified: Vec<f64>,
+    /// The QP subproblem's data and scratch.
+    pub(super) qp: DenseQp,
+}
+
+impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
+    /// Storage for horizon `h` (the only allocation of the controller's workspace).
+    pub(super) fn new(h: usize) -> Self {
+        let n = h * M;
+        let rows = h + h * N;
+        Self {
+            horizon: h,
+            n_vars: n,
+            u: vec![SVector::zeros(); h],
+            u_trial: vec![SVector::zeros(); h],
+            u_prev: vec![SVector::zeros(); h],
+            u_ff_prev: vec![SVector::zeros(); h],
+            have_prev: false,
+            lambda: vec![0.0; h],
+            lambda_prev: vec![0.0; h],
+            state_mult_lo: vec![0.0; h * N],
+            state_mult_hi: vec![0.0; h * N],
+            input_mult_lo: vec![0.0; n],
+            input_mult_hi: vec![0.0; n],
+            x: vec![SVector::zeros(); h + 1],
+            x_trial: vec![SVector::zeros(); h + 1],
+            nu: vec![SVector::zeros(); h],
+            x_ref: vec![SVector::zeros(); h + 1],
+            u_ff: vec![SVector::zeros(); h],
+            energy: vec![0.0; h],
+            energy_trial: vec![0.0; h],
+            energy_grad: vec![SVector::zeros(); h],
+            energy_grad_trial: vec![SVector::zeros(); h],
+            energy_bound: vec![0.0; h],
+            constraint: vec![0.0; h],
+            jac_a: vec![SMatrix::zeros(); h],
+            jac_bu: vec![SMatrix::zeros(); h],
+            sensitivity: vec![0.0; (h + 1) * N * n],
+            cost_grad: vec![0.0; n],
+            qp_step: vec![0.0; n],
+            correction_step: vec![0.0; n],
+            constraint_grad: vec![0.0; h * n],
+            hessian: vec![0.0; n * n],
+            hessian_factor: vec![0.0; n * n],
+            stationarity: vec![0.0; n],
+            verified: vec![f64::NAN; h],
+            qp: DenseQp::new(n, rows),
+        }
+    }
+}
+
+/// The KKT residual split into its parts.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Kkt {
+    /// Infinity norm of the Lagrangian's gradient.
+    pub(super) stationarity: f64,
+    /// Largest constraint violation.
+    pub(super) feasibility: f64,
+    /// Largest `|multiplier * slack|`.
+    pub(super) complementarity: f64,
+}
+
+impl Kkt {
+    /// `max(stationarity, feasibility, complementarity)`.
+    pub(super) fn residual(&self) -> f64 {
+        self.stationarity
+            .max(self.feasibility)
+            .max(self.complementarity)
+    }
+}
