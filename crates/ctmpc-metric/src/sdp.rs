@@ -447,19 +447,27 @@ pub(crate) struct SolveOutcome {
     pub(crate) wall_time_s: f64,
 }
 
+/// The assembled problem in the form clarabel solves, `A z + s = b` with `s` in a product
+/// of cones, `A` as triplets.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ConicData {
+    /// The row of each nonzero entry of `A`.
+    pub(crate) a_rows: Vec<usize>,
+    /// The column (decision variable) of each nonzero entry of `A`.
+    pub(crate) a_cols: Vec<usize>,
+    /// The value of each nonzero entry of `A`.
+    pub(crate) a_values: Vec<f64>,
+    /// The vector `b`.
+    pub(crate) b_vector: Vec<f64>,
+    /// The cone of each block, in the order of the blocks' rows.
+    pub(crate) cones: Vec<SupportedConeT<f64>>,
+}
+
 /// The cones of the blocks and the rows of `A` and `b` in clarabel's order. Blocks of
 /// dimension 2 become second-order cones, which are much cheaper for clarabel than
 /// 2 x 2 PSD cones: `[[a, b], [b, c]] >= 0` iff `(a + c, a - c, 2 b)` lies in the cone
 /// `{(t, y) : t >= |y|}`; with the svec `(a, sqrt(2) b, c)` that is the map
 /// `(s_0 + s_2, s_0 - s_2, sqrt(2) s_1)`. Blocks of dimension 1 are nonnegative cones.
-pub(crate) type ConicData = (
-    Vec<usize>,
-    Vec<usize>,
-    Vec<f64>,
-    Vec<f64>,
-    Vec<SupportedConeT<f64>>,
-);
-
 pub(crate) fn conic_data(prob: &Problem) -> ConicData {
     let mut cones = Vec::with_capacity(prob.blocks.len());
     // For every svec row inside a 2 x 2 block: the block's first row.
@@ -509,7 +517,13 @@ pub(crate) fn conic_data(prob: &Problem) -> ConicData {
             },
         }
     }
-    (rows, cols, vals, b, cones)
+    ConicData {
+        a_rows: rows,
+        a_cols: cols,
+        a_values: vals,
+        b_vector: b,
+        cones,
+    }
 }
 
 /// Solve the assembled problem with clarabel.
@@ -521,8 +535,14 @@ pub(crate) fn solve(
     settings: &SolverSettings,
 ) -> Result<SolveOutcome, MetricError> {
     let start = Instant::now();
-    let (rows, cols, vals, b, cones) = conic_data(prob);
-    let a = CscMatrix::new_from_triplets(b.len(), prob.n_vars, rows, cols, vals);
+    let conic = conic_data(prob);
+    let a = CscMatrix::new_from_triplets(
+        conic.b_vector.len(),
+        prob.n_vars,
+        conic.a_rows,
+        conic.a_cols,
+        conic.a_values,
+    );
     let n = prob.n_vars;
     let p = CscMatrix::zeros((n, n));
     let cs = DefaultSettings::<f64> {
@@ -538,7 +558,7 @@ pub(crate) fn solve(
         tol_feas: settings.tol_feas,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&p, &prob.c, &a, &b, &cones, cs)
+    let mut solver = DefaultSolver::new(&p, &prob.c, &a, &conic.b_vector, &conic.cones, cs)
         .map_err(|e| MetricError::Solver(e.to_string()))?;
     solver.solve();
     let sol = &solver.solution;

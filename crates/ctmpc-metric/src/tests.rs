@@ -232,15 +232,16 @@ fn two_by_two_blocks_as_second_order_cones() {
         w_hi_cost: 1.0,
     };
     let prob = assemble(&layout, &samples, &data);
-    let (rows, cols, vals, b, _cones) = crate::sdp::conic_data(&prob);
+    let conic = crate::sdp::conic_data(&prob);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for _ in 0..50 {
         let z: Vec<f64> = (0..layout.n_vars)
             .map(|_| rng.random_range(-2.0..2.0))
             .collect();
         let s_psd = prob.slack(&z);
-        let mut s_soc = b.clone();
-        for ((&r, &c), &v) in rows.iter().zip(&cols).zip(&vals) {
+        let mut s_soc = conic.b_vector.clone();
+        let triplets = conic.a_rows.iter().zip(&conic.a_cols).zip(&conic.a_values);
+        for ((&r, &c), &v) in triplets {
             s_soc[r] -= v * z[c];
         }
         for blk in prob.blocks.iter().filter(|b| b.dim == 2) {

@@ -51,7 +51,7 @@ pub fn sample_margin<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P
     for x in points {
         let s = Sample::new(plant, x, u, nu)?;
         let e = min_eig(contraction_matrix(&metric.w, &metric.l, metric.beta, &s));
-        let e = if e.is_nan() { f64::NEG_INFINITY } else { e };
+        let e = nan_as_neg_inf(e);
         if e < out.margin {
             out.margin = e;
             out.point = x.iter().copied().collect();
@@ -107,6 +107,16 @@ pub(crate) fn l2_matrix<const N: usize, const M: usize, const P: usize>(
         g[(id0 + i, id0 + i)] = 1.0;
     }
     g
+}
+
+/// `v`, or `-inf` for NaN: a checked value that could not be evaluated counts as the
+/// worst one when taking a minimum.
+pub(crate) fn nan_as_neg_inf(v: f64) -> f64 {
+    if v.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        v
+    }
 }
 
 /// Smallest eigenvalue of a symmetric matrix (NaN-safe: NaN entries give NaN).

@@ -24,6 +24,8 @@
 use ctmpc_model::Interval;
 use nalgebra::DMatrix;
 
+use crate::verify::nan_as_neg_inf;
+
 /// A rigorous lower bound and a floating-point estimate of the smallest eigenvalue.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct EigLower {
@@ -184,11 +186,7 @@ pub(crate) fn lambda_min_lower(a: &[Interval], k: usize) -> EigLower {
             let rho = spectral_radius_upper(&r, k);
             let bound = Interval::add_down(s, -rho);
             return EigLower {
-                bound: if bound.is_nan() {
-                    f64::NEG_INFINITY
-                } else {
-                    bound
-                },
+                bound: nan_as_neg_inf(bound),
                 estimate,
             };
         }
