@@ -120,47 +120,79 @@ impl<const N: usize> GeodesicReport<N> {
 /// - the last path, for [`WarmStart::Previous`].
 #[derive(Debug, Clone)]
 pub struct GeodesicSolver<const N: usize> {
+    /// The settings the workspace was built for.
     settings: GeodesicSettings,
+    /// The degree `D` of the path polynomial.
     degree: usize,
+    /// The interpolation nodes `s_j` in `[0, 1]` (`D + 1`).
     interp_s: Vec<f64>,
+    /// The barycentric weights of the interpolation nodes.
     lambda: Vec<f64>,
+    /// The quadrature nodes `s_q` in `[0, 1]` (`K`).
     quad_s: Vec<f64>,
+    /// The quadrature weights `w_q` (`K`, summing to 1).
     weights: Vec<f64>,
+    /// The interpolation matrix `Phi[q][j] = L_j(s_q)` (`K x (D + 1)`).
     phi: DMatrix<f64>,
+    /// The differentiation matrix `Psi[q][j] = L_j'(s_q)` (`K x (D + 1)`).
     psi: DMatrix<f64>,
+    /// `Psi^T`, whose columns are the rows of `Psi` (contiguous).
     psi_t: DMatrix<f64>,
     /// The interior columns `1..D` of `psi`, row-major (`K x (D - 1)`), for the Hessian.
     psi_int: Vec<f64>,
+    /// Whether the quadrature nodes are the interpolation nodes (`K = D + 1`, `Phi = I`).
     identity: bool,
     /// `gamma(0) = x*` of the current solve: the origin of the node offsets.
     origin: SVector<f64, N>,
-    /// The domain, absolute and as offset bounds `lo - x*`, `hi - x*` for the offsets.
+    /// The domain's lower corner (absolute).
     lo_abs: SVector<f64, N>,
+    /// The domain's upper corner (absolute).
     hi_abs: SVector<f64, N>,
+    /// The domain's lower corner as an offset bound `lo - x*`.
     lo_off: SVector<f64, N>,
+    /// The domain's upper corner as an offset bound `hi - x*`.
     hi_off: SVector<f64, N>,
-    /// Node offsets `p_j - x*` of the current and trial paths (the unknowns).
-    nodes: Vec<SVector<f64, N>>,
-    trial: Vec<SVector<f64, N>>,
+    /// Node offsets `p_j - x*` of the current path (the unknowns; `D + 1`).
+    node_offsets: Vec<SVector<f64, N>>,
+    /// Node offsets `p_j - x*` of the trial path of the line search (`D + 1`).
+    trial_offsets: Vec<SVector<f64, N>>,
     /// Absolute node values `p_j` of the last solve (for the accessors).
     abs_nodes: Vec<SVector<f64, N>>,
-    c: Vec<SVector<f64, N>>,
-    v: Vec<SVector<f64, N>>,
-    m: Vec<SMatrix<f64, N, N>>,
-    tc: Vec<SVector<f64, N>>,
-    tv: Vec<SVector<f64, N>>,
-    tm: Vec<SMatrix<f64, N, N>>,
-    vgrad: Vec<SVector<f64, N>>,
-    cgrad: Vec<SVector<f64, N>>,
-    qmat: Vec<SMatrix<f64, N, N>>,
-    blk_a: Vec<SMatrix<f64, N, N>>,
-    blk_b: Vec<SMatrix<f64, N, N>>,
-    blk_c: Vec<SMatrix<f64, N, N>>,
+    /// The current path `c(s_q)` at the quadrature nodes (absolute).
+    quad_path: Vec<SVector<f64, N>>,
+    /// The current path's derivative `c_s(s_q)` at the quadrature nodes.
+    quad_velocity: Vec<SVector<f64, N>>,
+    /// The metric `M = W^{-1}` at the current path's quadrature nodes.
+    quad_metric: Vec<SMatrix<f64, N, N>>,
+    /// The trial path `c(s_q)` at the quadrature nodes (absolute).
+    trial_path: Vec<SVector<f64, N>>,
+    /// The trial path's derivative `c_s(s_q)` at the quadrature nodes.
+    trial_velocity: Vec<SVector<f64, N>>,
+    /// The metric `M = W^{-1}` at the trial path's quadrature nodes.
+    trial_metric: Vec<SMatrix<f64, N, N>>,
+    /// `dE/dv = 2 w M v` at each quadrature node (the partials in the path derivative).
+    velocity_grad: Vec<SVector<f64, N>>,
+    /// `dE/dc` at each quadrature node (the partials in the path's value).
+    path_grad: Vec<SVector<f64, N>>,
+    /// `Q = [dW_1 y, ..., dW_N y]` (`y = M v`) at each quadrature node, kept for the Hessian.
+    dw_applied: Vec<SMatrix<f64, N, N>>,
+    /// The Hessian block `E_vv = 2 w M` at each quadrature node.
+    velocity_hessian: Vec<SMatrix<f64, N, N>>,
+    /// The Hessian block `E_vc = -2 w M Q` at each quadrature node.
+    mixed_hessian: Vec<SMatrix<f64, N, N>>,
+    /// The Hessian block `E_cc` at each quadrature node.
+    path_hessian: Vec<SMatrix<f64, N, N>>,
+    /// The gradient of `E` over the interior node offsets (one `N`-vector per node).
     grad: Vec<SVector<f64, N>>,
+    /// The Newton step over the interior node offsets.
     step: Vec<SVector<f64, N>>,
+    /// Whether each free component (`(D - 1) N`) is in the active set.
     active: Vec<bool>,
+    /// The lower block triangle of the Hessian over the interior nodes (`(D - 1)^2` blocks).
     hess: Vec<SMatrix<f64, N, N>>,
+    /// The block Cholesky factor of the (reduced, shifted) Hessian.
     chol: Vec<SMatrix<f64, N, N>>,
+    /// The inverses of the factor's diagonal blocks.
     chol_dinv: Vec<SMatrix<f64, N, N>>,
     /// `chol` holds the unshifted factor of the full Hessian (no active bound) at an
     /// earlier iterate of the current solve (or of the previous one, for a warm start),
@@ -168,6 +200,7 @@ pub struct GeodesicSolver<const N: usize> {
     chol_reusable: bool,
     /// The diagonal shift of the last factorisation.
     last_shift: f64,
+    /// Whether `node_offsets` holds the path of a previous solve.
     has_previous: bool,
 }
 
@@ -224,21 +257,21 @@ impl<const N: usize> GeodesicSolver<N> {
             hi_abs: SVector::zeros(),
             lo_off: SVector::zeros(),
             hi_off: SVector::zeros(),
-            nodes: vec![SVector::zeros(); degree + 1],
-            trial: vec![SVector::zeros(); degree + 1],
+            node_offsets: vec![SVector::zeros(); degree + 1],
+            trial_offsets: vec![SVector::zeros(); degree + 1],
             abs_nodes: vec![SVector::zeros(); degree + 1],
-            c: vec![SVector::zeros(); k],
-            v: vec![SVector::zeros(); k],
-            m: vec![SMatrix::zeros(); k],
-            tc: vec![SVector::zeros(); k],
-            tv: vec![SVector::zeros(); k],
-            tm: vec![SMatrix::zeros(); k],
-            vgrad: vec![SVector::zeros(); k],
-            cgrad: vec![SVector::zeros(); k],
-            qmat: vec![SMatrix::zeros(); k],
-            blk_a: vec![SMatrix::zeros(); k],
-            blk_b: vec![SMatrix::zeros(); k],
-            blk_c: vec![SMatrix::zeros(); k],
+            quad_path: vec![SVector::zeros(); k],
+            quad_velocity: vec![SVector::zeros(); k],
+            quad_metric: vec![SMatrix::zeros(); k],
+            trial_path: vec![SVector::zeros(); k],
+            trial_velocity: vec![SVector::zeros(); k],
+            trial_metric: vec![SMatrix::zeros(); k],
+            velocity_grad: vec![SVector::zeros(); k],
+            path_grad: vec![SVector::zeros(); k],
+            dw_applied: vec![SMatrix::zeros(); k],
+            velocity_hessian: vec![SMatrix::zeros(); k],
+            mixed_hessian: vec![SMatrix::zeros(); k],
+            path_hessian: vec![SMatrix::zeros(); k],
             grad: vec![SVector::zeros(); nd],
             step: vec![SVector::zeros(); nd],
             active: vec![false; nv],
@@ -290,12 +323,12 @@ impl<const N: usize> GeodesicSolver<N> {
 
     /// The path `gamma(s_k)` at the quadrature nodes after the last solve.
     pub fn path(&self) -> &[SVector<f64, N>] {
-        &self.c
+        &self.quad_path
     }
 
     /// The derivative `gamma_s(s_k)` at the quadrature nodes after the last solve.
     pub fn path_derivative(&self) -> &[SVector<f64, N>] {
-        &self.v
+        &self.quad_velocity
     }
 
     /// The path at an arbitrary `s in [0, 1]` (barycentric interpolation of the node
@@ -377,14 +410,14 @@ impl<const N: usize> GeodesicSolver<N> {
         let zero_length = e_new.iter().all(|&v| v == 0.0);
         if start == WarmStart::Previous && self.has_previous && !zero_length {
             // p'_j = p_j + (1 - s_j) dx* + s_j dx, i.e. offsets move by s_j (e_new - e_old).
-            let de = e_new - self.nodes[d];
+            let de = e_new - self.node_offsets[d];
             for j in 0..=d {
                 let s = self.interp_s[j];
-                let p = self.nodes[j] + de * s;
-                self.trial[j] = clamp(&p, &self.lo_off, &self.hi_off);
+                let p = self.node_offsets[j] + de * s;
+                self.trial_offsets[j] = clamp(&p, &self.lo_off, &self.hi_off);
             }
-            self.trial[0] = SVector::zeros();
-            self.trial[d] = e_new;
+            self.trial_offsets[0] = SVector::zeros();
+            self.trial_offsets[d] = e_new;
             if let Ok(e) = self.evaluate_trial(metric) {
                 self.accept_trial();
                 energy = e;
@@ -394,10 +427,10 @@ impl<const N: usize> GeodesicSolver<N> {
         self.has_previous = false;
         if used == WarmStart::Cold {
             for j in 0..=d {
-                self.trial[j] = e_new * self.interp_s[j];
+                self.trial_offsets[j] = e_new * self.interp_s[j];
             }
-            self.trial[0] = SVector::zeros();
-            self.trial[d] = e_new;
+            self.trial_offsets[0] = SVector::zeros();
+            self.trial_offsets[d] = e_new;
             match self.evaluate_trial(metric) {
                 Ok(e) => {
                     self.accept_trial();
@@ -409,7 +442,7 @@ impl<const N: usize> GeodesicSolver<N> {
                         node,
                         s: self.quad_s.get(node).copied().unwrap_or(f64::NAN),
                         point: self
-                            .tc
+                            .trial_path
                             .get(node)
                             .map(|p| p.iter().copied().collect())
                             .unwrap_or_default(),
@@ -474,12 +507,16 @@ impl<const N: usize> GeodesicSolver<N> {
         let (de_dx_star, de_dx) = self.endpoint_gradients();
         let active_bounds = self.count_active();
         for j in 0..=d {
-            self.abs_nodes[j] = clamp(&(self.origin + self.nodes[j]), &self.lo_abs, &self.hi_abs);
+            self.abs_nodes[j] = clamp(
+                &(self.origin + self.node_offsets[j]),
+                &self.lo_abs,
+                &self.hi_abs,
+            );
         }
         self.abs_nodes[0] = *x_star;
         self.abs_nodes[d] = *x;
         let mut domain_excursion: f64 = 0.0;
-        for c in &self.c {
+        for c in &self.quad_path {
             for a in 0..N {
                 let out = (domain.lo()[a] - c[a]).max(c[a] - domain.hi()[a]);
                 domain_excursion = domain_excursion.max(out);
@@ -511,53 +548,57 @@ impl<const N: usize> GeodesicSolver<N> {
         let k = self.quad_s.len();
         let dp1 = self.degree + 1;
         for q in 0..k {
-            let mut cq = SVector::<f64, N>::zeros();
-            let mut vq = SVector::<f64, N>::zeros();
+            let mut path_q = SVector::<f64, N>::zeros();
+            let mut velocity_q = SVector::<f64, N>::zeros();
             // Row q of psi is column q of its transpose: contiguous.
-            for (p, &ps) in self.trial.iter().zip(column(&self.psi_t, q)) {
-                vq += p * ps;
+            for (p, &ps) in self.trial_offsets.iter().zip(column(&self.psi_t, q)) {
+                velocity_q += p * ps;
             }
             if self.identity {
                 // The interpolation node itself, kept in the domain (the offset bounds
                 // hold it there up to one rounding of the sum).
-                cq = clamp(&(self.origin + self.trial[q]), &self.lo_abs, &self.hi_abs);
+                path_q = clamp(
+                    &(self.origin + self.trial_offsets[q]),
+                    &self.lo_abs,
+                    &self.hi_abs,
+                );
             } else {
                 for j in 0..dp1 {
-                    cq += self.trial[j] * self.phi[(q, j)];
+                    path_q += self.trial_offsets[j] * self.phi[(q, j)];
                 }
-                cq += self.origin;
+                path_q += self.origin;
             }
-            self.tc[q] = cq;
-            self.tv[q] = vq;
+            self.trial_path[q] = path_q;
+            self.trial_velocity[q] = velocity_q;
         }
         // With K = D + 1 the quadrature nodes are the interpolation nodes, which the
         // projection keeps in the domain. With K > D + 1 the nodes between them may
         // overshoot it by the interpolation error; W must be positive definite there.
         let mut e = 0.0;
         for q in 0..k {
-            let cq = self.tc[q];
-            let w = metric.w(&cq);
+            let path_q = self.trial_path[q];
+            let w = metric.w(&path_q);
             let Some(ch) = w.cholesky() else {
                 return Err(NodeFailure { node: q });
             };
-            let mq = ch.inverse();
-            let vq = self.tv[q];
-            let eq = vq.dot(&(mq * vq));
-            if !eq.is_finite() {
+            let metric_q = ch.inverse();
+            let velocity_q = self.trial_velocity[q];
+            let energy_q = velocity_q.dot(&(metric_q * velocity_q));
+            if !energy_q.is_finite() {
                 return Err(NodeFailure { node: q });
             }
-            self.tm[q] = mq;
-            e += self.weights[q] * eq;
+            self.trial_metric[q] = metric_q;
+            e += self.weights[q] * energy_q;
         }
         Ok(e)
     }
 
     /// Make the trial path the current one (swaps buffers, no allocation).
     fn accept_trial(&mut self) {
-        std::mem::swap(&mut self.nodes, &mut self.trial);
-        std::mem::swap(&mut self.c, &mut self.tc);
-        std::mem::swap(&mut self.v, &mut self.tv);
-        std::mem::swap(&mut self.m, &mut self.tm);
+        std::mem::swap(&mut self.node_offsets, &mut self.trial_offsets);
+        std::mem::swap(&mut self.quad_path, &mut self.trial_path);
+        std::mem::swap(&mut self.quad_velocity, &mut self.trial_velocity);
+        std::mem::swap(&mut self.quad_metric, &mut self.trial_metric);
     }
 
     /// Gradient of the discrete energy at the current path (all quadrature-node partials,
@@ -569,33 +610,33 @@ impl<const N: usize> GeodesicSolver<N> {
     fn gradient<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
         let k = self.quad_s.len();
         for q in 0..k {
-            let cq = self.c[q];
-            let mq = self.m[q];
-            let y = mq * self.v[q];
-            let qm = metric.dw_apply(&cq, &y);
+            let path_q = self.quad_path[q];
+            let metric_q = self.quad_metric[q];
+            let y = metric_q * self.quad_velocity[q];
+            let dw_y = metric.dw_apply(&path_q, &y);
             let mut g = SVector::<f64, N>::zeros();
             for i in 0..N {
-                g[i] = -y.dot(&qm.column(i));
+                g[i] = -y.dot(&dw_y.column(i));
             }
             let w = self.weights[q];
-            self.vgrad[q] = y * (2.0 * w);
-            self.cgrad[q] = g * w;
-            self.qmat[q] = qm;
+            self.velocity_grad[q] = y * (2.0 * w);
+            self.path_grad[q] = g * w;
+            self.dw_applied[q] = dw_y;
         }
         let d = self.degree;
         // Gradient over interior nodes j = 1..D-1.
         for j in 1..d {
             let mut gj = SVector::<f64, N>::zeros();
-            for (g, &p) in self.vgrad.iter().zip(column(&self.psi, j)) {
+            for (g, &p) in self.velocity_grad.iter().zip(column(&self.psi, j)) {
                 gj += g * p;
             }
             if !self.identity {
-                for (g, &p) in self.cgrad.iter().zip(column(&self.phi, j)) {
+                for (g, &p) in self.path_grad.iter().zip(column(&self.phi, j)) {
                     gj += g * p;
                 }
             }
             if self.identity {
-                gj += self.cgrad[j];
+                gj += self.path_grad[j];
             }
             self.grad[j - 1] = gj;
         }
@@ -606,19 +647,19 @@ impl<const N: usize> GeodesicSolver<N> {
     fn hessian<Mt: RiemannianMetric<N> + ?Sized>(&mut self, metric: &Mt) {
         let k = self.quad_s.len();
         for q in 0..k {
-            let mq = self.m[q];
-            let qm = self.qmat[q];
-            let mqm = mq * qm;
-            let mut s = qm.transpose() * mqm * 2.0;
+            let metric_q = self.quad_metric[q];
+            let dw_y = self.dw_applied[q];
+            let metric_dw_y = metric_q * dw_y;
+            let mut path_block = dw_y.transpose() * metric_dw_y * 2.0;
             // With K = D + 1 the end nodes are fixed: their E_cc block is never used.
             if !(self.identity && (q == 0 || q == k - 1)) {
-                let y = mq * self.v[q];
-                s -= metric.d2w_quadratic(&self.c[q], &y);
+                let y = metric_q * self.quad_velocity[q];
+                path_block -= metric.d2w_quadratic(&self.quad_path[q], &y);
             }
             let w = self.weights[q];
-            self.blk_a[q] = mq * (2.0 * w);
-            self.blk_b[q] = mqm * (-2.0 * w);
-            self.blk_c[q] = s * w;
+            self.velocity_hessian[q] = metric_q * (2.0 * w);
+            self.mixed_hessian[q] = metric_dw_y * (-2.0 * w);
+            self.path_hessian[q] = path_block * w;
         }
         let d = self.degree;
         let nd = d - 1;
@@ -635,7 +676,7 @@ impl<const N: usize> GeodesicSolver<N> {
             }
             for q in 0..k {
                 let row = &self.psi_int[q * nd..(q + 1) * nd];
-                let a = self.blk_a[q];
+                let a = self.velocity_hessian[q];
                 for (j, &pj) in row.iter().enumerate() {
                     let u = a * pj;
                     let hrow = &mut self.hess[j * nd..j * nd + j + 1];
@@ -648,10 +689,10 @@ impl<const N: usize> GeodesicSolver<N> {
             for j in 1..d {
                 for l in 1..=j {
                     let h = &mut self.hess[(j - 1) * nd + (l - 1)];
-                    *h += self.blk_b[l] * self.psi[(l, j)];
-                    *h += self.blk_b[j].transpose() * self.psi[(j, l)];
+                    *h += self.mixed_hessian[l] * self.psi[(l, j)];
+                    *h += self.mixed_hessian[j].transpose() * self.psi[(j, l)];
                     if j == l {
-                        *h += self.blk_c[j];
+                        *h += self.path_hessian[j];
                     }
                 }
             }
@@ -662,10 +703,10 @@ impl<const N: usize> GeodesicSolver<N> {
                     for q in 0..k {
                         let (pj, pl) = (self.psi[(q, j)], self.psi[(q, l)]);
                         let (fj, fl) = (self.phi[(q, j)], self.phi[(q, l)]);
-                        h += self.blk_a[q] * (pj * pl);
-                        h += self.blk_b[q] * (pj * fl);
-                        h += self.blk_b[q].transpose() * (fj * pl);
-                        h += self.blk_c[q] * (fj * fl);
+                        h += self.velocity_hessian[q] * (pj * pl);
+                        h += self.mixed_hessian[q] * (pj * fl);
+                        h += self.mixed_hessian[q].transpose() * (fj * pl);
+                        h += self.path_hessian[q] * (fj * fl);
                     }
                     self.hess[(j - 1) * nd + (l - 1)] = h;
                 }
@@ -673,15 +714,15 @@ impl<const N: usize> GeodesicSolver<N> {
         }
     }
 
-    /// `dE/dp_0` and `dE/dp_D` at the current path (needs [`Self::derivatives`]).
+    /// `dE/dp_0` and `dE/dp_D` at the current path (needs [`Self::gradient`]).
     fn endpoint_gradients(&self) -> (SVector<f64, N>, SVector<f64, N>) {
         let k = self.quad_s.len();
         let d = self.degree;
         let mut g0 = SVector::<f64, N>::zeros();
         let mut gd = SVector::<f64, N>::zeros();
         for q in 0..k {
-            g0 += self.vgrad[q] * self.psi[(q, 0)] + self.cgrad[q] * self.phi[(q, 0)];
-            gd += self.vgrad[q] * self.psi[(q, d)] + self.cgrad[q] * self.phi[(q, d)];
+            g0 += self.velocity_grad[q] * self.psi[(q, 0)] + self.path_grad[q] * self.phi[(q, 0)];
+            gd += self.velocity_grad[q] * self.psi[(q, d)] + self.path_grad[q] * self.phi[(q, d)];
         }
         (g0, gd)
     }
@@ -690,7 +731,7 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut norm: f64 = 0.0;
         for j in 1..self.degree {
             for a in 0..N {
-                let z = self.nodes[j][a];
+                let z = self.node_offsets[j][a];
                 let g = self.grad[j - 1][a];
                 let p = (z - g).clamp(self.lo_off[a], self.hi_off[a]);
                 norm = norm.max((z - p).abs());
@@ -703,7 +744,7 @@ impl<const N: usize> GeodesicSolver<N> {
         let mut n = 0;
         for j in 1..self.degree {
             for a in 0..N {
-                let z = self.nodes[j][a];
+                let z = self.node_offsets[j][a];
                 if z <= self.lo_off[a] || z >= self.hi_off[a] {
                     n += 1;
                 }
@@ -731,7 +772,7 @@ impl<const N: usize> GeodesicSolver<N> {
                 let i = (j - 1) * N + a;
                 let (lo, hi) = (self.lo_off[a], self.hi_off[a]);
                 let eps = pg_norm.min(1e-3 * (hi - lo));
-                let z = self.nodes[j][a];
+                let z = self.node_offsets[j][a];
                 let g = self.grad[j - 1][a];
                 self.active[i] = (z <= lo + eps && g > 0.0) || (z >= hi - eps && g < 0.0);
             }
@@ -818,11 +859,11 @@ impl<const N: usize> GeodesicSolver<N> {
         let sigma = self.settings.armijo;
         let mut alpha = 1.0;
         for _ in 0..=self.settings.max_line_search {
-            self.trial[0] = self.nodes[0];
-            self.trial[d] = self.nodes[d];
+            self.trial_offsets[0] = self.node_offsets[0];
+            self.trial_offsets[d] = self.node_offsets[d];
             let mut active_decrease = 0.0;
             for j in 1..d {
-                let mut p = self.nodes[j];
+                let mut p = self.node_offsets[j];
                 for a in 0..N {
                     let i = (j - 1) * N + a;
                     let z = p[a];
@@ -833,7 +874,7 @@ impl<const N: usize> GeodesicSolver<N> {
                     }
                     p[a] = zn;
                 }
-                self.trial[j] = p;
+                self.trial_offsets[j] = p;
             }
             let predicted = alpha * slope + active_decrease;
             if let Ok(e) = self.evaluate_trial(metric) {
