@@ -617,3 +617,32 @@ fn below_the_floor_the_feedback_still_contracts() {
     assert!(d0 > 0.0);
     assert!(dist(&m, &x1, &reference[1]) <= (1.0 - BETA).sqrt() * d0);
 }
+
+/// A forecast that drives the prediction out of the metric's domain: the horizon problem
+/// cannot be evaluated, the step falls back to the contracting feedback, and the error
+/// behind it is kept (not lost in the status); the next normal step clears it.
+#[test]
+fn fallback_keeps_its_cause() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(8);
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, StraightLine, settings(4)).unwrap();
+    let x = vector![4.5, 0.0];
+    let f = forecast(&[0.0, 50.0, 0.0, 0.0]);
+    let (u, rep) = mpc.step(&StepInput::new(0, &x, &f, &reference)).unwrap();
+    assert_eq!(rep.status, Status::OracleFailed);
+    assert_eq!(rep.applied, Applied::Fallback);
+    assert!(u[0].abs() <= 3.0);
+    match mpc.fallback_cause() {
+        Some(MpcError::OutsideMetricDomain {
+            what: "predicted state",
+            ..
+        }) => {}
+        other => panic!("{other:?}"),
+    }
+    let calm = forecast(&[0.0; 4]);
+    let (_, rep) = mpc
+        .step(&StepInput::new(1, &x, &calm, &reference[1..]))
+        .unwrap();
+    assert_eq!(rep.status, Status::Solved, "{rep:?}");
+    assert!(Controller::<2, 1, 1>::fallback_cause(&mpc).is_none());
+}

@@ -16,8 +16,10 @@ use crate::{Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stat {
     /// Mean.
+    #[serde(with = "crate::nan_null")]
     pub mean: f64,
     /// Sample standard deviation (0 for a single run).
+    #[serde(with = "crate::nan_null")]
     pub std: f64,
 }
 

@@ -70,6 +70,25 @@ pub mod scenario;
 pub mod series;
 mod summary;
 
+/// Serde for `f64` fields that may be `NaN` or infinite (a failed distance, a residual
+/// that was not computed, a diverged state): JSON has no such numbers, so they are
+/// written as `null` and read back as `NaN`.
+pub(crate) mod nan_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub(crate) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;

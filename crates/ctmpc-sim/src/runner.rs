@@ -64,10 +64,10 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     /// `k = 0`): what the controller expected to act now.
     pub predicted: SVector<f64, P>,
     /// `d(x_k, x*_k)` by the run's distance measure (`NaN` if it failed).
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub distance: f64,
     /// `|x_k - x*_k|`.
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub error_norm: f64,
     /// Whether `x_k` lies in the plant's state box.
     pub state_in_box: bool,
@@ -82,14 +82,14 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     /// Solver iterations.
     pub iterations: usize,
     /// The controller's KKT residual (`NaN` when none).
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub kkt_residual: f64,
     /// The controller's verified contraction residual (eq. cc_predH; `<= 0` holds, `NaN`
     /// when not verified).
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub contraction_residual: f64,
     /// Wall time of the controller's step, in seconds.
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub step_time: f64,
     /// A note (why a fallback was taken, a distance failure, ...).
     pub note: Option<String>,
@@ -142,7 +142,7 @@ pub struct Run<const N: usize, const M: usize, const P: usize> {
     /// `x*_T`.
     pub final_reference: SVector<f64, N>,
     /// `d(x_T, x*_T)`.
-    #[serde(with = "non_finite_as_null")]
+    #[serde(with = "crate::nan_null")]
     pub final_distance: f64,
     /// How the run ended.
     pub outcome: Outcome,
@@ -366,23 +366,4 @@ fn one_step_prediction<const P: usize>(
         ForecastModel::HoldLast => Some(fallback),
     }
     .unwrap_or(fallback)
-}
-
-/// Serde for `f64` fields that may be `NaN` or infinite (a failed distance, a residual
-/// that was not computed, a diverged state): JSON has no such numbers, so they are
-/// written as `null` and read back as `NaN`.
-mod non_finite_as_null {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub(super) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() {
-            s.serialize_f64(*v)
-        } else {
-            s.serialize_none()
-        }
-    }
-
-    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-    }
 }

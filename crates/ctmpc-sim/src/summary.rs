@@ -13,18 +13,25 @@ pub struct Summary {
     /// Whether all steps ran.
     pub completed: bool,
     /// `sum_k |x_k - x*_k|` over the steps that ran.
+    #[serde(with = "crate::nan_null")]
     pub tracking: f64,
     /// `sum_k |u_k|^2`.
+    #[serde(with = "crate::nan_null")]
     pub input_energy: f64,
     /// `max_k max_j |u_{k,j}|`.
+    #[serde(with = "crate::nan_null")]
     pub max_abs_input: f64,
     /// Share of steps on the fallback, in `[0, 1]`.
+    #[serde(with = "crate::nan_null")]
     pub fallback_share: f64,
     /// Median controller step time, seconds.
+    #[serde(with = "crate::nan_null")]
     pub median_step_time: f64,
     /// 95th percentile controller step time, seconds.
+    #[serde(with = "crate::nan_null")]
     pub p95_step_time: f64,
     /// `|x_T - x*_T|` (the last recorded step's error if the run stopped early).
+    #[serde(with = "crate::nan_null")]
     pub final_error: f64,
     /// Whether every applied input was in the input box.
     pub inputs_in_box: bool,
@@ -33,6 +40,7 @@ pub struct Summary {
     /// The largest contraction-constraint residual the controller verified (eq. cc_predH,
     /// distance units; `<= 0` means every constraint held at every step; `NaN` when the
     /// controller verifies none).
+    #[serde(with = "crate::nan_null")]
     pub max_contraction_residual: f64,
 }
 
@@ -87,19 +95,23 @@ impl Summary {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TheoryCheck {
     /// The contraction rate `beta`.
+    #[serde(with = "crate::nan_null")]
     pub beta: f64,
     /// `sqrt(m_hi / m_lo)`, the overshoot factor of the exponential bound.
+    #[serde(with = "crate::nan_null")]
     pub overshoot: f64,
     /// `max_{k >= 1} |x_k - x*_k| / ((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|)` over the
     /// steps with a positive bound and an error above [`TheoryCheck::abs_tol`] (the bound
     /// of Cor. cccontroller holds when this is `<= 1`). `NaN` when `x_0 = x*_0` or no
     /// error exceeds the tolerance.
+    #[serde(with = "crate::nan_null")]
     pub euclidean_bound_ratio: f64,
     /// Steps where the Euclidean bound is violated by more than `1e-9` relative plus
     /// [`TheoryCheck::abs_tol`] absolute.
     pub euclidean_violations: usize,
     /// `max_{k >= 1} d_k / ((1-beta)^{k/2} d_0)` over the steps with `d_k` above
     /// [`TheoryCheck::abs_tol`] (eq. shrinking_Rdist; `<= 1` when it holds).
+    #[serde(with = "crate::nan_null")]
     pub distance_bound_ratio: f64,
     /// Steps where the distance bound is violated by more than `1e-6` relative plus
     /// [`TheoryCheck::abs_tol`] absolute.
@@ -107,11 +119,14 @@ pub struct TheoryCheck {
     /// The absolute tolerance of both bounds: deviations below it are not counted (the
     /// geodesic solver's accuracy, and the scale below which distances are round-off for
     /// the paper's example; default [`TheoryCheck::DEFAULT_ABS_TOL`]).
+    #[serde(with = "crate::nan_null")]
     pub abs_tol: f64,
     /// `sum_k |nu_k - nu_hat_k|` with `nu_hat_k` the one-step-ahead forecast.
+    #[serde(with = "crate::nan_null")]
     pub forecast_error_sum: f64,
     /// `sum_k |x_k - x*_k| / sum_k |nu_k - nu_hat_k|` (the empirical incremental L2 gain
     /// of eq. bounded dist response); `NaN` when the forecasts were exact.
+    #[serde(with = "crate::nan_null")]
     pub l2_ratio: f64,
     /// The synthesised `alpha` (Cor. dd_synth), if the metric has one.
     pub alpha: Option<f64>,

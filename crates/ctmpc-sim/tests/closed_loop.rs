@@ -567,3 +567,68 @@ fn the_feedback_baseline_agrees_with_an_independent_implementation() {
         );
     }
 }
+
+/// `compare` writes `summary.json` from the same data as its tables: every run's values
+/// (whose mean is the row's), the theory checks, the proof status, the plant's dimensions
+/// and the command line; the results page is rendered from the file's data.
+#[test]
+fn summary_json_holds_the_data_of_the_tables() {
+    use ctmpc_sim::app::{compare_command, CommonOptions};
+    use ctmpc_sim::ResultsFile;
+    let dir = temp_dir("summary");
+    std::fs::create_dir_all(&dir).unwrap();
+    let metric_file = dir.join("lv_metric.json");
+    std::fs::write(&metric_file, metric().to_json().unwrap()).unwrap();
+    let opts = CommonOptions {
+        out: Some(dir.clone()),
+        steps: Some(25),
+        metric: Some(metric_file),
+        quiet: true,
+        command: "ctmpc compare (test)".into(),
+        ..CommonOptions::default()
+    };
+    let mut s = scenario("lotka_volterra_offset.toml", 25);
+    s.output.dir = dir.clone();
+    s.output.svg = false;
+    s.output.png = false;
+    s.metric.file = opts.metric.clone();
+    let kinds = [ControllerKind::Ccmpc, ControllerKind::FeedbackFf];
+    let page = dir.join("results.md");
+    let (report, data) = compare_command(&[s.clone()], &kinds, 3, &opts, Some(&page)).unwrap();
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let back: ResultsFile = serde_json::from_str(&text).unwrap();
+    assert_eq!(back.command, "ctmpc compare (test)");
+    assert_eq!(back.seeds, 3);
+    let sc = &back.scenarios[0];
+    assert_eq!(
+        (sc.plant.states, sc.plant.inputs, sc.plant.exogenous),
+        (2, 1, 1)
+    );
+    let m = sc.metric.as_ref().unwrap();
+    assert!(m.proven && m.proven_margin.unwrap() > 0.0);
+    assert_eq!(sc.rows.len(), 2);
+    for row in &sc.rows {
+        assert_eq!(row.values.len(), 3);
+        assert_eq!(row.values[0].seed, s.disturbance.seed);
+        let mean = row.values.iter().map(|v| v.summary.tracking).sum::<f64>() / 3.0;
+        assert!(
+            (mean - row.tracking.mean).abs() <= 1e-12 * mean.abs(),
+            "{row:?}"
+        );
+        assert!(row.theory.is_some());
+    }
+    // One run of the file against a fresh run of the same seed.
+    let p = prepared("lotka_volterra_offset.toml", 25);
+    let again = p
+        .run(ControllerKind::Ccmpc, Some(s.disturbance.seed + 1), None)
+        .unwrap();
+    assert_eq!(
+        sc.rows[0].values[1].summary.tracking,
+        again.summary.tracking
+    );
+    // The printed table and the page come from the data.
+    assert!(report.contains(&back.text_table()), "{report}");
+    let md = std::fs::read_to_string(&page).unwrap();
+    assert_eq!(md, back.markdown(s.disturbance.seed));
+    assert_eq!(back.text_table(), data.text_table());
+}

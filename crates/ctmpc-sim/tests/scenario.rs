@@ -474,3 +474,76 @@ fn controller_geodesic_settings_are_validated() {
     );
     assert!(parse(&unknown).unwrap_err().to_string().contains("degre"));
 }
+
+/// `[controller]` maps onto the MPC layer's settings: defaults are `MpcSettings::default()`
+/// (with contraction and forecast use from the kind), nested tables reach the SQP and QP,
+/// and the MPC layer's validation names the dotted key.
+#[test]
+fn controller_table_maps_onto_mpc_settings() {
+    use ctmpc_mpc::{ForecastUse, MpcSettings};
+    let s = parse(&paper_text()).unwrap();
+    let ccmpc = s.controller.mpc_settings(ControllerKind::Ccmpc);
+    assert_eq!(ccmpc, MpcSettings::default());
+    let empc = s.controller.mpc_settings(ControllerKind::Empc);
+    assert!(!empc.contraction);
+    let hold = s.controller.mpc_settings(ControllerKind::CcmpcHold);
+    assert_eq!(hold.forecast_use, ForecastUse::HoldMeasurement);
+
+    let tuned = paper_text().replace(
+        "tolerance = 1e-6\n",
+        "tolerance = 1e-7\ne0_floor = 1e-9\n\n[controller.sqp]\narmijo = 0.2\nstall_count = 5\n\n[controller.qp]\ntolerance = 1e-9\n",
+    );
+    let s = parse(&tuned).unwrap();
+    let m = s.controller.mpc_settings(ControllerKind::Ccmpc);
+    assert_eq!(m.kkt_tolerance, 1e-7);
+    assert_eq!(m.e0_floor, 1e-9);
+    assert_eq!(m.sqp.armijo, 0.2);
+    assert_eq!(m.sqp.stall_count, 5);
+    assert_eq!(m.qp.tolerance, 1e-9);
+    assert_eq!(m.qp.max_iterations, 60);
+
+    for (table, key) in [
+        ("[controller.sqp]\narmijo = 0.7\n", "controller.sqp.armijo"),
+        (
+            "[controller.qp]\nstep_to_boundary = 1.0\n",
+            "controller.qp.step_to_boundary",
+        ),
+    ] {
+        let text = paper_text().replace(
+            "tolerance = 1e-6\n",
+            &format!("tolerance = 1e-6\n\n{table}"),
+        );
+        let err = parse(&text).unwrap_err();
+        assert!(
+            matches!(&err, SimError::Invalid { key: k, .. } if k == key),
+            "{table}: {err}"
+        );
+    }
+    // Keys that the kind decides, and misspelled nested keys, are refused with the line.
+    for (extra, needle) in [
+        ("contraction = false\n", "contraction = false"),
+        ("\n[controller.sqp]\narmjio = 0.2\n", "armjio"),
+    ] {
+        let text =
+            paper_text().replace("tolerance = 1e-6\n", &format!("tolerance = 1e-6\n{extra}"));
+        let err = parse(&text).unwrap_err();
+        assert!(
+            matches!(&err, SimError::Parse { line, .. } if *line == line_of(&text, needle)),
+            "{extra}: {err}"
+        );
+    }
+}
+
+/// The plant dispatch gives each shipped scenario its plant's dimensions.
+#[test]
+fn dispatch_gives_the_plant_dimensions() {
+    for file in ["lotka_volterra.toml", "cstr.toml"] {
+        let s = Scenario::load(&scenarios_dir().join(file)).unwrap();
+        assert_eq!(
+            s.dispatch(ctmpc_sim::scenario::Dimensions).unwrap(),
+            (2, 1, 1)
+        );
+    }
+    let s = parse(&paper_text()).unwrap();
+    assert!(s.cstr().is_err(), "an LV scenario has no CSTR");
+}
