@@ -1,7 +1,7 @@
 //! Geodesic solve timings (criterion): `geodesic/lv/{cold,cold_far,warm}/dD` for the synthesised
 //! Lotka-Volterra metric (the JSON fixture written by `ctmpc_metric::synthesize_lotka_volterra`,
 //! stored in `crates/ctmpc-geodesic/tests/data/lv_metric.json`), a synthetic `n = 6` metric,
-//! and the contracting feedback.
+//! the contracting feedback, and `geodesic/quadruple_tank/{warm,cold}/d10` (n = 4).
 //!
 //! `cargo bench --bench geodesic -- --warm-up-time 1 --measurement-time 3`
 
@@ -191,5 +191,34 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// `geodesic/quadruple_tank/{warm,cold}/d10`: the proven constant metric of the
+/// quadruple-tank process (n = 4), a tracking-like sequence in the level box.
+fn bench_tank(c: &mut Criterion) {
+    let metric = Metric::<4, 2>::from_json(include_str!(
+        "../crates/ctmpc-mpc/tests/data/quadruple_tank_metric.json"
+    ))
+    .expect("quadruple-tank metric fixture");
+    let x_star: SVector<f64, 4> = vector![14.0, 14.0, 1.69, 1.65];
+    let x_path: Vec<SVector<f64, 4>> = (0..64)
+        .map(|k| x_star + vector![-1.7, -1.2, -0.05, -0.24] * (0.95f64).powi(k))
+        .collect();
+    let d = 10;
+    let mut solver = GeodesicSolver::<4>::new(GeodesicSettings::with_degree(d)).expect("settings");
+    for (name, start) in [("warm", WarmStart::Previous), ("cold", WarmStart::Cold)] {
+        let mut k = 0;
+        c.bench_function(&format!("geodesic/quadruple_tank/{name}/d{d}"), |b| {
+            b.iter(|| {
+                let j = k % x_path.len();
+                k += 1;
+                black_box(
+                    solver
+                        .solve(&metric, &x_star, &x_path[j], start)
+                        .expect("solve"),
+                )
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench, bench_tank);
 criterion_main!(benches);

@@ -11,6 +11,11 @@
 //! - `metric/lv/w`, `metric/lv/dw`, `metric/lv/gain`: one evaluation of `W(x)`, `dW/dx_2`
 //!   and `K(x) = L(x) W(x)^{-1}` (the calls of the geodesic and MPC inner loops).
 //!
+//! - `metric/quadruple_tank/synthesis`, `metric/quadruple_tank/proof`: the preset
+//!   `SynthesisSettings::quadruple_tank()` for the P- plant (4 states, 2 inputs), the
+//!   proof included in the first, alone in the second (about a minute each per iteration:
+//!   ten samples take over ten minutes; filter them out with `-- lv` when not needed).
+//!
 //! `cargo bench --bench metric -- --warm-up-time 1 --measurement-time 10`
 
 // `criterion_group!` generates an undocumented `pub fn`.
@@ -21,7 +26,7 @@ use ctmpc::metric::{
     prove, synthesize, synthesize_lotka_volterra, ContractionMetric, ProofOutcome, ProofSettings,
     RiemannianMetric, SynthesisSettings,
 };
-use ctmpc::model::{Cstr, LotkaVolterra};
+use ctmpc::model::{Cstr, LotkaVolterra, QuadrupleTank};
 use nalgebra::vector;
 
 fn synthesis(c: &mut Criterion) {
@@ -79,5 +84,24 @@ fn evaluation(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, synthesis, proof, evaluation);
+fn tank(c: &mut Criterion) {
+    let mut g = c.benchmark_group("metric/quadruple_tank");
+    g.sample_size(10);
+    let plant = QuadrupleTank::default();
+    let settings = SynthesisSettings::quadruple_tank();
+    g.bench_function("synthesis", |b| {
+        b.iter(|| black_box(synthesize(&plant, &settings).expect("tank synthesis")))
+    });
+    let metric = synthesize(&plant, &settings).expect("tank synthesis");
+    let proof_settings = ProofSettings::default();
+    g.bench_function("proof", |b| {
+        b.iter(|| {
+            let out = prove(&plant, black_box(&metric), &proof_settings).expect("tank proof");
+            assert!(matches!(out, ProofOutcome::Proven(_)));
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, synthesis, proof, evaluation, tank);
 criterion_main!(benches);

@@ -6,7 +6,10 @@
 //!
 //! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 10), no verification;
 //! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
-//! - `mpc/lv/step_d6/N5`: geodesic degree 6.
+//! - `mpc/lv/step_d6/N5`: geodesic degree 6;
+//! - `mpc/quadruple_tank/step/N{10,20,40}`: the quadruple-tank process (4 states, 2
+//!   inputs, its proven constant metric), episodes of 60 steps from the P- operating point
+//!   towards the lower levels (14, 14) cm under a draw-off of 0.1 cm^3/s.
 //!
 //! `cargo bench --bench mpc -- --warm-up-time 1 --measurement-time 3`. After each bench an
 //! untimed episode prints the mean SQP iterations and the statuses.
@@ -16,7 +19,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::GeodesicSettings;
 use ctmpc::metric::{synthesize_lotka_volterra, Metric};
 use ctmpc::model::{
-    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Realisation, Trajectory,
+    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
+    Trajectory,
 };
 use ctmpc::mpc::{CcMpc, Ccmpc, InputEnergy, MpcSettings, Status, StepInput, StepReport};
 use nalgebra::{vector, SVector};
@@ -143,5 +147,81 @@ fn bench_step(c: &mut Criterion) {
     run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false);
 }
 
-criterion_group!(benches, bench_step);
+/// The quadruple-tank loop: the CCMPC at n = 4, m = 2 from the P- operating point.
+struct TankLoop {
+    mpc: Ccmpc<QuadrupleTank, 4, 2, 1>,
+    plant: QuadrupleTank,
+    reference: Vec<SVector<f64, 4>>,
+    forecast: Forecast<1>,
+    k: usize,
+    x: SVector<f64, 4>,
+}
+
+const TANK_START: [f64; 4] = [12.262968, 12.783158, 1.633941, 1.409045];
+
+impl TankLoop {
+    fn new(h: usize) -> Self {
+        let metric = Metric::<4, 2>::from_json(include_str!(
+            "../crates/ctmpc-mpc/tests/data/quadruple_tank_metric.json"
+        ))
+        .unwrap();
+        let plant = QuadrupleTank::default();
+        let settings = MpcSettings {
+            horizon: h,
+            time_budget: None,
+            verify: false,
+            ..MpcSettings::default()
+        };
+        let mpc = CcMpc::with_geodesics(plant, metric, InputEnergy, settings).unwrap();
+        let x_star = vector![14.0, 14.0, 1.688767, 1.648375];
+        Self {
+            mpc,
+            plant,
+            reference: vec![x_star; EPISODE + h + 2],
+            forecast: Forecast::new(vec![SVector::<f64, 1>::new(0.1); h]).unwrap(),
+            k: 0,
+            x: SVector::from(TANK_START),
+        }
+    }
+
+    fn step(&mut self) -> StepReport {
+        if self.k == EPISODE {
+            self.k = 0;
+            self.x = SVector::from(TANK_START);
+            self.mpc.reset();
+        }
+        let k = self.k;
+        let (u, rep) = self
+            .mpc
+            .step(&StepInput::new(
+                k,
+                &self.x,
+                &self.forecast,
+                &self.reference[k..],
+            ))
+            .unwrap();
+        self.x = self.plant.step_unchecked(&self.x, &u, &vector![0.1]);
+        self.k += 1;
+        rep
+    }
+}
+
+fn bench_tank(c: &mut Criterion) {
+    for h in [10usize, 20, 40] {
+        let name = format!("mpc/quadruple_tank/step/N{h}");
+        let mut lp = TankLoop::new(h);
+        lp.step();
+        c.bench_function(&name, |b| b.iter(|| lp.step()));
+        let mut rec = TankLoop::new(h);
+        let mut times: Vec<f64> = (0..EPISODE).map(|_| rec.step().solve_time).collect();
+        times.sort_by(f64::total_cmp);
+        eprintln!(
+            "{name}: untimed episode of {EPISODE} steps: median {:.1} us, p95 {:.1} us",
+            1e6 * times[EPISODE / 2],
+            1e6 * times[(EPISODE * 95) / 100]
+        );
+    }
+}
+
+criterion_group!(benches, bench_step, bench_tank);
 criterion_main!(benches);

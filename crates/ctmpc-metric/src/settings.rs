@@ -172,6 +172,21 @@ impl SynthesisSettings {
         }
     }
 
+    /// The preset for the quadruple-tank process (4 states, 2 inputs): `beta = 0.05` per
+    /// sampling period, `L(x)` affine in the four levels, a coarse 3^4 grid (81 points) that
+    /// the cutting planes and the proof refine. Every level is moved by a pump, so `W`
+    /// may not depend on any state (`W_+ = W(x_+)` would depend on `u`): the synthesis
+    /// makes it constant (docs/theory.md, "Metrics for fully actuated plants").
+    pub fn quadruple_tank() -> Self {
+        Self {
+            beta: 0.05,
+            w_degree: 0,
+            l_degree: 1,
+            grid_per_dim: 3,
+            ..Self::default()
+        }
+    }
+
     /// The same settings with the L2-gain objective of Cor. dd_synth, `w_lo = 1e-6` (the
     /// scale eq. LMI_dd needs for Lotka-Volterra) and a small weight on `w_hi`.
     pub fn with_l2_gain(self) -> Self {

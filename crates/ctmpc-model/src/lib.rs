@@ -10,7 +10,8 @@
 //!   `delta x_{k+1} = A delta x_k + B_u delta u_k + B_nu delta nu_k`, as [`Jacobians`] from
 //!   forward-mode automatic differentiation ([`Plant::jacobians`], [`state_jacobian`]);
 //! - Section V: the discrete Lotka-Volterra model [`LotkaVolterra`], plus a textbook
-//!   non-isothermal CSTR [`Cstr`];
+//!   non-isothermal CSTR [`Cstr`] and the quadruple-tank process [`QuadrupleTank`]
+//!   (4 states, 2 inputs);
 //! - feasible references `x*_{k+1} = f(x*_k) + B_u u*_k + B_nu nu*_k` ([`Trajectory`]);
 //! - exogenous inputs with seeded noise, e.g. `nu_k = 0.1 sin(0.1 k) + 0.1 w_k`
 //!   ([`Disturbance`], [`Signal`]), and `H`-step forecasts whose element 0 is the current
@@ -43,6 +44,7 @@ mod forecast;
 mod interval;
 mod lotka_volterra;
 mod plant;
+mod quadruple_tank;
 mod reference;
 
 pub use bounds::{check_finite, vector_from_slice, BoxSet};
@@ -53,6 +55,7 @@ pub use forecast::{Forecast, ForecastModel};
 pub use interval::Interval;
 pub use lotka_volterra::LotkaVolterra;
 pub use plant::{state_jacobian, Jacobians, Plant, Real};
+pub use quadruple_tank::QuadrupleTank;
 pub use reference::Trajectory;
 
 pub use nalgebra;

@@ -70,3 +70,42 @@ fn warm_steps_do_not_allocate() {
     }
     assert!(solved > 25);
 }
+
+/// The same at n = 4, m = 2: warm steps of the CCMPC on the quadruple-tank process (its
+/// proven metric from `ctmpc synthesize examples/scenarios/quadruple_tank.toml`) do not
+/// allocate.
+#[test]
+fn quadruple_tank_warm_steps_do_not_allocate() {
+    use ctmpc_metric::Metric;
+    use ctmpc_model::{Forecast, QuadrupleTank};
+    use nalgebra::SVector;
+    let metric =
+        Metric::<4, 2>::from_json(include_str!("data/quadruple_tank_metric.json")).unwrap();
+    let plant = QuadrupleTank::default();
+    let settings = MpcSettings {
+        horizon: 10,
+        time_budget: None,
+        ..MpcSettings::default()
+    };
+    let mut mpc = CcMpc::with_geodesics(plant, metric, InputEnergy, settings).unwrap();
+    let x_star = vector![14.0, 14.0, 1.688767, 1.648375];
+    let reference = vec![x_star; 60];
+    let forecast = Forecast::new(vec![SVector::<f64, 1>::new(0.1); 10]).unwrap();
+    let mut x = vector![12.262968, 12.783158, 1.633941, 1.409045];
+    let mut solved = 0;
+    for k in 0..40 {
+        let before = ALLOCS.load(Ordering::Relaxed);
+        COUNTING.with(|c| c.set(k > 0));
+        let (u, rep) = mpc
+            .step(&StepInput::new(k, &x, &forecast, &reference[k..]))
+            .unwrap();
+        COUNTING.with(|c| c.set(false));
+        let during = ALLOCS.load(Ordering::Relaxed) - before;
+        assert_eq!(during, 0, "step {k} allocated {during} times ({rep:?})");
+        if rep.status == Status::Solved {
+            solved += 1;
+        }
+        x = plant.step_unchecked(&x, &u, &vector![0.1]);
+    }
+    assert!(solved > 30, "{solved} of 40 solved");
+}

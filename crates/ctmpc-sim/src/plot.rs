@@ -455,11 +455,24 @@ pub fn draw_overview<DB: DrawingBackend, const N: usize, const M: usize, const P
     run: &Run<N, M, P>,
     beta: Option<f64>,
 ) -> PlotResult {
-    let cells = area.split_evenly((2, 2));
-    draw_states(&cells[0], run)?;
-    draw_distance(&cells[1], run, beta)?;
-    draw_input(&cells[2], run)?;
-    draw_disturbance(&cells[3], run)
+    if N <= 2 {
+        let cells = area.split_evenly((2, 2));
+        draw_states(&cells[0], run)?;
+        draw_distance(&cells[1], run, beta)?;
+        draw_input(&cells[2], run)?;
+        return draw_disturbance(&cells[3], run);
+    }
+    // More states: the top row as tall as the states need (the states plot's height), the
+    // bottom row as one plot.
+    let (width, height) = area.dim_in_pixel();
+    let top = height * N as u32 * 3 / (N as u32 * 3 + 6);
+    let (upper, lower) = area.split_vertically(top);
+    let (states, distance) = upper.split_horizontally(width / 2);
+    let (input, disturbance) = lower.split_horizontally(width / 2);
+    draw_states(&states, run)?;
+    draw_distance(&distance, run, beta)?;
+    draw_input(&input, run)?;
+    draw_disturbance(&disturbance, run)
 }
 
 #[derive(Clone, Copy)]
@@ -506,7 +519,15 @@ pub fn write_plots<const N: usize, const M: usize, const P: usize>(
         ("input", Which::Input, (w, h)),
         ("disturbance", Which::Disturbance, (w, h)),
         ("distance", Which::Distance, (w, h)),
-        ("overview", Which::Overview, (2 * w, 2 * h)),
+        (
+            "overview",
+            Which::Overview,
+            if N <= 2 {
+                (2 * w, 2 * h)
+            } else {
+                (2 * w, h * N as u32 * 3 / 5 + h / 5 + h)
+            },
+        ),
     ];
     let mut written = Vec::new();
     for (name, which, size) in jobs {

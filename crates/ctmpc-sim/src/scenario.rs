@@ -5,7 +5,7 @@
 //! steps = 300                      # T
 //!
 //! [plant]
-//! kind = "lotka_volterra"          # or "cstr"
+//! kind = "lotka_volterra"          # or "cstr", "quadruple_tank"
 //! [plant.lotka_volterra]           # optional: parameters (defaults are the paper's)
 //! growth_beta = 0.001
 //!
@@ -56,8 +56,8 @@ use std::path::{Path, PathBuf};
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
-    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, Realisation, Signal,
-    Trajectory,
+    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
+    Signal, Trajectory,
 };
 use ctmpc_mpc::{ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
 use nalgebra::SVector;
@@ -110,6 +110,19 @@ pub enum PlantKind {
     LotkaVolterra,
     /// The non-isothermal CSTR ([`Cstr`]).
     Cstr,
+    /// The quadruple-tank process ([`QuadrupleTank`], 4 states, 2 inputs).
+    QuadrupleTank,
+}
+
+impl PlantKind {
+    /// The scenario-file name of the kind (and of its parameter table).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantKind::LotkaVolterra => "lotka_volterra",
+            PlantKind::Cstr => "cstr",
+            PlantKind::QuadrupleTank => "quadruple_tank",
+        }
+    }
 }
 
 /// `[plant]`: the kind and, in a sub-table named after the kind, its parameters.
@@ -124,6 +137,9 @@ pub struct PlantSection {
     /// Parameters when `kind = "cstr"` (defaults: the textbook CSTR).
     #[serde(default)]
     pub cstr: Option<Cstr>,
+    /// Parameters when `kind = "quadruple_tank"` (defaults: Johansson's P- setting).
+    #[serde(default)]
+    pub quadruple_tank: Option<QuadrupleTank>,
 }
 
 /// `[initial]`: the plant's initial state `x_0`.
@@ -206,6 +222,7 @@ impl MetricSection {
             (Some(s), _) => s.clone(),
             (None, PlantKind::LotkaVolterra) => SynthesisSettings::lotka_volterra(),
             (None, PlantKind::Cstr) => SynthesisSettings::default(),
+            (None, PlantKind::QuadrupleTank) => SynthesisSettings::quadruple_tank(),
         };
         s.beta = self.beta;
         if self.l2_gain && !matches!(s.objective, Objective::L2Gain { .. }) {
@@ -559,24 +576,27 @@ impl Scenario {
                 ),
             ));
         }
-        match (
-            self.plant.kind,
-            &self.plant.lotka_volterra,
-            &self.plant.cstr,
-        ) {
-            (PlantKind::LotkaVolterra, _, Some(_)) => {
+        let given = [
+            (
+                PlantKind::LotkaVolterra,
+                self.plant.lotka_volterra.is_some(),
+            ),
+            (PlantKind::Cstr, self.plant.cstr.is_some()),
+            (
+                PlantKind::QuadrupleTank,
+                self.plant.quadruple_tank.is_some(),
+            ),
+        ];
+        for (kind, present) in given {
+            if present && kind != self.plant.kind {
                 return Err(SimError::invalid(
-                    "plant.cstr",
-                    "is given but `plant.kind = \"lotka_volterra\"`; remove it or change the kind",
-                ))
+                    format!("plant.{}", kind.as_str()),
+                    format!(
+                        "is given but `plant.kind = \"{}\"`; remove it or change the kind",
+                        self.plant.kind.as_str()
+                    ),
+                ));
             }
-            (PlantKind::Cstr, Some(_), _) => {
-                return Err(SimError::invalid(
-                    "plant.lotka_volterra",
-                    "is given but `plant.kind = \"cstr\"`; remove it or change the kind",
-                ))
-            }
-            _ => {}
         }
         // The plant's parameters are checked here, and its dimensions come from its type.
         let (n, m, p) = self.dispatch(Dimensions)?;
@@ -703,6 +723,18 @@ impl Scenario {
         Ok(p)
     }
 
+    /// The quadruple-tank process of a `plant.kind = "quadruple_tank"` scenario, with its
+    /// parameters checked.
+    ///
+    /// # Errors
+    /// As [`Scenario::lotka_volterra`].
+    pub fn quadruple_tank(&self) -> Result<QuadrupleTank, SimError> {
+        self.expect_kind(PlantKind::QuadrupleTank)?;
+        let p = self.plant.quadruple_tank.unwrap_or_default();
+        p.validate()?;
+        Ok(p)
+    }
+
     fn expect_kind(&self, kind: PlantKind) -> Result<(), SimError> {
         if self.plant.kind == kind {
             Ok(())
@@ -723,6 +755,7 @@ impl Scenario {
         match self.plant.kind {
             PlantKind::LotkaVolterra => runner.run(self, self.lotka_volterra()?),
             PlantKind::Cstr => runner.run(self, self.cstr()?),
+            PlantKind::QuadrupleTank => runner.run(self, self.quadruple_tank()?),
         }
     }
 
