@@ -38,47 +38,30 @@ impl Plant<2, 1, 1> for Oscillator {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // The metric; the synthesis ends with a proof of eq. tractable_con on the whole box.
     let settings = SynthesisSettings {
         beta: 0.05,
         grid_per_dim: 8,
-        ..SynthesisSettings::default()
+        ..Default::default()
     };
-    // Synthesis ends with a proof of eq. tractable_con on the whole box (or an error).
     let metric = synthesize(&Oscillator, &settings)?;
-    if let Some(p) = &metric.proof {
-        println!(
-            "metric proven on the whole box: margin {:.3e}, {:.3e} <= lambda(W) <= {:.3e}, {} cells, {:.2} s",
-            p.proven_margin, p.w_lo, p.w_hi, p.cells, p.time_s
-        );
-    }
-    let (steps, horizon) = (100, 5);
-    let reference = Trajectory::generate(
-        &Oscillator,
-        &vector![0.0, 0.0],
-        steps + horizon,
-        |_| SVector::zeros(),
-        |_| SVector::zeros(),
-        true,
-    )?;
-    let realisation = Disturbance::paper(7).realise::<1>(steps + horizon)?;
-    let settings = MpcSettings {
-        horizon,
-        ..MpcSettings::default()
-    };
+    let settings = MpcSettings::default();
     let mut mpc: Ccmpc<Oscillator, 2, 1, 1> =
         CcMpc::with_geodesics(Oscillator, metric.clone(), InputEnergy, settings)?;
-    let setup = RunSetup {
-        scenario: "own_plant",
+    let experiment = Tracking {
         plant: &Oscillator,
         x0: vector![0.6, -0.4],
-        steps,
-        reference: &reference,
-        realisation: &realisation,
+        x_star0: vector![0.0, 0.0],
+        steps: 100,
+        disturbance: &Disturbance::paper(7),
         forecast_model: ForecastModel::Deterministic,
     };
-    let mut distance = GeodesicDistance::new(metric, Default::default())?;
-    let run = simulate(&setup, &mut mpc, &mut distance, None)?;
-    let s = Summary::of(&run);
-    println!("own plant: sum|x - x*| = {:.4}, sum u^2 = {:.4}, final |x - x*| = {:.2e}, d: {:.3e} -> {:.3e}", s.tracking, s.input_energy, s.final_error, run.steps[0].distance, run.final_distance);
+    let r = experiment.run(&mut mpc, &metric)?;
+    let s = r.summary;
+    println!(
+        "sum|x - x*| = {:.4}, sum u^2 = {:.4}, final |x - x*| = {:.2e}",
+        s.tracking, s.input_energy, s.final_error
+    );
+    println!("{}", r.theory.report());
     Ok(())
 }

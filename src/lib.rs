@@ -23,5 +23,5 @@ pub use ctmpc_sim as sim;
 /// closed-loop runner.
 pub mod prelude {
     pub use ctmpc_mpc::prelude::*;
-    pub use ctmpc_sim::{simulate, GeodesicDistance, RunSetup, Summary};
+    pub use ctmpc_sim::{simulate, GeodesicDistance, RunSetup, Summary, Tracked, Tracking};
 }

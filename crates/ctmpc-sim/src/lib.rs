@@ -69,6 +69,7 @@ mod runner;
 pub mod scenario;
 pub mod series;
 mod summary;
+mod tracking;
 
 /// Serde for `f64` fields that may be `NaN` or infinite (a failed distance, a residual
 /// that was not computed, a diverged state): JSON has no such numbers, so they are
@@ -97,3 +98,4 @@ pub use results::{ResultsFile, ScenarioResults};
 pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, PlantRunner, Scenario};
 pub use summary::{quantile, Summary, TheoryCheck};
+pub use tracking::{Tracked, Tracking};

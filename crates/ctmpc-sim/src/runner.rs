@@ -204,6 +204,18 @@ where
         ));
     }
     ctmpc_model::check_finite("initial state", &setup.x0)?;
+    // Every length below is at most t + h + 1; the record needs t (H forecast values
+    // each): refuse sizes that overflow instead of panicking or aborting in an allocation.
+    if t.checked_add(h)
+        .and_then(|v| v.checked_add(1))
+        .and_then(|_| t.checked_mul(h))
+        .is_none()
+    {
+        return Err(SimError::invalid(
+            "steps",
+            format!("T = {t} with a controller horizon of {h} overflows the record's size"),
+        ));
+    }
     if setup.reference.states.len() < t + h + 1 {
         return Err(SimError::TooShort {
             what: "reference trajectory".into(),

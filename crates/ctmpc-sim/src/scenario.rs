@@ -102,6 +102,9 @@ pub struct Scenario {
     pub base_dir: PathBuf,
 }
 
+/// The longest run a scenario may ask for (`steps`): the record of a run keeps every step.
+pub const MAX_STEPS: usize = 1_000_000;
+
 /// Which plant model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -561,6 +564,15 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), SimError> {
         if self.steps == 0 {
             return Err(SimError::invalid("steps", "must be at least 1"));
+        }
+        if self.steps > MAX_STEPS {
+            return Err(SimError::invalid(
+                "steps",
+                format!(
+                    "= {} is more than {MAX_STEPS} (the record keeps every step, about 1.2 kB each); split the run or shorten T",
+                    self.steps
+                ),
+            ));
         }
         if self.name.trim().is_empty()
             || self

@@ -632,3 +632,65 @@ fn summary_json_holds_the_data_of_the_tables() {
     assert_eq!(md, back.markdown(s.disturbance.seed));
     assert_eq!(back.text_table(), data.text_table());
 }
+
+/// `Tracking` (the few-line experiment of examples/own_plant.rs) is the runner with an
+/// unforced reference: the same record as a setup built by hand.
+#[test]
+fn tracking_equals_a_hand_built_run() {
+    use ctmpc_mpc::{FeedbackController, FeedbackOptions, GeodesicOracle};
+    use ctmpc_sim::{GeodesicDistance, Tracking};
+    let plant = LotkaVolterra::default();
+    let feedback = || {
+        FeedbackController::new(
+            plant,
+            metric().clone(),
+            GeodesicOracle::new(Default::default()).unwrap(),
+            FeedbackOptions::default(),
+        )
+        .unwrap()
+    };
+    let disturbance = Disturbance::paper(3);
+    let experiment = Tracking {
+        plant: &plant,
+        x0: vector![1.3, 0.8],
+        x_star0: vector![0.99, 0.99],
+        steps: 30,
+        disturbance: &disturbance,
+        forecast_model: ForecastModel::Deterministic,
+    };
+    let tracked = experiment.run(&mut feedback(), metric()).unwrap();
+    let reference = Trajectory::generate(
+        &plant,
+        &vector![0.99, 0.99],
+        31,
+        |_| SVector::zeros(),
+        |_| SVector::zeros(),
+        true,
+    )
+    .unwrap();
+    let realisation = disturbance.realise::<1>(31).unwrap();
+    let setup = RunSetup {
+        scenario: "tracking",
+        plant: &plant,
+        x0: vector![1.3, 0.8],
+        steps: 30,
+        reference: &reference,
+        realisation: &realisation,
+        forecast_model: ForecastModel::Deterministic,
+    };
+    let mut distance = GeodesicDistance::new(metric().clone(), Default::default()).unwrap();
+    let by_hand = simulate(&setup, &mut feedback(), &mut distance, None).unwrap();
+    assert!(tracked.run.completed());
+    for (a, b) in tracked.run.steps.iter().zip(&by_hand.steps) {
+        assert_eq!(a.state, b.state);
+        assert_eq!(a.input, b.input);
+        assert_eq!(a.reference, b.reference);
+    }
+    assert_eq!(
+        tracked.theory.distance_violations,
+        0,
+        "{}",
+        tracked.theory.report()
+    );
+    assert_eq!(tracked.summary, Summary::of(&tracked.run));
+}

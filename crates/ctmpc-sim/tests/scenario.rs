@@ -210,6 +210,12 @@ fn bad_dimensions() {
 fn invalid_values_name_the_key() {
     let cases = [
         ("steps = 300", "steps = 0", "steps"),
+        ("steps = 300", "steps = 4294967296", "steps"),
+        (
+            "horizon = 5",
+            "horizon = 4611686018427387904",
+            "controller.horizon",
+        ),
         ("horizon = 5", "horizon = 0", "controller.horizon"),
         (
             "tolerance = 1e-6",
