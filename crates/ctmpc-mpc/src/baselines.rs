@@ -172,17 +172,11 @@ where
         Ok((
             u,
             StepReport {
-                k: input.k,
-                status: Status::NoProblem,
-                applied: Applied::Feedback,
-                iterations: 0,
-                qp_iterations: 0,
-                kkt_residual: f64::NAN,
                 cost: u.norm_squared(),
                 d0,
                 max_contraction_residual: residual,
-                warm_started: false,
                 solve_time: t0.elapsed().as_secs_f64(),
+                ..StepReport::new(input.k, Status::NoProblem, Applied::Feedback)
             },
         ))
     }
@@ -210,17 +204,8 @@ impl<const N: usize, const M: usize, const P: usize> Controller<N, M, P> for Ope
         Ok((
             SVector::zeros(),
             StepReport {
-                k: input.k,
-                status: Status::NoProblem,
-                applied: Applied::OpenLoop,
-                iterations: 0,
-                qp_iterations: 0,
-                kkt_residual: f64::NAN,
                 cost: 0.0,
-                d0: f64::NAN,
-                max_contraction_residual: f64::NAN,
-                warm_started: false,
-                solve_time: 0.0,
+                ..StepReport::new(input.k, Status::NoProblem, Applied::OpenLoop)
             },
         ))
     }

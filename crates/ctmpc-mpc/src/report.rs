@@ -118,3 +118,23 @@ pub struct StepReport {
     /// Wall-clock time of the step in seconds, every geodesic solve included.
     pub solve_time: f64,
 }
+
+impl StepReport {
+    /// A report of step `k` with `status` and `applied` and nothing measured yet: no
+    /// iterations, NaN residuals, cost and `d_0`, no warm start, zero time.
+    pub fn new(k: usize, status: Status, applied: Applied) -> Self {
+        Self {
+            k,
+            status,
+            applied,
+            iterations: 0,
+            qp_iterations: 0,
+            kkt_residual: f64::NAN,
+            cost: f64::NAN,
+            d0: f64::NAN,
+            max_contraction_residual: f64::NAN,
+            warm_started: false,
+            solve_time: 0.0,
+        }
+    }
+}

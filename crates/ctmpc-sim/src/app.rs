@@ -300,6 +300,10 @@ impl PlantRunner for ScenarioRun<'_> {
     {
         let mut report = String::new();
         let mut metric_info = None;
+        let plant_info = PlantInfo::of(&plant);
+        // Everything cheap is checked before the metric is synthesised (seconds to a
+        // minute): the initial state and the reference over the whole run.
+        let mut prepared = Prepared::new(scenario.clone(), plant.clone(), None)?;
         // The metric is needed by the metric-based controllers, and by every run for the
         // Riemannian distance in the record; a metric-free controller runs on without it.
         let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {
@@ -323,8 +327,7 @@ impl PlantRunner for ScenarioRun<'_> {
             None
         };
         let beta = metric.as_ref().map(|m| m.beta);
-        let plant_info = PlantInfo::of(&plant);
-        let prepared = Prepared::new(scenario.clone(), plant, metric)?;
+        prepared.metric = metric;
         let n = self.seeds.max(1);
         let label = match self.kinds {
             [one] => one.as_str(),

@@ -176,18 +176,36 @@ impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
 where
     Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
 {
-    /// Prepare a scenario for its plant: the reference over `T + N` steps, and take the
-    /// given metric.
+    /// Prepare a scenario for its plant: the initial state (in the plant's state box) and
+    /// the reference over `T + N` steps (in the plant's boxes), and take the given metric.
+    /// Cheap: commands call it before they synthesise a metric.
     ///
     /// # Errors
-    /// The errors of [`Scenario::initial_state`] and [`Scenario::reference`].
+    /// The errors of [`Scenario::initial_state`]; [`SimError::Invalid`] for an initial
+    /// state outside the box (`initial.state`) or a reference that leaves it (`reference`,
+    /// naming the step); the other errors of [`Scenario::reference`].
     pub fn new(
         scenario: Scenario,
         plant: Pl,
         metric: Option<Metric<N, M>>,
     ) -> Result<Self, SimError> {
-        let x0 = scenario.initial_state()?;
-        let reference = scenario.reference(&plant, scenario.steps + scenario.controller.horizon)?;
+        let x0: SVector<f64, N> = scenario.initial_state()?;
+        plant.state_box().check("initial state", &x0).map_err(|e| {
+            SimError::invalid(
+                "initial.state",
+                format!("{e}; start inside the plant's state box"),
+            )
+        })?;
+        let len = scenario.steps + scenario.controller.horizon;
+        let reference = scenario.reference(&plant, len).map_err(|e| match e {
+            SimError::Model(m @ ctmpc_model::ModelError::OutOfBox { .. }) => SimError::invalid(
+                "reference",
+                format!(
+                    "{m}: the reference must stay in the plant's boxes for T + N = {len} steps; shorten `steps`, start elsewhere (`reference.start`) or change the reference signals"
+                ),
+            ),
+            other => other,
+        })?;
         Ok(Self {
             scenario,
             plant,

@@ -213,19 +213,7 @@ fn exploded() -> MpcError {
 }
 
 fn report(k: usize, status: Status, applied: Applied) -> StepReport {
-    StepReport {
-        k,
-        status,
-        applied,
-        iterations: 0,
-        qp_iterations: 0,
-        kkt_residual: f64::NAN,
-        cost: f64::NAN,
-        d0: f64::NAN,
-        max_contraction_residual: f64::NAN,
-        warm_started: false,
-        solve_time: 0.0,
-    }
+    StepReport::new(k, status, applied)
 }
 
 impl Controller<2, 1, 1> for Failing {

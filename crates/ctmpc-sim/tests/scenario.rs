@@ -553,3 +553,39 @@ fn dispatch_gives_the_plant_dimensions() {
     let s = parse(&paper_text()).unwrap();
     assert!(s.cstr().is_err(), "an LV scenario has no CSTR");
 }
+
+/// Cheap checks come before the synthesis: an initial state outside the box and a
+/// reference that leaves it within T + N steps are refused by `simulate` at once, naming
+/// the key (and the step), without synthesising the metric.
+#[test]
+fn bad_starts_are_refused_before_the_synthesis() {
+    use ctmpc_sim::app::{simulate_command, CommonOptions};
+    let opts = CommonOptions {
+        quiet: true,
+        out: Some(temp_dir("early")),
+        ..CommonOptions::default()
+    };
+    // A metric file that does not exist: were the metric obtained first, that would be the
+    // error.
+    let missing_metric = paper_text().replace("[metric]\n", "[metric]\nfile = \"missing.json\"\n");
+    let outside = missing_metric.replace("state = [0.99, 0.99]", "state = [2.5, 0.99]");
+    let s = parse(&outside).unwrap();
+    let err = simulate_command(&s, None, 1, &opts).unwrap_err();
+    assert!(
+        matches!(&err, SimError::Invalid { key, .. } if key == "initial.state"),
+        "{err}"
+    );
+    let leaving = missing_metric.replace("start = [0.99, 0.99]", "start = [1.99, 0.11]");
+    let s = parse(&leaving).unwrap();
+    let err = simulate_command(&s, None, 1, &opts).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(&err, SimError::Invalid { key, .. } if key == "reference")
+            && text.contains("step")
+            && text.contains("shorten"),
+        "{err}"
+    );
+    // With a valid start the missing file is the error.
+    let err = simulate_command(&parse(&missing_metric).unwrap(), None, 1, &opts).unwrap_err();
+    assert!(matches!(err, SimError::Io { .. }), "{err}");
+}

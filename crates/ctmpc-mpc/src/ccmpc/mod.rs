@@ -260,17 +260,8 @@ where
             .max(0.0);
         let d0 = e0.sqrt();
         let mut report = StepReport {
-            k: input.k,
-            status: Status::Solved,
-            applied: Applied::Optimal,
-            iterations: 0,
-            qp_iterations: 0,
-            kkt_residual: f64::NAN,
-            cost: f64::NAN,
             d0,
-            max_contraction_residual: f64::NAN,
-            warm_started: false,
-            solve_time: 0.0,
+            ..StepReport::new(input.k, Status::Solved, Applied::Optimal)
         };
         self.ws.verified.iter_mut().for_each(|v| *v = f64::NAN);
 
