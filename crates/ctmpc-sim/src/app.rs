@@ -231,14 +231,14 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
     );
     let _ = writeln!(
         out,
-        "  sum|x - x*| = {:.4}, sum u^2 = {:.4}, max|u| = {:.4}, fallback {:.1}%, final |x - x*| = {:.3e}, step median {:.1} us, p95 {:.1} us",
+        "  sum|x - x*| = {:.4}, sum u^2 = {:.4}, max|u| = {:.4}, fallback {:.1}%, final |x - x*| = {:.3e}, step median {}, p95 {}",
         s.tracking,
         s.input_energy,
         s.max_abs_input,
         100.0 * s.fallback_share,
         s.final_error,
-        1e6 * s.median_step_time,
-        1e6 * s.p95_step_time
+        micros(s.median_step_time),
+        micros(s.p95_step_time)
     );
     let _ = writeln!(
         out,
@@ -383,6 +383,15 @@ fn write_summary(dir: &Path, results: &ResultsFile) -> Result<PathBuf, SimError>
     })?;
     write_text(&path, &json)?;
     Ok(path)
+}
+
+/// A step time in microseconds, `n/a` when there was no step.
+fn micros(seconds: f64) -> String {
+    if seconds.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{:.1} us", 1e6 * seconds)
+    }
 }
 
 /// `ctmpc simulate`: run the scenario's controller (or `kind`), write CSV + JSON + plots

@@ -137,8 +137,11 @@ pub struct Run<const N: usize, const M: usize, const P: usize> {
     /// The forecasts, `H` values per step, step after step (`forecasts[k H + i]` is
     /// element `i` of the forecast at step `k`; element 0 is the measurement).
     pub forecasts: Vec<SVector<f64, P>>,
-    /// The state after the last step, `x_T`.
+    /// The state after the last step, `x_T`; for a run that stopped, the state at the step
+    /// that stopped it (not in `steps`).
     pub final_state: SVector<f64, N>,
+    /// Whether `final_state` lies in the plant's state box.
+    pub final_state_in_box: bool,
     /// `x*_T`.
     pub final_reference: SVector<f64, N>,
     /// `d(x_T, x*_T)`.
@@ -358,6 +361,7 @@ where
         steps,
         forecasts,
         final_state: x,
+        final_state_in_box: xb.contains(&x),
         final_reference,
         final_distance,
         outcome,

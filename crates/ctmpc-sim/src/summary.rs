@@ -35,7 +35,8 @@ pub struct Summary {
     pub final_error: f64,
     /// Whether every applied input was in the input box.
     pub inputs_in_box: bool,
-    /// Whether every state was in the state box.
+    /// Whether every state was in the state box, `x_T` (or the state that stopped the run)
+    /// included.
     pub states_in_box: bool,
     /// The largest contraction-constraint residual the controller verified (eq. cc_predH,
     /// distance units; `<= 0` means every constraint held at every step; `NaN` when the
@@ -70,8 +71,9 @@ impl Summary {
         Self {
             steps: s.len(),
             completed: run.completed(),
-            tracking: s.iter().map(|r| r.error_norm).sum(),
-            input_energy: s.iter().map(|r| r.input.norm_squared()).sum(),
+            // `+ 0.0`: the sum of no terms is -0.0 in Rust, which would print as "-0.0000".
+            tracking: s.iter().map(|r| r.error_norm).sum::<f64>() + 0.0,
+            input_energy: s.iter().map(|r| r.input.norm_squared()).sum::<f64>() + 0.0,
             max_abs_input: s.iter().map(|r| r.input.amax()).fold(0.0, f64::max),
             fallback_share: if s.is_empty() {
                 0.0
@@ -82,7 +84,8 @@ impl Summary {
             p95_step_time: quantile(&times, 0.95),
             final_error,
             inputs_in_box: s.iter().all(|r| r.input_in_box),
-            states_in_box: s.iter().all(|r| r.state_in_box),
+            // The state that stopped a run (or x_T) is checked too.
+            states_in_box: s.iter().all(|r| r.state_in_box) && run.final_state_in_box,
             max_contraction_residual: s
                 .iter()
                 .map(|r| r.contraction_residual)
@@ -130,6 +133,15 @@ pub struct TheoryCheck {
     pub l2_ratio: f64,
     /// The synthesised `alpha` (Cor. dd_synth), if the metric has one.
     pub alpha: Option<f64>,
+    /// The steps `k >= 1` the bounds were checked at (0 for a run that stopped at step 0
+    /// or 1: nothing was checked).
+    pub checked_steps: usize,
+    /// `|x_0 - x*_0|`.
+    #[serde(with = "crate::nan_null")]
+    pub e0: f64,
+    /// `d_0 = d(x_0, x*_0)` (NaN when the distance could not be computed).
+    #[serde(with = "crate::nan_null")]
+    pub d0: f64,
 }
 
 impl TheoryCheck {
@@ -158,7 +170,7 @@ impl TheoryCheck {
     ) -> Self {
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
-        let e0 = run.steps.first().map_or(0.0, |r| r.error_norm);
+        let e0 = run.steps.first().map_or(f64::NAN, |r| r.error_norm);
         let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
         if run.completed() {
             errors.push((run.final_state - run.final_reference).norm());
@@ -177,7 +189,7 @@ impl TheoryCheck {
             }
         }
         let d = run.distances();
-        let d0 = d.first().copied().unwrap_or(0.0);
+        let d0 = d.first().copied().unwrap_or(f64::NAN);
         let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
         if d0 > 0.0 {
             for (k, dk) in d.iter().enumerate().skip(1) {
@@ -194,8 +206,9 @@ impl TheoryCheck {
             .steps
             .iter()
             .map(|r| (r.disturbance - r.predicted).norm())
-            .sum();
-        let tracking: f64 = run.steps.iter().map(|r| r.error_norm).sum();
+            .sum::<f64>()
+            + 0.0;
+        let tracking: f64 = run.steps.iter().map(|r| r.error_norm).sum::<f64>() + 0.0;
         Self {
             beta,
             overshoot,
@@ -207,10 +220,14 @@ impl TheoryCheck {
             forecast_error_sum: fe,
             l2_ratio: if fe > 0.0 { tracking / fe } else { f64::NAN },
             alpha,
+            checked_steps: errors.len().saturating_sub(1),
+            e0,
+            d0,
         }
     }
 
-    /// A few lines for a terminal report.
+    /// A few lines for a terminal report. Each line says what was checked, or why nothing
+    /// was (a run that stopped at step 0, an exact start, a distance that failed).
     pub fn report(&self) -> String {
         let mut s = String::new();
         s.push_str(&format!(
@@ -218,29 +235,46 @@ impl TheoryCheck {
              (beta = {}, sqrt(m_hi/m_lo) = {:.3}): ",
             self.beta, self.overshoot
         ));
-        if self.euclidean_bound_ratio.is_nan() {
-            s.push_str("x_0 = x*_0, bound is 0 (exact start)\n");
-        } else {
-            s.push_str(&format!(
-                "max ratio {:.3}, {} violation(s) above {:.0e}\n",
-                self.euclidean_bound_ratio, self.euclidean_violations, self.abs_tol
-            ));
-        }
+        let bound_line = |ratio: f64, violations: usize, start: f64, exact: &str| {
+            if self.checked_steps == 0 {
+                "not checked: the run has no step after k = 0\n".to_string()
+            } else if start.is_nan() {
+                "not checked: the initial distance could not be computed\n".to_string()
+            } else if start == 0.0 {
+                format!("{exact}\n")
+            } else if ratio.is_nan() {
+                format!(
+                    "every value below {:.0e} (nothing to compare)\n",
+                    self.abs_tol
+                )
+            } else {
+                format!(
+                    "max ratio {ratio:.3}, {violations} violation(s) above {:.0e}\n",
+                    self.abs_tol
+                )
+            }
+        };
+        s.push_str(&bound_line(
+            self.euclidean_bound_ratio,
+            self.euclidean_violations,
+            self.e0,
+            "x_0 = x*_0, bound is 0 (exact start)",
+        ));
         s.push_str("Riemannian bound d_k <= (1-beta)^(k/2) d_0: ");
-        if self.distance_bound_ratio.is_nan() {
-            s.push_str("d_0 = 0\n");
-        } else {
-            s.push_str(&format!(
-                "max ratio {:.3}, {} violation(s) above {:.0e}\n",
-                self.distance_bound_ratio, self.distance_violations, self.abs_tol
-            ));
-        }
+        s.push_str(&bound_line(
+            self.distance_bound_ratio,
+            self.distance_violations,
+            self.d0,
+            "d_0 = 0",
+        ));
         s.push_str(&format!(
             "L2 ratio sum|x - x*| / sum|nu - nu_hat| = {} (sum|nu - nu_hat| = {:.4}); alpha = {}\n",
-            if self.l2_ratio.is_nan() {
-                "n/a (exact forecasts)".to_string()
-            } else {
+            if !self.l2_ratio.is_nan() {
                 format!("{:.4}", self.l2_ratio)
+            } else if self.checked_steps == 0 {
+                "n/a (no steps)".to_string()
+            } else {
+                "n/a (exact forecasts)".to_string()
             },
             self.forecast_error_sum,
             self.alpha.map_or(

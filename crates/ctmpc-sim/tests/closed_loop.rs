@@ -682,3 +682,46 @@ fn tracking_equals_a_hand_built_run() {
     );
     assert_eq!(tracked.summary, Summary::of(&tracked.run));
 }
+
+/// A run that stops at step 0 does not report checks it never made, and a run stopped by
+/// a state outside the box says so.
+#[test]
+fn stopped_runs_report_what_was_not_checked() {
+    let sm = small(10, 2, 0.05);
+    let mut c = Failing {
+        at: 0,
+        fallback: None,
+        horizon: 2,
+        cause: None,
+    };
+    let run = simulate(
+        &sm.setup(10, ForecastModel::Deterministic),
+        &mut c,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap();
+    assert!(run.steps.is_empty());
+    let bounds = ctmpc_metric::MetricBounds {
+        m_lo: 1.0,
+        m_hi: 1.0,
+    };
+    let t = TheoryCheck::of(&run, 0.1, bounds, None);
+    assert_eq!(t.checked_steps, 0);
+    let report = t.report();
+    assert!(
+        report.contains("not checked") && !report.contains("exact start"),
+        "{report}"
+    );
+    assert!(report.contains("n/a (no steps)"), "{report}");
+    let s = Summary::of(&run);
+    assert!(s.tracking.is_sign_positive() && s.tracking == 0.0);
+    assert!(!report.contains("-0.0000"), "{report}");
+    // The divergence run of the paper's offset start: the state that stopped it is outside
+    // the box, and the summary says so even though every recorded state was inside.
+    let p = prepared("lotka_volterra_offset.toml", 300);
+    let r = p.run(ControllerKind::OpenLoop, None, None).unwrap();
+    assert!(!r.run.completed());
+    assert!(!r.run.final_state_in_box);
+    assert!(!r.summary.states_in_box);
+}
