@@ -57,7 +57,10 @@ impl LotkaVolterra {
     ///
     /// # Errors
     /// [`ModelError::InvalidParameter`] for a non-finite or non-positive `alpha`, `tau`,
-    /// `u_max`, `nu_max`, or an empty state box.
+    /// `u_max`, `nu_max`; a growth parameter outside `[0, 1/tau]` (a per-step growth
+    /// `tau growth_beta` above 1 more than doubles the populations each step); a
+    /// disturbance range `nu_max > u_max` (the matched disturbance must be compensable:
+    /// the feedforward `-nu_k` has to fit in `U`); or an empty state box.
     pub fn validate(&self) -> Result<(), ModelError> {
         let positive = [
             ("alpha", self.alpha),
@@ -74,11 +77,18 @@ impl LotkaVolterra {
                 });
             }
         }
-        if !self.growth_beta.is_finite() {
+        if !(self.growth_beta >= 0.0 && self.tau * self.growth_beta <= 1.0) {
             return Err(ModelError::InvalidParameter {
                 name: "growth_beta",
                 value: self.growth_beta,
-                reason: "must be finite",
+                reason: "must lie in [0, 1/tau] (the paper's is 0.001)",
+            });
+        }
+        if self.nu_max > self.u_max {
+            return Err(ModelError::InvalidParameter {
+                name: "nu_max",
+                value: self.nu_max,
+                reason: "must not exceed u_max: the input must be able to compensate the matched disturbance (-nu_k in U)",
             });
         }
         BoxSet::<2>::cube("state box", self.x_lo, self.x_hi)?;

@@ -217,6 +217,36 @@ fn invalid_parameters_and_boxes_are_rejected() {
         bad.validate(),
         Err(ModelError::InvalidParameter { name: "tau", .. })
     ));
+    // Physically meaningless values the issue found accepted: negative or absurd growth,
+    // a disturbance the input cannot compensate.
+    for (bad, field) in [
+        (
+            LotkaVolterra {
+                growth_beta: -0.5,
+                ..LotkaVolterra::default()
+            },
+            "growth_beta",
+        ),
+        (
+            LotkaVolterra {
+                growth_beta: 1e6,
+                ..LotkaVolterra::default()
+            },
+            "growth_beta",
+        ),
+        (
+            LotkaVolterra {
+                nu_max: 1e11,
+                ..LotkaVolterra::default()
+            },
+            "nu_max",
+        ),
+    ] {
+        match bad.validate() {
+            Err(ModelError::InvalidParameter { name, .. }) => assert_eq!(name, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
     let bad = LotkaVolterra {
         x_lo: 3.0,
         ..LotkaVolterra::default()

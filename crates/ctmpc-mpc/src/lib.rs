@@ -163,7 +163,7 @@ pub use geodesic::GeodesicOracle;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
 pub use qp::QpSettings;
 pub use report::{Applied, Status, StepReport};
-pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON};
+pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON, MIN_BETA};
 pub use step::{Controller, StepInput};
 
 /// The usual CCMPC (built by [`CcMpc::with_geodesics`]): a polynomial [`ctmpc_metric::Metric`], the paper's stage cost

@@ -226,8 +226,8 @@ impl MpcSettings {
     ///
     /// # Errors
     /// [`MpcError::InvalidSettings`] naming the first bad field: horizon 0 or above
-    /// 10000, `beta` outside `(0, 1]`, non-positive or non-finite tolerance, budget or
-    /// floor, zero iteration cap; the checks of [`SqpSettings::validate`],
+    /// 10000, `beta` outside `[1e-6, 1]`, a KKT tolerance outside `(0, 1e-2]`, a
+    /// non-positive or non-finite budget or floor, zero iteration cap; the checks of [`SqpSettings::validate`],
     /// [`QpSettings::validate`] and of the geodesic settings.
     pub fn validate(&self) -> Result<(), MpcError> {
         if self.horizon == 0 {
@@ -241,15 +241,19 @@ impl MpcSettings {
             );
         }
         if let Some(b) = self.beta {
-            if !(b > 0.0 && b <= 1.0) {
-                return bad("beta", b, "must lie in (0, 1]");
+            if !(MIN_BETA..=1.0).contains(&b) {
+                return bad(
+                    "beta",
+                    b,
+                    "must lie in [1e-6, 1] (a smaller rate contracts by e only after 2e6 steps)",
+                );
             }
         }
-        if !(self.kkt_tolerance > 0.0 && self.kkt_tolerance.is_finite()) {
+        if !(self.kkt_tolerance > 0.0 && self.kkt_tolerance <= 1e-2) {
             return bad(
                 "kkt_tolerance",
                 self.kkt_tolerance,
-                "must be finite and positive",
+                "must lie in (0, 1e-2]: it bounds the relative violation of the contraction constraint E <= (1 + tol) r the solver accepts (default 1e-6)",
             );
         }
         if self.max_iterations == 0 {
@@ -269,6 +273,10 @@ impl MpcSettings {
         Ok(())
     }
 }
+
+/// The smallest contraction rate `beta` the settings accept: below it a contraction
+/// certificate says nothing a run could observe (a factor `e` after `2 / beta` steps).
+pub const MIN_BETA: f64 = 1e-6;
 
 /// The longest horizon [`MpcSettings::validate`] accepts.
 pub const MAX_HORIZON: usize = 10_000;

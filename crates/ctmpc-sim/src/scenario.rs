@@ -641,11 +641,11 @@ impl Scenario {
             s.validate()
                 .map_err(|e| SimError::invalid(format!("reference signal {i}"), e.to_string()))?;
         }
-        if !(self.metric.beta > 0.0 && self.metric.beta <= 1.0) {
+        if !(self.metric.beta >= ctmpc_mpc::MIN_BETA && self.metric.beta <= 1.0) {
             return Err(SimError::invalid(
                 "metric.beta",
                 format!(
-                    "= {} must lie in (0, 1] (the paper uses 0.1)",
+                    "= {} must lie in [1e-6, 1] (the paper uses 0.1; a smaller rate contracts by e only after 2e6 steps)",
                     self.metric.beta
                 ),
             ));

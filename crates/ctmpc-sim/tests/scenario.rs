@@ -212,6 +212,16 @@ fn invalid_values_name_the_key() {
         ("steps = 300", "steps = 0", "steps"),
         ("steps = 300", "steps = 4294967296", "steps"),
         (
+            "tolerance = 1e-6",
+            "tolerance = 1e308",
+            "controller.tolerance",
+        ),
+        (
+            "[metric]\nbeta = 0.1",
+            "[metric]\nbeta = 1e-300",
+            "metric.beta",
+        ),
+        (
             "horizon = 5",
             "horizon = 4611686018427387904",
             "controller.horizon",
