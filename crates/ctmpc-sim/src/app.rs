@@ -8,7 +8,7 @@ use ctmpc_metric::{Metric, RiemannianMetric};
 use ctmpc_model::Plant;
 
 use crate::compare::{compare, progress_bar};
-use crate::output::{write_run, write_text};
+use crate::output::{check_writable, write_run, write_text};
 use crate::plot::{write_plots, PlotOptions};
 use crate::results::{MetricInfo, PlantInfo, ResultsFile, ScenarioResults};
 use crate::scenario::{ControllerKind, PlantRunner};
@@ -172,6 +172,7 @@ impl PlantRunner for SynthesizeCommand<'_> {
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
+        check_writable(&scenario.output.dir)?;
         let bar = spinner("synthesising the metric", self.opts.quiet);
         let (metric, origin) = obtain_metric(scenario, &plant)?;
         bar.finish_and_clear();
@@ -304,6 +305,7 @@ impl PlantRunner for ScenarioRun<'_> {
         // Everything cheap is checked before the metric is synthesised (seconds to a
         // minute): the initial state and the reference over the whole run.
         let mut prepared = Prepared::new(scenario.clone(), plant.clone(), None)?;
+        check_writable(&scenario.output.dir)?;
         // The metric is needed by the metric-based controllers, and by every run for the
         // Riemannian distance in the record; a metric-free controller runs on without it.
         let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {

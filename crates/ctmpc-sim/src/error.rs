@@ -13,7 +13,7 @@ use ctmpc_model::ModelError;
 #[non_exhaustive]
 pub enum SimError {
     /// A file could not be read or written.
-    #[error("cannot {action} `{path}`: {source}; check that the path exists and is accessible")]
+    #[error("cannot {action} `{path}`: {source}; {}", io_advice(.source))]
     Io {
         /// `read`, `write` or `create directory`.
         action: &'static str,
@@ -132,6 +132,7 @@ impl SimError {
     }
 
     /// An [`SimError::Io`] from an action, a path and the OS error.
+    /// An I/O error (`action` is `read`, `write`, `create directory`, ...).
     pub(crate) fn io(
         action: &'static str,
         path: impl Into<PathBuf>,
@@ -142,5 +143,15 @@ impl SimError {
             path: path.into(),
             source,
         }
+    }
+}
+
+/// What to change after an I/O error, by its kind.
+fn io_advice(e: &std::io::Error) -> &'static str {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => "check that the path exists",
+        std::io::ErrorKind::PermissionDenied => "check the permissions of the file or folder",
+        std::io::ErrorKind::InvalidData => "the file is not UTF-8 text; save it as UTF-8",
+        _ => "check that the path exists and is accessible",
     }
 }

@@ -109,3 +109,16 @@ pub fn write_run<const N: usize, const M: usize, const P: usize>(
     }
     Ok(out)
 }
+
+/// Check before any work that `dir` can be created and written: a probe file is written
+/// and removed.
+///
+/// # Errors
+/// [`SimError::Io`] naming the folder.
+pub fn check_writable(dir: &Path) -> Result<(), SimError> {
+    std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;
+    let probe = dir.join(".ctmpc-write-check");
+    std::fs::write(&probe, b"ok").map_err(|e| SimError::io("write into", dir, e))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}

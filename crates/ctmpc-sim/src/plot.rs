@@ -77,11 +77,16 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
+/// Values beyond this magnitude are left out of an axis range: an unbounded box written as
+/// `1e308` would make the span overflow (and the tick search never end).
+const AXIS_LIMIT: f64 = 1e12;
+
 /// `[lo, hi]` of finite values with a margin and `headroom` times the data span added on
-/// top (room for a legend); `(-1, 1)` if there is no finite value.
+/// top (room for a legend); `(-1, 1)` if there is no finite value within
+/// [`AXIS_LIMIT`].
 fn range_with_headroom(values: impl Iterator<Item = f64>, headroom: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite()) {
+    for v in values.filter(|v| v.is_finite() && v.abs() <= AXIS_LIMIT) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -702,4 +707,23 @@ fn comparison_on<DB: DrawingBackend, const N: usize, const M: usize, const P: us
     area.fill(&WHITE).map_err(err)?;
     draw_comparison(&area, runs)?;
     area.present().map_err(err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::range_with_headroom;
+
+    #[test]
+    fn axis_ranges_ignore_unbounded_box_sides() {
+        // An input box of +-1e308 (an "unbounded" input) and data in [-0.3, 0.4].
+        let (lo, hi) =
+            range_with_headroom([-0.3, 0.4, -1e308, 1e308, f64::INFINITY].into_iter(), 0.2);
+        assert!(lo.is_finite() && hi.is_finite() && hi > lo);
+        assert!(lo > -1.0 && hi < 1.0, "[{lo}, {hi}]");
+        // Nothing finite within the limit: the default axis.
+        assert_eq!(
+            range_with_headroom([1e308, f64::NAN].into_iter(), 0.2),
+            (-1.0, 1.0)
+        );
+    }
 }

@@ -599,3 +599,38 @@ fn bad_starts_are_refused_before_the_synthesis() {
     let err = simulate_command(&parse(&missing_metric).unwrap(), None, 1, &opts).unwrap_err();
     assert!(matches!(err, SimError::Io { .. }), "{err}");
 }
+
+/// A non-UTF-8 file and an output folder that cannot be written say so (not "check that
+/// the path exists"), and the folder is checked before the metric is obtained.
+#[test]
+fn unreadable_text_and_unwritable_folders_say_what_is_wrong() {
+    let dir = temp_dir("io");
+    let binary = dir.join("binary.toml");
+    std::fs::write(&binary, [0xff, 0xfe, 0x00, 0x41]).unwrap();
+    let err = Scenario::load(&binary).unwrap_err();
+    assert!(err.to_string().contains("not UTF-8"), "{err}");
+
+    use ctmpc_sim::app::{simulate_command, CommonOptions};
+    let blocker = dir.join("a_file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let opts = CommonOptions {
+        quiet: true,
+        out: Some(blocker.join("out")),
+        ..CommonOptions::default()
+    };
+    // A missing metric file: were the metric obtained first, that would be the error.
+    let text = paper_text().replace("[metric]\n", "[metric]\nfile = \"missing.json\"\n");
+    let mut s = parse(&text).unwrap();
+    s.output.dir = blocker.join("out");
+    let err = simulate_command(&s, None, 1, &opts).unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            SimError::Io {
+                action: "create directory",
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
