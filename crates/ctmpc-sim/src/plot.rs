@@ -77,16 +77,21 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-/// Values beyond this magnitude are left out of an axis range: an unbounded box written as
-/// `1e308` would make the span overflow (and the tick search never end).
-const AXIS_LIMIT: f64 = 1e12;
+/// Sides of a box beyond this magnitude are left out of an axis range: an unbounded box
+/// written as `1e308` would make the span overflow (and the tick search never end). Data
+/// are never left out (a diverging run is drawn up to where it went).
+const BOX_SIDE_LIMIT: f64 = 1e12;
+
+/// The sides of a box that may set an axis range (see [`BOX_SIDE_LIMIT`]).
+fn box_sides<'a>(sides: impl Iterator<Item = &'a f64> + 'a) -> impl Iterator<Item = f64> + 'a {
+    sides.copied().filter(|v| v.abs() <= BOX_SIDE_LIMIT)
+}
 
 /// `[lo, hi]` of finite values with a margin and `headroom` times the data span added on
-/// top (room for a legend); `(-1, 1)` if there is no finite value within
-/// [`AXIS_LIMIT`].
+/// top (room for a legend); `(-1, 1)` if there is no finite value.
 fn range_with_headroom(values: impl Iterator<Item = f64>, headroom: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite() && v.abs() <= AXIS_LIMIT) {
+    for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -229,8 +234,8 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         run.steps
             .iter()
             .flat_map(|r| r.input.iter().copied().collect::<Vec<_>>())
-            .chain(run.input_lo.iter().copied())
-            .chain(run.input_hi.iter().copied()),
+            .chain(box_sides(run.input_lo.iter()))
+            .chain(box_sides(run.input_hi.iter())),
         0.2,
     );
     let mut chart = time_chart(
@@ -635,7 +640,9 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
     let (ulo, uhi) = range_with_headroom(
         runs.iter()
             .flat_map(|r| r.steps.iter().map(|s| s.input[0]))
-            .chain(runs.iter().flat_map(|r| [r.input_lo[0], r.input_hi[0]])),
+            .chain(runs.iter().flat_map(|r| {
+                box_sides(r.input_lo.iter().take(1)).chain(box_sides(r.input_hi.iter().take(1)))
+            })),
         0.25,
     );
     let mut chart = ChartBuilder::on(&panels[1])
@@ -711,19 +718,23 @@ fn comparison_on<DB: DrawingBackend, const N: usize, const M: usize, const P: us
 
 #[cfg(test)]
 mod tests {
-    use super::range_with_headroom;
+    use super::{box_sides, range_with_headroom};
 
     #[test]
     fn axis_ranges_ignore_unbounded_box_sides() {
         // An input box of +-1e308 (an "unbounded" input) and data in [-0.3, 0.4].
+        let sides = [-1e308, 1e308, f64::INFINITY];
         let (lo, hi) =
-            range_with_headroom([-0.3, 0.4, -1e308, 1e308, f64::INFINITY].into_iter(), 0.2);
+            range_with_headroom([-0.3, 0.4].into_iter().chain(box_sides(sides.iter())), 0.2);
         assert!(lo.is_finite() && hi.is_finite() && hi > lo);
         assert!(lo > -1.0 && hi < 1.0, "[{lo}, {hi}]");
-        // Nothing finite within the limit: the default axis.
+        // Nothing finite: the default axis.
         assert_eq!(
-            range_with_headroom([1e308, f64::NAN].into_iter(), 0.2),
+            range_with_headroom(box_sides([1e308].iter()).chain([f64::NAN]), 0.2),
             (-1.0, 1.0)
         );
+        // Data are never left out: a diverging run's states set the axis.
+        let (_, hi) = range_with_headroom([0.5, 1e300].into_iter(), 0.2);
+        assert!(hi >= 1e300);
     }
 }

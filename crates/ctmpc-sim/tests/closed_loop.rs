@@ -725,3 +725,32 @@ fn stopped_runs_report_what_was_not_checked() {
     assert!(!r.run.final_state_in_box);
     assert!(!r.summary.states_in_box);
 }
+
+/// A diverged run (open loop from the paper's start: states grow to ~1e300 before they
+/// overflow) is plotted, alone and in the comparison, without a panic in the axis code.
+#[test]
+fn diverged_runs_are_plotted() {
+    let p = prepared("lotka_volterra.toml", 300);
+    let open = p.run(ControllerKind::OpenLoop, None, None).unwrap();
+    assert!(!open.run.completed());
+    let fb = p.run(ControllerKind::FeedbackFf, None, None).unwrap();
+    let dir = temp_dir("diverged");
+    let opts = PlotOptions {
+        dir: dir.clone(),
+        prefix: "diverged".into(),
+        svg: true,
+        png: false,
+        beta: Some(0.1),
+        size: (640, 360),
+    };
+    let files = write_plots(&open.run, &opts).unwrap();
+    assert_eq!(files.len(), 5);
+    for f in &files {
+        assert!(
+            std::fs::metadata(f).unwrap().len() > 1000,
+            "{}",
+            f.display()
+        );
+    }
+    ctmpc_sim::plot::write_comparison(&[&open.run, &fb.run], &opts).unwrap();
+}
