@@ -180,6 +180,24 @@ pub fn vector_from_slice<const D: usize>(
 /// A box from parameters that the plants' `validate` checks have passed. For
 /// parameters that were not validated the box may be empty (`lo > hi`); every
 /// [`BoxSet::check`] against it then fails with a typed error instead of panicking.
+/// Every `(name, value)` finite and positive (a plant's physical constants).
+///
+/// # Errors
+/// [`ModelError::InvalidParameter`] naming the first that is not.
+pub(crate) fn require_positive(params: &[(&'static str, f64)]) -> Result<(), ModelError> {
+    match params
+        .iter()
+        .find(|(_, value)| !(value.is_finite() && *value > 0.0))
+    {
+        None => Ok(()),
+        Some(&(name, value)) => Err(ModelError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and positive",
+        }),
+    }
+}
+
 pub(crate) fn box_or_degenerate<const D: usize>(b: Result<BoxSet<D>, ModelError>) -> BoxSet<D> {
     b.unwrap_or_else(|_| BoxSet::empty())
 }

@@ -3,7 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::bounds::box_or_degenerate;
+use crate::bounds::{box_or_degenerate, require_positive};
 use crate::{BoxSet, ModelError, Plant, Real};
 
 /// Which measured disturbance enters the CSTR as the exogenous input `nu`.
@@ -120,15 +120,7 @@ impl Cstr {
             ("tau", self.tau),
             ("t_f", self.t_f),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::InvalidParameter {
-                    name,
-                    value,
-                    reason: "must be finite and positive",
-                });
-            }
-        }
+        require_positive(&positive)?;
         for (name, value) in [("delta_h", self.delta_h), ("c_af", self.c_af)] {
             if !value.is_finite() {
                 return Err(ModelError::InvalidParameter {

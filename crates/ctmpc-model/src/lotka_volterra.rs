@@ -3,7 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::bounds::box_or_degenerate;
+use crate::bounds::{box_or_degenerate, require_positive};
 use crate::{BoxSet, ModelError, Plant, Real};
 
 /// The paper's discrete Lotka-Volterra predator-prey model (Section V, eq. sim:sys):
@@ -68,15 +68,7 @@ impl LotkaVolterra {
             ("u_max", self.u_max),
             ("nu_max", self.nu_max),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::InvalidParameter {
-                    name,
-                    value,
-                    reason: "must be finite and positive",
-                });
-            }
-        }
+        require_positive(&positive)?;
         if !(self.growth_beta >= 0.0 && self.tau * self.growth_beta <= 1.0) {
             return Err(ModelError::InvalidParameter {
                 name: "growth_beta",

@@ -91,6 +91,17 @@ pub trait Plant<const N: usize, const M: usize, const P: usize>: Send + Sync {
         u: &SVector<f64, M>,
         nu: &SVector<f64, P>,
     ) -> SVector<T, N> {
+        self.step_over(x, &u.map(T::from), &nu.map(T::from))
+    }
+
+    /// One step `f(x) + B_u(x) u + B_nu(x) nu` with every argument over the same scalar
+    /// (intervals and dual numbers in `u` and `nu` as well: the metric proof's enclosures).
+    fn step_over<T: Real>(
+        &self,
+        x: &SVector<T, N>,
+        u: &SVector<T, M>,
+        nu: &SVector<T, P>,
+    ) -> SVector<T, N> {
         let mut next = self.drift(x);
         let bu = self.input_matrix(x);
         let bnu = self.exogenous_matrix(x);

@@ -3,7 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::bounds::box_or_degenerate;
+use crate::bounds::{box_or_degenerate, require_positive};
 use crate::{BoxSet, ModelError, Plant, Real};
 
 /// The quadruple-tank process of K. H. Johansson, "The quadruple-tank process: a
@@ -125,15 +125,7 @@ impl QuadrupleTank {
             positive.push((AREA[i], self.tank_area[i]));
             positive.push((HOLE[i], self.outlet_area[i]));
         }
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::InvalidParameter {
-                    name,
-                    value,
-                    reason: "must be finite and positive",
-                });
-            }
-        }
+        require_positive(&positive)?;
         for (name, value) in [("gamma[0]", self.gamma[0]), ("gamma[1]", self.gamma[1])] {
             if !(value > 0.0 && value < 1.0) {
                 return Err(ModelError::InvalidParameter {

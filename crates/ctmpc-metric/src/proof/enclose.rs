@@ -68,33 +68,6 @@ pub(crate) struct LmiFunction<'a, Pl, const N: usize, const M: usize, const P: u
     pub(crate) coords: Vec<Coord>,
 }
 
-/// `f(x) + B_u(x) u + B_nu(x) nu` with every argument over the same scalar.
-pub(crate) fn step_any<
-    T: Real,
-    Pl: Plant<N, M, P>,
-    const N: usize,
-    const M: usize,
-    const P: usize,
->(
-    plant: &Pl,
-    x: &SVector<T, N>,
-    u: &SVector<T, M>,
-    nu: &SVector<T, P>,
-) -> SVector<T, N> {
-    let mut next = plant.drift(x);
-    let bu = plant.input_matrix(x);
-    let bnu = plant.exogenous_matrix(x);
-    for i in 0..N {
-        for j in 0..M {
-            next[i] += bu[(i, j)] * u[j];
-        }
-        for j in 0..P {
-            next[i] += bnu[(i, j)] * nu[j];
-        }
-    }
-    next
-}
-
 impl<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
     LmiFunction<'_, Pl, N, M, P>
 {
@@ -142,7 +115,7 @@ impl<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                     SVector::from_fn(|j, _| DualSVec::from_re(u[j]));
                 let nud: SVector<DualSVec<S, N>, P> =
                     SVector::from_fn(|j, _| DualSVec::from_re(nu[j]));
-                let next = step_any(self.plant, &xd, &ud, &nud);
+                let next = self.plant.step_over(&xd, &ud, &nud);
                 let x_next: SVector<S, N> = SVector::from_fn(|i, _| next[i].re);
                 let mut a = SMatrix::<S, N, N>::from_element(zero);
                 for i in 0..N {
