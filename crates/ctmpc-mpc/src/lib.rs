@@ -156,7 +156,7 @@ mod step;
 
 pub use baselines::{FeedbackController, FeedbackOptions, OpenLoop};
 pub use ccmpc::CcMpc;
-pub use cost::{InputEnergy, StageCost, StageDerivatives};
+pub use cost::{EconomicCost, InputEnergy, ParameterForecast, Stage, StageCost, StageDerivatives};
 pub use error::MpcError;
 pub use feedforward::feedforward;
 pub use geodesic::GeodesicOracle;
@@ -181,9 +181,9 @@ pub type Ccmpc<Pl, const N: usize, const M: usize, const P: usize> =
 /// [`ctmpc_metric::synthesize`] and its settings.
 pub mod prelude {
     pub use crate::{
-        Applied, CcMpc, Ccmpc, Controller, FeedbackController, FeedbackOptions, ForecastUse,
-        GeodesicOracle, InputEnergy, MpcError, MpcSettings, OpenLoop, StageCost, Status, StepInput,
-        StepReport,
+        Applied, CcMpc, Ccmpc, Controller, EconomicCost, FeedbackController, FeedbackOptions,
+        ForecastUse, GeodesicOracle, InputEnergy, MpcError, MpcSettings, OpenLoop,
+        ParameterForecast, Stage, StageCost, Status, StepInput, StepReport,
     };
     pub use ctmpc_geodesic::GeodesicSettings;
     pub use ctmpc_metric::{

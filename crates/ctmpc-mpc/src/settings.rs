@@ -64,6 +64,13 @@ pub struct MpcSettings {
     /// Whether the contraction constraints at the applied input sequence are verified by
     /// fresh, cold-started geodesic solves (reported in [`crate::StepReport`]).
     pub verify: bool,
+    /// The economic band `rho >= 0` (a Riemannian radius; beyond the paper): the
+    /// contraction constraint becomes
+    /// `d(x_hat_{i+1}, x*_{i+1}) <= max((1 - beta)^{(i+1)/2} d_0, rho)`, so the controller
+    /// may trade tracking for economy inside the band, and the closed loop obeys
+    /// `d_k <= max((1 - beta)^{k/2} d_0, rho)` (docs/theory.md, "The economic band").
+    /// Default 0: eq. cc_predH exactly.
+    pub band: f64,
     /// The SQP's line search, penalty, stall detection and Hessian shifts.
     pub sqp: SqpSettings,
     /// The interior-point QP solver of the SQP subproblems.
@@ -88,6 +95,7 @@ impl Default for MpcSettings {
             time_budget: Some(0.05),
             e0_floor: 1e-8,
             verify: true,
+            band: 0.0,
             sqp: SqpSettings::default(),
             qp: QpSettings::default(),
             geodesic: GeodesicSettings::default(),
@@ -227,7 +235,7 @@ impl MpcSettings {
     /// # Errors
     /// [`MpcError::InvalidSettings`] naming the first bad field: horizon 0 or above
     /// 10000, `beta` outside `[1e-6, 1]`, a KKT tolerance outside `(0, 1e-2]`, a
-    /// non-positive or non-finite budget or floor, zero iteration cap; the checks of [`SqpSettings::validate`],
+    /// non-positive or non-finite budget or floor, a negative or non-finite band, zero iteration cap; the checks of [`SqpSettings::validate`],
     /// [`QpSettings::validate`] and of the geodesic settings.
     pub fn validate(&self) -> Result<(), MpcError> {
         if self.horizon == 0 {
@@ -266,6 +274,13 @@ impl MpcSettings {
         }
         if !(self.e0_floor >= 0.0 && self.e0_floor.is_finite()) {
             return bad("e0_floor", self.e0_floor, "must be finite and nonnegative");
+        }
+        if !(self.band >= 0.0 && self.band.is_finite()) {
+            return bad(
+                "band",
+                self.band,
+                "must be finite and nonnegative (a Riemannian radius; 0 is the paper's constraint)",
+            );
         }
         self.sqp.validate()?;
         self.qp.validate()?;

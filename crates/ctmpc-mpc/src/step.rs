@@ -5,7 +5,7 @@ use ctmpc_model::Forecast;
 use nalgebra::SVector;
 
 use crate::error::check_finite;
-use crate::{MpcError, StepReport};
+use crate::{MpcError, ParameterForecast, StepReport};
 
 /// What a controller is given at step `k` (Section III.A of the paper).
 ///
@@ -15,9 +15,10 @@ use crate::{MpcError, StepReport};
 /// `reference[i] = x*_{k+i}`; `reference_inputs[i] = u*_{k+i}` where a controller needs
 /// the reference input (the plain contracting feedback without feedforward).
 ///
-/// Stage `i` of a horizon problem uses `reference[i]`, `reference_inputs[i]` and
-/// `forecast[i]` (the same absolute time `k + i`); the terminal stage uses
-/// `reference[N]`.
+/// Stage `i` of a horizon problem uses `reference[i]`, `reference_inputs[i]`,
+/// `forecast[i]` and `parameters.stage(i)` (the same absolute time `k + i`); the terminal
+/// stage uses `reference[N]` and `parameters.stage(N)` (see [`crate::Stage`] for the
+/// indexing of cost parameters).
 #[derive(Debug, Clone, Copy)]
 pub struct StepInput<'a, const N: usize, const M: usize, const P: usize> {
     /// The step index `k` (for the record).
@@ -31,6 +32,10 @@ pub struct StepInput<'a, const N: usize, const M: usize, const P: usize> {
     pub reference: &'a [SVector<f64, N>],
     /// `u*_k, ..., u*_{k+H-1}` (may be empty for controllers that do not use it).
     pub reference_inputs: &'a [SVector<f64, M>],
+    /// The forecast of the stage cost's parameters `theta_k, ..., theta_{k+H}` (element 0
+    /// the current value; [`crate::StageCost::parameters`] values per stage, `H + 1`
+    /// stages); empty for a cost without parameters.
+    pub parameters: ParameterForecast<'a>,
 }
 
 impl<'a, const N: usize, const M: usize, const P: usize> StepInput<'a, N, M, P> {
@@ -47,6 +52,7 @@ impl<'a, const N: usize, const M: usize, const P: usize> StepInput<'a, N, M, P> 
             forecast,
             reference,
             reference_inputs: &[],
+            parameters: ParameterForecast::default(),
         }
     }
 
@@ -56,6 +62,11 @@ impl<'a, const N: usize, const M: usize, const P: usize> StepInput<'a, N, M, P> 
             reference_inputs,
             ..self
         }
+    }
+
+    /// The same input with the cost parameters' forecast `theta_k, ..., theta_{k+H}`.
+    pub fn with_parameters(self, parameters: ParameterForecast<'a>) -> Self {
+        Self { parameters, ..self }
     }
 
     /// The measured disturbance `nu_k` (element 0 of the forecast), checked finite.

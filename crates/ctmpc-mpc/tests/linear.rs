@@ -555,13 +555,24 @@ fn state_box_is_enforced() {
 #[test]
 fn economic_cost_brute_force() {
     use ctmpc_model::Real;
-    use ctmpc_mpc::StageCost;
+    use ctmpc_mpc::{Stage, StageCost};
     struct Economic;
     impl StageCost<2, 1> for Economic {
-        fn eval<T: Real>(&self, x: &SVector<T, 2>, u: &SVector<T, 1>) -> T {
+        fn eval<T: Real>(&self, x: &SVector<T, 2>, u: &SVector<T, 1>, _: &Stage<'_, 2, 1>) -> T {
             u[0] * u[0] + (x[0] - 1.0) * (x[0] - 1.0) * 0.5 + x[0] * x[1] * u[0] * 0.3
         }
+        fn terminal<T: Real>(&self, x: &SVector<T, 2>, s: &Stage<'_, 2, 1>) -> T {
+            self.eval(x, &SVector::from_element(T::from(0.0)), s)
+        }
     }
+    let (zx, zu) = (SVector::<f64, 2>::zeros(), SVector::<f64, 1>::zeros());
+    let none = Stage {
+        index: 0,
+        terminal: false,
+        reference: &zx,
+        reference_input: &zu,
+        parameters: &[],
+    };
     let (metric, m) = linear_metric(BETA);
     let reference = linear_reference(4);
     let plant = Linear;
@@ -573,7 +584,7 @@ fn economic_cost_brute_force() {
         let d0 = dist(&m, &x0, &reference[0]);
         let cost = |uu: f64| {
             let x1 = plant.step_unchecked(&x0, &vector![uu], &vector![nu]);
-            Economic.eval(&x0, &vector![uu]) + Economic.terminal(&x1)
+            Economic.eval(&x0, &vector![uu], &none) + Economic.terminal(&x1, &none)
         };
         let (mut best, mut best_u) = (f64::INFINITY, f64::NAN);
         let n = 600_001;

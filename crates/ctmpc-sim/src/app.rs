@@ -331,16 +331,29 @@ impl PlantRunner for ScenarioRun<'_> {
         let beta = metric.as_ref().map(|m| m.beta);
         prepared.metric = metric;
         let n = self.seeds.max(1);
+        // `ccmpc_band` runs only where the scenario gives a band (else it is `ccmpc`).
+        let kinds: Vec<ControllerKind> = self
+            .kinds
+            .iter()
+            .copied()
+            .filter(|k| *k != ControllerKind::CcmpcBand || scenario.controller.has_band())
+            .collect();
+        if kinds.is_empty() {
+            return Err(SimError::invalid(
+                "controller.kind",
+                "= \"ccmpc_band\" needs an economic band: give controller.band or controller.band_fraction",
+            ));
+        }
         let label = match self.kinds {
             [one] => one.as_str(),
             _ => &scenario.name,
         };
         let bar = progress_bar(
-            (n * self.kinds.len() * scenario.steps) as u64,
+            (n * kinds.len() * scenario.steps) as u64,
             label,
             self.opts.quiet,
         );
-        let (rows, firsts) = compare(&prepared, self.kinds, n, &bar)?;
+        let (rows, firsts) = compare(&prepared, &kinds, n, &bar)?;
         bar.finish_and_clear();
         let mut files = 0;
         for f in &firsts {

@@ -63,6 +63,15 @@ pub struct Row {
     pub tracking: Stat,
     /// `sum_k u_k^2`.
     pub input_energy: Stat,
+    /// `sum_k |u_k - u*_k|^2`.
+    #[serde(default = "nan_stat")]
+    pub input_deviation: Stat,
+    /// The scenario's realised cost ([`Summary::cost`]), in [`Row::cost_label`].
+    #[serde(default = "nan_stat")]
+    pub cost: Stat,
+    /// What the cost is: the unit of an economic cost, else its formula.
+    #[serde(default)]
+    pub cost_label: String,
     /// `max_k |u_k|`.
     pub max_abs_input: Stat,
     /// Share of fallback steps.
@@ -98,9 +107,17 @@ pub struct RunValues {
     pub outcome: Outcome,
 }
 
+fn nan_stat() -> Stat {
+    Stat {
+        mean: f64::NAN,
+        std: f64::NAN,
+    }
+}
+
 impl Row {
     fn of(
         scenario: &str,
+        cost_label: String,
         kind: ControllerKind,
         values: Vec<RunValues>,
         first: Option<(Option<TheoryCheck>, ForecastModel)>,
@@ -116,6 +133,9 @@ impl Row {
             stopped: stopped.len(),
             tracking: col(|s| s.tracking),
             input_energy: col(|s| s.input_energy),
+            input_deviation: col(|s| s.input_deviation),
+            cost: col(|s| s.cost),
+            cost_label,
             max_abs_input: col(|s| s.max_abs_input),
             fallback_share: col(|s| s.fallback_share),
             median_step_time: col(|s| s.median_step_time),
@@ -218,6 +238,7 @@ where
         .map(|((&k, values), first)| {
             Row::of(
                 &prepared.scenario.name,
+                prepared.scenario.cost.label(),
                 k,
                 values,
                 first.as_ref().map(|f| (f.theory, f.run.forecast_model)),
@@ -280,8 +301,8 @@ fn fmt_time(s: Stat, runs: usize) -> String {
 /// The rows as a Markdown table.
 pub fn markdown_table(rows: &[Row]) -> String {
     let mut s = String::new();
-    s.push_str("| scenario | controller | sum_k \\|x_k - x*_k\\| | sum_k u_k^2 | max \\|u_k\\| | fallback steps | median step [µs] | p95 step [µs] | final \\|x_T - x*_T\\| |\n");
-    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    s.push_str("| scenario | controller | sum_k \\|x_k - x*_k\\| | cost (below) | sum_k \\|u_k - u*_k\\|^2 | max \\|u_k\\| | fallback steps | median step [µs] | p95 step [µs] | final \\|x_T - x*_T\\| |\n");
+    s.push_str("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for r in rows {
         let mut name = format!("{} ({})", r.kind.as_str(), r.kind.describe());
         if r.stopped > 0 {
@@ -292,11 +313,12 @@ pub fn markdown_table(rows: &[Row]) -> String {
         }
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.scenario,
             name,
             fmt_stat(r.tracking, r.runs, 3),
-            fmt_stat(r.input_energy, r.runs, 3),
+            fmt_cost(r.cost, r.runs),
+            fmt_stat(r.input_deviation, r.runs, 3),
             fmt_stat(r.max_abs_input, r.runs, 3),
             if r.fallback_share.mean.is_nan() {
                 "n/a".to_string()
@@ -314,7 +336,46 @@ pub fn markdown_table(rows: &[Row]) -> String {
             fmt_sci(r.final_error, r.runs),
         );
     }
+    s.push('\n');
+    s.push_str(&cost_legend(rows));
     s
+}
+
+/// A cost with four significant digits (costs range from cents to 1e5).
+fn fmt_cost(s: Stat, runs: usize) -> String {
+    if s.mean.is_nan() {
+        return "n/a".into();
+    }
+    let digits = |v: f64| {
+        if v == 0.0 {
+            4
+        } else {
+            (3 - v.abs().log10().floor() as i32).clamp(0, 8) as usize
+        }
+    };
+    let d = digits(s.mean);
+    if runs > 1 {
+        format!("{:.*} ± {:.*}", d, s.mean, d, s.std)
+    } else {
+        format!("{:.*}", d, s.mean)
+    }
+}
+
+/// One line per scenario saying what its cost column is (`u*` is the reference input).
+pub fn cost_legend(rows: &[Row]) -> String {
+    let mut out = String::from("cost: ");
+    let mut seen: Vec<&str> = Vec::new();
+    for r in rows {
+        if !seen.contains(&r.scenario.as_str()) {
+            if !seen.is_empty() {
+                out.push_str("; ");
+            }
+            let _ = write!(out, "`{}`: {}", r.scenario, r.cost_label);
+            seen.push(&r.scenario);
+        }
+    }
+    out.push('\n');
+    out
 }
 
 /// The rows as plain text for a terminal (same columns, aligned).
@@ -323,7 +384,8 @@ pub fn text_table(rows: &[Row]) -> String {
         "scenario",
         "controller",
         "sum|x-x*|",
-        "sum u^2",
+        "cost",
+        "sum|u-u*|^2",
         "max|u|",
         "fallback",
         "median us",
@@ -344,7 +406,8 @@ pub fn text_table(rows: &[Row]) -> String {
                 }
             ),
             fmt_stat(r.tracking, r.runs, 3),
-            fmt_stat(r.input_energy, r.runs, 3),
+            fmt_cost(r.cost, r.runs),
+            fmt_stat(r.input_deviation, r.runs, 3),
             fmt_stat(r.max_abs_input, r.runs, 3),
             format!("{:.1}%", 100.0 * r.fallback_share.mean),
             fmt_time(r.median_step_time, r.runs),
@@ -373,6 +436,7 @@ pub fn text_table(rows: &[Row]) -> String {
         }
         s.push('\n');
     }
+    s.push_str(&cost_legend(rows));
     s
 }
 
@@ -380,7 +444,7 @@ pub fn text_table(rows: &[Row]) -> String {
 /// metric-based controller.
 pub fn checks_table(rows: &[Row]) -> String {
     let mut checks = String::from(
-        "| scenario | controller | forecast | max_k \\|x_k - x*_k\\| / bound | violations | max_k d_k / ((1-beta)^(k/2) d_0) | violations | sum\\|x - x*\\| / sum\\|nu - nu_hat\\| | alpha |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n",
+        "| scenario | controller | forecast | band rho | max_k \\|x_k - x*_k\\| / bound | violations | max_k d_k / max((1-beta)^(k/2) d_0, rho) | violations | sum\\|x - x*\\| / sum\\|nu - nu_hat\\| | alpha |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let num = |v: f64| {
         if v.is_nan() {
@@ -390,16 +454,25 @@ pub fn checks_table(rows: &[Row]) -> String {
         }
     };
     for r in rows {
-        let (Some(t), true, Some(model)) = (&r.theory, r.kind.needs_metric(), r.forecast_model)
-        else {
+        let (Some(t), Some(model)) = (&r.theory, r.forecast_model) else {
             continue;
         };
+        // Metric-free controllers have no guarantee; they are shown against a band only
+        // (the negative control of the band's guarantee).
+        if !r.kind.needs_metric() && t.band == 0.0 {
+            continue;
+        }
         let _ = writeln!(
             checks,
-            "| {} | {} | {:?} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {:?} | {} | {} | {} | {} | {} | {} | {} |",
             r.scenario,
             r.kind.as_str(),
             model,
+            if t.band > 0.0 {
+                format!("{:.4}", t.band)
+            } else {
+                "0".into()
+            },
             num(t.euclidean_bound_ratio),
             t.euclidean_violations,
             num(t.distance_bound_ratio),
@@ -411,9 +484,10 @@ pub fn checks_table(rows: &[Row]) -> String {
     checks
 }
 
-/// Sentences that read the table: per scenario, the input energy of CCMPC against the
-/// contracting feedback with feedforward and against CCMPC holding `nu_k` (generated, so
-/// the text never disagrees with the numbers).
+/// Sentences that read the table: per scenario, the realised cost of CCMPC (and of the
+/// banded CCMPC and the unconstrained EMPC, where run) against the contracting feedback
+/// with feedforward, and against CCMPC holding `nu_k` (generated, so the text never
+/// disagrees with the numbers).
 pub fn findings(rows: &[Row]) -> String {
     let mut out = String::new();
     let mut scenarios: Vec<&str> = rows.iter().map(|r| r.scenario.as_str()).collect();
@@ -424,12 +498,14 @@ pub fn findings(rows: &[Row]) -> String {
         else {
             continue;
         };
-        let rel = |a: f64, b: f64| 100.0 * (a - b) / b;
-        let e = rel(cc.input_energy.mean, ff.input_energy.mean);
+        let rel = |a: f64, b: f64| 100.0 * (a - b) / b.abs();
+        let e = rel(cc.cost.mean, ff.cost.mean);
+        let unit = &cc.cost_label;
         let _ = write!(
             out,
-            "- `{sc}`: CCMPC input energy {:.4} vs {:.4} for feedback + feedforward ({:+.2}%)",
-            cc.input_energy.mean, ff.input_energy.mean, e
+            "- `{sc}`: CCMPC cost {} vs {} for feedback + feedforward ({e:+.2}%; {unit})",
+            fmt_cost(cc.cost, 1),
+            fmt_cost(ff.cost, 1),
         );
         if e.abs() < 1e-6 {
             out.push_str(
@@ -437,12 +513,28 @@ pub fn findings(rows: &[Row]) -> String {
                  forces x_1 = x*_1, i.e. u_0 = -nu_k, which is the feedforward compensation",
             );
         }
+        if let Some(b) = get(ControllerKind::CcmpcBand) {
+            let _ = write!(
+                out,
+                "; banded CCMPC {} ({:+.2}% vs feedback + feedforward)",
+                fmt_cost(b.cost, 1),
+                rel(b.cost.mean, ff.cost.mean)
+            );
+        }
+        if let Some(em) = get(ControllerKind::Empc) {
+            let _ = write!(
+                out,
+                "; EMPC without the constraint {} ({:+.2}%)",
+                fmt_cost(em.cost, 1),
+                rel(em.cost.mean, ff.cost.mean)
+            );
+        }
         if let Some(h) = get(ControllerKind::CcmpcHold) {
             let _ = write!(
                 out,
-                "; CCMPC holding nu_k {:.4} ({:+.2}% vs forecasts)",
-                h.input_energy.mean,
-                rel(h.input_energy.mean, cc.input_energy.mean)
+                "; CCMPC holding nu_k {} ({:+.2}% vs forecasts)",
+                fmt_cost(h.cost, 1),
+                rel(h.cost.mean, cc.cost.mean)
             );
         }
         let _ = writeln!(

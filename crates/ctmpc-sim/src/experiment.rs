@@ -8,12 +8,51 @@ use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use ctmpc_model::BoxSet;
 use ctmpc_mpc::{
-    CcMpc, Controller, FeedbackController, FeedbackOptions, GeodesicOracle, InputEnergy, OpenLoop,
+    feedforward, CcMpc, Controller, EconomicCost, FeedbackController, FeedbackOptions,
+    GeodesicOracle, MpcSettings, OpenLoop, Stage, StageCost,
 };
 
+use crate::runner::PriceSeries;
 use crate::scenario::ControllerKind;
-use crate::{simulate, GeodesicDistance, Run, RunSetup, Scenario, SimError, Summary, TheoryCheck};
+use crate::{
+    simulate, DistanceMeasure, GeodesicDistance, Run, RunSetup, Scenario, SimError, Summary,
+    TheoryCheck,
+};
+
+/// The metric diameter of a box: the largest geodesic distance between opposite corners
+/// (`2^(N-1)` diagonals), with the default geodesic settings.
+///
+/// # Errors
+/// [`SimError::Invalid`] when a geodesic cannot be computed.
+pub fn metric_diameter<const N: usize, const M: usize>(
+    metric: &Metric<N, M>,
+    x_box: &BoxSet<N>,
+) -> Result<f64, SimError> {
+    let mut distance = GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
+        .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;
+    let (lo, hi) = (x_box.lo(), x_box.hi());
+    let mut best: f64 = 0.0;
+    for pattern in 0..(1usize << N.saturating_sub(1)) {
+        let mut a = *lo;
+        let mut b = *hi;
+        for j in 1..N {
+            if pattern & (1 << (j - 1)) != 0 {
+                a[j] = hi[j];
+                b[j] = lo[j];
+            }
+        }
+        let d = distance.distance(&a, &b).map_err(|e| {
+            SimError::invalid(
+                "controller.band_fraction",
+                format!("the metric diameter of the state box: {e}"),
+            )
+        })?;
+        best = best.max(d);
+    }
+    Ok(best)
+}
 
 /// Where a metric came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -170,6 +209,8 @@ pub struct Prepared<Pl, const N: usize, const M: usize, const P: usize> {
     pub reference: Trajectory<N, M, P>,
     /// The metric (absent when only metric-free controllers are run).
     pub metric: Option<Metric<N, M>>,
+    /// The MPC controllers' stage cost (`[cost]`).
+    pub cost: EconomicCost<N, M>,
 }
 
 impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
@@ -206,13 +247,82 @@ where
             ),
             other => other,
         })?;
+        let cost = scenario.cost::<N, M>()?;
         Ok(Self {
             scenario,
             plant,
             x0,
             reference,
             metric,
+            cost,
         })
+    }
+
+    /// The economic band `rho` (`controller.band`, or `controller.band_fraction` times the
+    /// state box's metric diameter: the largest geodesic distance between opposite
+    /// corners of the box, one solve per diagonal).
+    ///
+    /// # Errors
+    /// [`SimError::Unavailable`] for a fraction without a metric; [`SimError::Invalid`]
+    /// when a diagonal's geodesic cannot be computed.
+    pub fn band(&self) -> Result<f64, SimError> {
+        let c = &self.scenario.controller;
+        let Some(fraction) = c.band_fraction else {
+            return Ok(c.band);
+        };
+        let metric = self.metric.as_ref().ok_or_else(|| SimError::Unavailable {
+            what: "controller.band_fraction".into(),
+            reason: "it is a fraction of the metric diameter; give [metric] settings or a metric file, or give `band`".into(),
+        })?;
+        Ok(fraction * metric_diameter(metric, &self.plant.state_box())?)
+    }
+
+    /// The band a kind's run is checked against: the scenario's band for `ccmpc_band` and
+    /// for the controllers without a guarantee of their own (`empc`, `open_loop`: a
+    /// violation shows what the band's guarantee is worth), 0 (the paper's bounds, which
+    /// they guarantee) for the others.
+    ///
+    /// # Errors
+    /// As [`Prepared::band`].
+    pub fn checked_band(&self, kind: ControllerKind) -> Result<f64, SimError> {
+        match kind {
+            ControllerKind::CcmpcBand | ControllerKind::Empc | ControllerKind::OpenLoop
+                if self.scenario.controller.has_band() =>
+            {
+                self.band()
+            }
+            _ => Ok(0.0),
+        }
+    }
+
+    /// The scenario's realised cost of a run (see [`Summary::cost`]): for an economic cost
+    /// `sum_k price_k (c^T u_k + d^T x_k + e)` at the actual prices, otherwise
+    /// `sum_k l(x_k, u_k)` with the reference `x*_k` and the feedforward `u*_k` under the
+    /// actual `nu_k` (what the controller's `u*_0` is at that step).
+    pub fn realised_cost(&self, run: &Run<N, M, P>) -> f64 {
+        let cost = &self.cost;
+        let mut total = 0.0;
+        for (k, r) in run.steps.iter().enumerate() {
+            if cost.priced() {
+                total += r.price * cost.priced_amount(&r.state, &r.input);
+                continue;
+            }
+            let next = run
+                .steps
+                .get(k + 1)
+                .map_or(run.final_reference, |n| n.reference);
+            let ff = feedforward(&self.plant, &r.reference, &next, &r.disturbance)
+                .unwrap_or(r.reference_input);
+            let stage = Stage {
+                index: 0,
+                terminal: false,
+                reference: &r.reference,
+                reference_input: &ff,
+                parameters: &[],
+            };
+            total += cost.eval(&r.state, &r.input, &stage);
+        }
+        total + 0.0
     }
 
     /// The metric, or an error naming the controller that needs it.
@@ -263,14 +373,21 @@ where
                     options,
                 )?)
             }
-            ControllerKind::Ccmpc | ControllerKind::CcmpcHold | ControllerKind::Empc => {
+            ControllerKind::Ccmpc
+            | ControllerKind::CcmpcBand
+            | ControllerKind::CcmpcHold
+            | ControllerKind::Empc => {
                 let metric = self.metric(kind)?.clone();
-                let mut mpc = CcMpc::with_geodesics(
-                    self.plant.clone(),
-                    metric,
-                    InputEnergy,
-                    c.mpc_settings(kind),
-                )?;
+                let settings = MpcSettings {
+                    band: if kind == ControllerKind::CcmpcBand {
+                        self.band()?
+                    } else {
+                        0.0
+                    },
+                    ..c.mpc_settings(kind)
+                };
+                let mut mpc =
+                    CcMpc::with_geodesics(self.plant.clone(), metric, self.cost, settings)?;
                 mpc.set_name(kind.as_str());
                 Box::new(mpc)
             }
@@ -286,6 +403,18 @@ where
             .realise(self.scenario.steps + self.scenario.controller.horizon, seed)
     }
 
+    /// Realise the price of an economic cost for `T + N + 1` steps (the last forecast
+    /// reaches `theta_{T-1+N}`), its noise seeded by `seed` (default the scenario's).
+    ///
+    /// # Errors
+    /// As [`Scenario::prices`].
+    pub fn prices(&self, seed: Option<u64>) -> Result<Option<Realisation<1>>, SimError> {
+        self.scenario.prices(
+            self.scenario.steps + self.scenario.controller.horizon + 1,
+            seed,
+        )
+    }
+
     /// Run one controller kind on one noise realisation.
     ///
     /// # Errors
@@ -297,6 +426,7 @@ where
         progress: Option<&indicatif::ProgressBar>,
     ) -> Result<RunResult<N, M, P>, SimError> {
         let realisation = self.realise(seed)?;
+        let prices = self.prices(seed)?;
         let mut controller = self.controller(kind)?;
         let setup = RunSetup {
             scenario: &self.scenario.name,
@@ -306,6 +436,10 @@ where
             reference: &self.reference,
             realisation: &realisation,
             forecast_model: self.forecast_model(kind),
+            prices: prices.as_ref().map(|realisation| PriceSeries {
+                realisation,
+                model: self.scenario.cost.price_forecast,
+            }),
         };
         let (run, theory) = match &self.metric {
             Some(metric) => {
@@ -313,7 +447,14 @@ where
                     GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
                         .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;
                 let run = simulate(&setup, &mut controller, &mut distance, progress)?;
-                let theory = TheoryCheck::of(&run, metric.beta, metric.bounds(), metric.alpha);
+                let theory = TheoryCheck::with_band(
+                    &run,
+                    metric.beta,
+                    metric.bounds(),
+                    metric.alpha,
+                    TheoryCheck::DEFAULT_ABS_TOL,
+                    self.checked_band(kind)?,
+                );
                 (run, Some(theory))
             }
             None => {
@@ -321,7 +462,10 @@ where
                 (run, None)
             }
         };
-        let summary = Summary::of(&run);
+        let summary = Summary {
+            cost: self.realised_cost(&run),
+            ..Summary::of(&run)
+        };
         Ok(RunResult {
             kind,
             run,

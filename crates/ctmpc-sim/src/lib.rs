@@ -48,6 +48,7 @@
 //!     scenario: "doc", plant: &plant, x0: vector![1.2, 0.9], steps,
 //!     reference: &reference, realisation: &realisation,
 //!     forecast_model: ForecastModel::Deterministic,
+//!     prices: None,
 //! };
 //! let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None)?;
 //! assert_eq!(run.steps.len(), 50);
@@ -93,9 +94,9 @@ pub(crate) mod nan_null {
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
-pub use experiment::{obtain_metric, MetricOrigin, Prepared, RunResult};
+pub use experiment::{metric_diameter, obtain_metric, MetricOrigin, Prepared, RunResult};
 pub use results::{ResultsFile, ScenarioResults};
-pub use runner::{simulate, Outcome, Run, RunSetup, StepRecord};
+pub use runner::{simulate, Outcome, PriceSeries, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, PlantRunner, Scenario};
 pub use summary::{quantile, Summary, TheoryCheck};
 pub use tracking::{Tracked, Tracking};

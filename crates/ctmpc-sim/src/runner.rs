@@ -20,7 +20,7 @@ use ctmpc_model::{Forecast, ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use ctmpc_mpc::{Applied, Controller, Status, StepInput};
+use ctmpc_mpc::{Applied, Controller, ParameterForecast, Status, StepInput};
 
 use crate::{DistanceMeasure, SimError};
 
@@ -41,6 +41,39 @@ pub struct RunSetup<'a, Pl: ?Sized, const N: usize, const M: usize, const P: usi
     pub realisation: &'a Realisation<P>,
     /// How the forecast is formed from the realisation.
     pub forecast_model: ForecastModel,
+    /// The price of an economic stage cost and how it is forecast (`None`: a cost
+    /// without parameters). It must hold `T + H + 1` values.
+    pub prices: Option<PriceSeries<'a>>,
+}
+
+/// A realised price (the one parameter of [`ctmpc_mpc::EconomicCost`]) and its forecast
+/// model. At step `k` the controller is given `theta_k, ..., theta_{k+H}`: element 0 the
+/// actual current price, element `i` the model's forecast of `theta_{k+i}` (the
+/// deterministic part, the actual value, or the current price held).
+#[derive(Debug, Clone, Copy)]
+pub struct PriceSeries<'a> {
+    /// The realised price.
+    pub realisation: &'a Realisation<1>,
+    /// How it is forecast.
+    pub model: ForecastModel,
+}
+
+impl PriceSeries<'_> {
+    /// Fill `out` with the forecast `theta_k..theta_{k+h}` made at step `k`.
+    fn forecast(&self, k: usize, out: &mut [f64]) {
+        let r = self.realisation;
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = if i == 0 {
+                r.actual[k][0]
+            } else {
+                match self.model {
+                    ForecastModel::Deterministic => r.deterministic[k + i][0],
+                    ForecastModel::Perfect => r.actual[k + i][0],
+                    ForecastModel::HoldLast => r.actual[k][0],
+                }
+            };
+        }
+    }
 }
 
 /// One step of the record.
@@ -60,6 +93,9 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub disturbance: SVector<f64, P>,
     /// Its noise-free (deterministic) part.
     pub deterministic: SVector<f64, P>,
+    /// The actual price `theta_k` of an economic cost (`NaN` without one).
+    #[serde(with = "crate::nan_null")]
+    pub price: f64,
     /// The one-step-ahead forecast of `nu_k` made at step `k - 1` (`nu_k` itself at
     /// `k = 0`): what the controller expected to act now.
     pub predicted: SVector<f64, P>,
@@ -250,6 +286,20 @@ where
             got,
         });
     }
+    if let Some(p) = &setup.prices {
+        let got = p
+            .realisation
+            .actual
+            .len()
+            .min(p.realisation.deterministic.len());
+        if got < t + h + 1 {
+            return Err(SimError::TooShort {
+                what: "price realisation".into(),
+                needed: t + h + 1,
+                got,
+            });
+        }
+    }
     controller.reset();
     let plant = setup.plant;
     let (xb, ub) = (plant.state_box(), plant.input_box());
@@ -259,13 +309,21 @@ where
     let mut x = setup.x0;
     let mut outcome = Outcome::Completed;
     let mut predicted = setup.realisation.actual[0];
+    let mut theta = vec![0.0; if setup.prices.is_some() { h + 1 } else { 0 }];
     for k in 0..t {
         setup
             .forecast_model
             .forecast(k, h, setup.realisation, &mut forecast)?;
         let xr = setup.reference.states[k];
+        if let Some(p) = &setup.prices {
+            p.forecast(k, &mut theta);
+        }
         let input = StepInput::new(k, &x, &forecast, &setup.reference.states[k..=k + h])
-            .with_reference_inputs(&setup.reference.inputs[k..k + h]);
+            .with_reference_inputs(&setup.reference.inputs[k..k + h])
+            .with_parameters(ParameterForecast::new(
+                &theta,
+                usize::from(!theta.is_empty()),
+            ));
         let t0 = Instant::now();
         let result = controller.step(&input);
         let step_time = t0.elapsed().as_secs_f64();
@@ -307,6 +365,7 @@ where
             reference_input: setup.reference.inputs[k],
             disturbance: nu,
             deterministic: setup.realisation.deterministic[k],
+            price: theta.first().copied().unwrap_or(f64::NAN),
             predicted,
             distance: d,
             error_norm: (x - xr).norm(),

@@ -33,6 +33,18 @@
 //! # [controller.geodesic]          # the controllers' geodesic solver (GeodesicSettings)
 //! # degree = 10
 //!
+//! [cost]                           # the MPC's stage cost (default: the paper's |u|^2)
+//! kind = "input_energy"            # input_energy | tracking | economic
+//! # state_weights = [1.0, 1.0]     # q: sum q_j (x_j - x*_j)^2   (tracking, economic)
+//! # input_weights = [0.1]          # r: sum r_j (u_j - u*_j)^2   (tracking, economic)
+//! # price_input = [-1.0]           # c, d, e: price_k (c^T u + d^T x + e) (economic)
+//! # price_state = [0.0, 1.0]
+//! # units = "EUR"                  # the unit of price times amount, for reports
+//! # [cost.price]                   # the price signal: a channel like a disturbance's
+//! # signal = { kind = "sine", amplitude = 0.1, frequency = 0.05, offset = 0.3 }
+//! # noise_std = 0.02               # forecast error (the forecast is the signal)
+//! # price_forecast = "deterministic"  # deterministic | perfect | hold_last
+//!
 //! [disturbance]
 //! seed = 1
 //! [[disturbance.channels]]
@@ -59,7 +71,7 @@ use ctmpc_model::{
     Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
     Signal, Trajectory,
 };
-use ctmpc_mpc::{ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
+use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
@@ -88,6 +100,9 @@ pub struct Scenario {
     pub metric: MetricSection,
     /// The controller.
     pub controller: ControllerSection,
+    /// The stage cost of the MPC controllers and the economic figure of the reports.
+    #[serde(default)]
+    pub cost: CostSection,
     /// The actual exogenous input acting on the plant.
     pub disturbance: DisturbanceSection,
     /// How the controller's forecast is formed.
@@ -243,6 +258,9 @@ pub enum ControllerKind {
     Ccmpc,
     /// CCMPC with the forecast replaced by holding the measured `nu_k` over the horizon.
     CcmpcHold,
+    /// CCMPC with the economic band of `controller.band` / `band_fraction`:
+    /// `d(x_hat_{i+1}, x*_{i+1}) <= max((1-beta)^{(i+1)/2} d_0, rho)` (beyond the paper).
+    CcmpcBand,
     /// Economic MPC without the contraction constraint.
     Empc,
     /// The contracting feedback (eq. pre ctl int) with feedforward compensation
@@ -254,10 +272,11 @@ pub enum ControllerKind {
 
 impl ControllerKind {
     /// All kinds, in the order of the comparison table.
-    pub const ALL: [ControllerKind; 5] = [
+    pub const ALL: [ControllerKind; 6] = [
         ControllerKind::OpenLoop,
         ControllerKind::FeedbackFf,
         ControllerKind::Ccmpc,
+        ControllerKind::CcmpcBand,
         ControllerKind::CcmpcHold,
         ControllerKind::Empc,
     ];
@@ -267,6 +286,7 @@ impl ControllerKind {
         match self {
             ControllerKind::Ccmpc => "ccmpc",
             ControllerKind::CcmpcHold => "ccmpc_hold",
+            ControllerKind::CcmpcBand => "ccmpc_band",
             ControllerKind::Empc => "empc",
             ControllerKind::FeedbackFf => "feedback_ff",
             ControllerKind::OpenLoop => "open_loop",
@@ -278,6 +298,7 @@ impl ControllerKind {
         match self {
             ControllerKind::Ccmpc => "CCMPC with forecasts (paper)",
             ControllerKind::CcmpcHold => "CCMPC holding nu_k",
+            ControllerKind::CcmpcBand => "CCMPC with the economic band",
             ControllerKind::Empc => "economic MPC, no contraction constraint",
             ControllerKind::FeedbackFf => "contracting feedback + feedforward",
             ControllerKind::OpenLoop => "open loop u = 0",
@@ -333,6 +354,14 @@ pub struct ControllerSection {
     /// [`MpcSettings::state_constraints`].
     #[serde(default = "yes")]
     pub state_constraints: bool,
+    /// The economic band `rho`, a Riemannian radius (default 0: the paper's constraint);
+    /// [`MpcSettings::band`]. At most one of `band` and `band_fraction`.
+    #[serde(default)]
+    pub band: f64,
+    /// The economic band as a fraction of the state box's metric diameter (the largest
+    /// Riemannian distance between opposite corners of the box), in `(0, 1]`.
+    #[serde(default)]
+    pub band_fraction: Option<f64>,
     /// `[controller.sqp]`: the SQP's constants ([`ctmpc_mpc::SqpSettings`]).
     #[serde(default)]
     pub sqp: SqpSettings,
@@ -367,8 +396,14 @@ mod defaults {
 }
 
 impl ControllerSection {
+    /// Whether the scenario gives an economic band (`band > 0` or `band_fraction`).
+    pub fn has_band(&self) -> bool {
+        self.band > 0.0 || self.band_fraction.is_some()
+    }
+
     /// The MPC settings for a controller kind: this section's values, with
-    /// `contraction` and `forecast_use` as the kind says. (A struct literal without
+    /// `contraction`, `forecast_use` and `band` as the kind says (only `ccmpc_band` has
+    /// the band; a `band_fraction` is resolved by [`crate::Prepared::band`]). (A struct literal without
     /// defaults: a new MPC setting must be mapped here.)
     pub fn mpc_settings(&self, kind: ControllerKind) -> MpcSettings {
         MpcSettings {
@@ -386,6 +421,11 @@ impl ControllerSection {
             time_budget: self.time_budget,
             e0_floor: self.e0_floor,
             verify: self.verify,
+            band: if kind == ControllerKind::CcmpcBand {
+                self.band
+            } else {
+                0.0
+            },
             sqp: self.sqp,
             qp: self.qp,
             geodesic: self.geodesic,
@@ -419,6 +459,190 @@ pub struct ChannelSection {
     pub noise_std: f64,
 }
 
+impl ChannelSection {
+    /// Check that exactly one of `signal`/`csv` is given, with finite parameters, and a
+    /// finite nonnegative noise level; `key` names the channel in the errors.
+    fn validate(&self, key: &str) -> Result<(), SimError> {
+        match (&self.signal, &self.csv) {
+            (Some(s), None) => s
+                .validate()
+                .map_err(|e| SimError::invalid(format!("{key}.signal"), e.to_string()))?,
+            (None, Some(_)) => {}
+            (Some(_), Some(_)) => {
+                return Err(SimError::invalid(
+                    key,
+                    "has both `signal` and `csv`; give exactly one",
+                ))
+            }
+            (None, None) => {
+                return Err(SimError::invalid(
+                    key,
+                    "has neither `signal` nor `csv`; give exactly one",
+                ))
+            }
+        }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(SimError::invalid(
+                format!("{key}.noise_std"),
+                format!("= {} must be finite and non-negative", self.noise_std),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The channel with a recorded series read from its CSV file (relative to `base`).
+    fn channel(&self, key: &str, base: &Path) -> Result<Channel, SimError> {
+        let signal = match (&self.signal, &self.csv) {
+            (Some(s), _) => s.clone(),
+            (None, Some(csv)) => Signal::Series {
+                values: csv.read(base)?,
+            },
+            (None, None) => {
+                return Err(SimError::invalid(key, "has neither `signal` nor `csv`"));
+            }
+        };
+        Ok(Channel {
+            signal,
+            noise_std: self.noise_std,
+        })
+    }
+}
+
+/// Which stage cost the MPC controllers minimise (`[cost] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CostKind {
+    /// The paper's `w |u|^2` (`input_energy`, default `w = 1`).
+    #[default]
+    InputEnergy,
+    /// Weighted deviations from the reference: `sum q (x - x*)^2 + sum r (u - u*)^2`,
+    /// terminal `sum qN (x_N - x*_N)^2` (default `qN = q`).
+    Tracking,
+    /// A price-weighted amount `price_k (c^T u + d^T x + e)` with a forecast price, plus
+    /// optional tracking weights and input energy as regularisation.
+    Economic,
+}
+
+/// `[cost]`: the stage cost `l(x, u, theta_i)` of the MPC controllers (eq. EMPCini,
+/// [`ctmpc_mpc::EconomicCost`]) and, for `economic`, the price signal `theta` with its
+/// forecast model. The reports show every controller's realised cost: for `economic` the
+/// money `sum_k price_k (c^T u_k + d^T x_k + e)` in `units`, otherwise `sum_k l`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostSection {
+    /// Which cost.
+    #[serde(default)]
+    pub kind: CostKind,
+    /// `w`, the weight of `|u|^2` (default 1 for `input_energy`, 0 otherwise).
+    #[serde(default)]
+    pub input_energy: Option<f64>,
+    /// `q`, one weight per state (default 0).
+    #[serde(default)]
+    pub state_weights: Option<Vec<f64>>,
+    /// `r`, one weight per input (default 0); `u*` is the controller's feedforward.
+    #[serde(default)]
+    pub input_weights: Option<Vec<f64>>,
+    /// `qN`, the terminal weights (default `q`).
+    #[serde(default)]
+    pub terminal_weights: Option<Vec<f64>>,
+    /// `c`, the priced amount per unit input (economic).
+    #[serde(default)]
+    pub price_input: Option<Vec<f64>>,
+    /// `d`, the priced amount per unit state (economic).
+    #[serde(default)]
+    pub price_state: Option<Vec<f64>>,
+    /// `e`, the priced amount per step (economic).
+    #[serde(default)]
+    pub price_constant: f64,
+    /// The unit of price times amount (economic; default `"cost units"`).
+    #[serde(default)]
+    pub units: Option<String>,
+    /// The price signal (economic): a deterministic signal or a CSV series plus noise;
+    /// the noise is the forecast error of the `deterministic` forecast.
+    #[serde(default)]
+    pub price: Option<ChannelSection>,
+    /// How the controllers' price forecast is formed (default: the signal without its
+    /// noise).
+    #[serde(default)]
+    pub price_forecast: ForecastModel,
+}
+
+/// The salt that separates the price noise from the disturbance noise of the same seed.
+const PRICE_SEED_SALT: u64 = 0x7072_6963_655f_6e6f;
+
+impl CostSection {
+    /// What the reports call the realised cost: the unit for `economic`, else a formula.
+    pub fn label(&self) -> String {
+        match self.kind {
+            CostKind::InputEnergy => "sum_k w |u_k|^2".into(),
+            CostKind::Tracking => "sum_k l(x_k, u_k)".into(),
+            CostKind::Economic => self.units.clone().unwrap_or_else(|| "cost units".into()),
+        }
+    }
+
+    /// Check the keys against the kind (dimensions are checked by [`Scenario::cost`]).
+    fn validate(&self) -> Result<(), SimError> {
+        let present = |v: &Option<Vec<f64>>| v.is_some();
+        let tracking_keys = [
+            ("cost.state_weights", present(&self.state_weights)),
+            ("cost.input_weights", present(&self.input_weights)),
+            ("cost.terminal_weights", present(&self.terminal_weights)),
+        ];
+        let price_keys = [
+            ("cost.price_input", present(&self.price_input)),
+            ("cost.price_state", present(&self.price_state)),
+            ("cost.price_constant", self.price_constant != 0.0),
+            ("cost.price", self.price.is_some()),
+            ("cost.units", self.units.is_some()),
+        ];
+        let kind = match self.kind {
+            CostKind::InputEnergy => "input_energy",
+            CostKind::Tracking => "tracking",
+            CostKind::Economic => "economic",
+        };
+        let refuse = |key: &str| {
+            Err(SimError::invalid(
+                key,
+                format!(
+                    "is not a key of the `{kind}` cost; remove it or set cost.kind = \"economic\""
+                ),
+            ))
+        };
+        if self.kind == CostKind::InputEnergy {
+            if let Some((k, _)) = tracking_keys.iter().find(|(_, p)| *p) {
+                return refuse(k);
+            }
+        }
+        if self.kind != CostKind::Economic {
+            if let Some((k, _)) = price_keys.iter().find(|(_, p)| *p) {
+                return refuse(k);
+            }
+            if self.price_forecast != ForecastModel::default() {
+                return refuse("cost.price_forecast");
+            }
+        } else {
+            let Some(price) = &self.price else {
+                return Err(SimError::invalid(
+                    "cost.price",
+                    "is missing: an economic cost needs a price signal ([cost.price] with `signal` or `csv`)",
+                ));
+            };
+            price.validate("cost.price")?;
+            let nonzero =
+                |v: &Option<Vec<f64>>| v.as_ref().is_some_and(|v| v.iter().any(|x| *x != 0.0));
+            if !(nonzero(&self.price_input)
+                || nonzero(&self.price_state)
+                || self.price_constant != 0.0)
+            {
+                return Err(SimError::invalid(
+                    "cost.price_input",
+                    "an economic cost needs a priced amount: give a non-zero `price_input`, `price_state` or `price_constant`",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
 /// `[forecast]`: how the controller's forecast is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -680,35 +904,123 @@ impl Scenario {
                 MpcError::Geodesic(_) => SimError::invalid("controller.geodesic", e.to_string()),
                 other => SimError::invalid("controller", other.to_string()),
             })?;
-        dim("disturbance.channels", p, self.disturbance.channels.len())?;
-        for (i, ch) in self.disturbance.channels.iter().enumerate() {
-            let key = format!("disturbance.channels[{i}]");
-            match (&ch.signal, &ch.csv) {
-                (Some(s), None) => s
-                    .validate()
-                    .map_err(|e| SimError::invalid(format!("{key}.signal"), e.to_string()))?,
-                (None, Some(_)) => {}
-                (Some(_), Some(_)) => {
-                    return Err(SimError::invalid(
-                        key,
-                        "has both `signal` and `csv`; give exactly one",
-                    ))
-                }
-                (None, None) => {
-                    return Err(SimError::invalid(
-                        key,
-                        "has neither `signal` nor `csv`; give exactly one",
-                    ))
-                }
-            }
-            if !(ch.noise_std.is_finite() && ch.noise_std >= 0.0) {
+        if let Some(f) = self.controller.band_fraction {
+            if self.controller.band != 0.0 {
                 return Err(SimError::invalid(
-                    format!("{key}.noise_std"),
-                    format!("= {} must be finite and non-negative", ch.noise_std),
+                    "controller.band_fraction",
+                    "and controller.band are both given; give the band once",
+                ));
+            }
+            if !(f > 0.0 && f <= 1.0) {
+                return Err(SimError::invalid(
+                    "controller.band_fraction",
+                    format!(
+                        "= {f} must lie in (0, 1] (a fraction of the state box's metric diameter)"
+                    ),
                 ));
             }
         }
+        if self.controller.kind == ControllerKind::CcmpcBand && !self.controller.has_band() {
+            return Err(SimError::invalid(
+                "controller.kind",
+                "= \"ccmpc_band\" needs an economic band: give controller.band (a Riemannian radius) or controller.band_fraction",
+            ));
+        }
+        self.cost.validate()?;
+        dim("disturbance.channels", p, self.disturbance.channels.len())?;
+        for (i, ch) in self.disturbance.channels.iter().enumerate() {
+            ch.validate(&format!("disturbance.channels[{i}]"))?;
+        }
         Ok(())
+    }
+
+    /// The MPC controllers' stage cost for a plant with `N` states and `M` inputs.
+    ///
+    /// # Errors
+    /// [`SimError::Dimension`] for a weight or price list of the wrong length,
+    /// [`SimError::Invalid`] for a negative or non-finite weight, a non-finite price
+    /// coefficient.
+    pub fn cost<const N: usize, const M: usize>(&self) -> Result<EconomicCost<N, M>, SimError> {
+        let c = &self.cost;
+        let vec_or_zero =
+            |key: &str, v: &Option<Vec<f64>>, d: usize| -> Result<Vec<f64>, SimError> {
+                match v {
+                    Some(v) => {
+                        dim(key, d, v.len())?;
+                        Ok(v.clone())
+                    }
+                    None => Ok(vec![0.0; d]),
+                }
+            };
+        let q = vector_of::<N>(
+            "cost.state_weights",
+            &vec_or_zero("cost.state_weights", &c.state_weights, N)?,
+        )?;
+        let qn = match &c.terminal_weights {
+            Some(v) => vector_of::<N>("cost.terminal_weights", v)?,
+            None => q,
+        };
+        let cost = EconomicCost {
+            input_energy: c
+                .input_energy
+                .unwrap_or(if c.kind == CostKind::InputEnergy {
+                    1.0
+                } else {
+                    0.0
+                }),
+            state_weights: q,
+            input_weights: vector_of::<M>(
+                "cost.input_weights",
+                &vec_or_zero("cost.input_weights", &c.input_weights, M)?,
+            )?,
+            terminal_weights: qn,
+            price_input: vector_of::<M>(
+                "cost.price_input",
+                &vec_or_zero("cost.price_input", &c.price_input, M)?,
+            )?,
+            price_state: vector_of::<N>(
+                "cost.price_state",
+                &vec_or_zero("cost.price_state", &c.price_state, N)?,
+            )?,
+            price_constant: c.price_constant,
+        };
+        cost.validate().map_err(|e| match e {
+            MpcError::InvalidSettings { name, .. } => SimError::invalid(name, e.to_string()),
+            other => SimError::invalid("cost", other.to_string()),
+        })?;
+        Ok(cost)
+    }
+
+    /// The realised price of an `economic` cost over `len` steps (actual and
+    /// deterministic part), its noise seeded by `seed` (default the disturbance's) mixed
+    /// with a fixed salt; `None` for a cost without a price.
+    ///
+    /// # Errors
+    /// [`SimError::TooShort`] for a recorded price series shorter than `len`,
+    /// [`SimError::Io`] / [`SimError::Csv`] reading it.
+    pub fn prices(
+        &self,
+        len: usize,
+        seed: Option<u64>,
+    ) -> Result<Option<Realisation<1>>, SimError> {
+        let Some(ch) = &self.cost.price else {
+            return Ok(None);
+        };
+        let channel = ch.channel("cost.price", &self.base_dir)?;
+        if let Signal::Series { values } = &channel.signal {
+            if values.len() < len {
+                return Err(SimError::TooShort {
+                    what: "recorded price series of cost.price".into(),
+                    needed: len,
+                    got: values.len(),
+                });
+            }
+        }
+        let d = Disturbance {
+            channels: vec![channel],
+            seed: seed.unwrap_or(self.disturbance.seed) ^ PRICE_SEED_SALT,
+        };
+        Ok(Some(d.realise::<1>(len)?))
     }
 
     /// The Lotka-Volterra plant of a `plant.kind = "lotka_volterra"` scenario, with its
@@ -835,22 +1147,7 @@ impl Scenario {
     pub fn disturbance(&self) -> Result<Disturbance, SimError> {
         let mut channels = Vec::with_capacity(self.disturbance.channels.len());
         for (i, ch) in self.disturbance.channels.iter().enumerate() {
-            let signal = match (&ch.signal, &ch.csv) {
-                (Some(s), _) => s.clone(),
-                (None, Some(csv)) => Signal::Series {
-                    values: csv.read(&self.base_dir)?,
-                },
-                (None, None) => {
-                    return Err(SimError::invalid(
-                        format!("disturbance.channels[{i}]"),
-                        "has neither `signal` nor `csv`",
-                    ))
-                }
-            };
-            channels.push(Channel {
-                signal,
-                noise_std: ch.noise_std,
-            });
+            channels.push(ch.channel(&format!("disturbance.channels[{i}]"), &self.base_dir)?);
         }
         Ok(Disturbance {
             channels,

@@ -18,6 +18,14 @@ pub struct Summary {
     /// `sum_k |u_k|^2`.
     #[serde(with = "crate::nan_null")]
     pub input_energy: f64,
+    /// `sum_k |u_k - u*_k|^2`, `u*` the reference's input.
+    #[serde(with = "crate::nan_null")]
+    pub input_deviation: f64,
+    /// The scenario's realised cost: for an economic cost the money
+    /// `sum_k price_k (c^T u_k + d^T x_k + e)` at the actual prices, otherwise
+    /// `sum_k l(x_k, u_k)` ([`crate::Prepared::realised_cost`]); `NaN` until computed.
+    #[serde(with = "crate::nan_null")]
+    pub cost: f64,
     /// `max_k max_j |u_{k,j}|`.
     #[serde(with = "crate::nan_null")]
     pub max_abs_input: f64,
@@ -74,6 +82,12 @@ impl Summary {
             // `+ 0.0`: the sum of no terms is -0.0 in Rust, which would print as "-0.0000".
             tracking: s.iter().map(|r| r.error_norm).sum::<f64>() + 0.0,
             input_energy: s.iter().map(|r| r.input.norm_squared()).sum::<f64>() + 0.0,
+            input_deviation: s
+                .iter()
+                .map(|r| (r.input - r.reference_input).norm_squared())
+                .sum::<f64>()
+                + 0.0,
+            cost: f64::NAN,
             max_abs_input: s.iter().map(|r| r.input.amax()).fold(0.0, f64::max),
             fallback_share: if s.is_empty() {
                 0.0
@@ -142,6 +156,11 @@ pub struct TheoryCheck {
     /// `d_0 = d(x_0, x*_0)` (NaN when the distance could not be computed).
     #[serde(with = "crate::nan_null")]
     pub d0: f64,
+    /// The economic band `rho` the bounds were checked with (0: the paper's bounds):
+    /// `d_k <= max((1-beta)^{k/2} d_0, rho)` and
+    /// `|x_k - x*_k| <= max((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|, rho / sqrt(m_lo))`.
+    #[serde(default)]
+    pub band: f64,
 }
 
 impl TheoryCheck {
@@ -168,6 +187,22 @@ impl TheoryCheck {
         alpha: Option<f64>,
         abs_tol: f64,
     ) -> Self {
+        Self::with_band(run, beta, bounds, alpha, abs_tol, 0.0)
+    }
+
+    /// Check a run against the bounds with the economic band `rho = band`
+    /// (docs/theory.md, "The economic band"): `d_k <= max((1-beta)^{k/2} d_0, rho)`, and its
+    /// Euclidean consequence with `rho / sqrt(m_lo)`; `band = 0` is [`TheoryCheck::with_tolerance`].
+    pub fn with_band<const N: usize, const M: usize, const P: usize>(
+        run: &Run<N, M, P>,
+        beta: f64,
+        bounds: MetricBounds,
+        alpha: Option<f64>,
+        abs_tol: f64,
+        band: f64,
+    ) -> Self {
+        let band = band.max(0.0);
+        let e_band = band / bounds.m_lo.sqrt();
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
         let e0 = run.steps.first().map_or(f64::NAN, |r| r.error_norm);
@@ -176,9 +211,9 @@ impl TheoryCheck {
             errors.push((run.final_state - run.final_reference).norm());
         }
         let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
-        if e0 > 0.0 {
+        if e0 > 0.0 || (band > 0.0 && !e0.is_nan()) {
             for (k, e) in errors.iter().enumerate().skip(1) {
-                let bound = rate.powi(k as i32) * overshoot * e0;
+                let bound = (rate.powi(k as i32) * overshoot * e0).max(e_band);
                 if bound > 0.0 && *e > abs_tol {
                     // f64::max ignores the initial NaN.
                     e_ratio = f64::max(e_ratio, e / bound);
@@ -191,9 +226,9 @@ impl TheoryCheck {
         let d = run.distances();
         let d0 = d.first().copied().unwrap_or(f64::NAN);
         let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
-        if d0 > 0.0 {
+        if d0 > 0.0 || (band > 0.0 && !d0.is_nan()) {
             for (k, dk) in d.iter().enumerate().skip(1) {
-                let bound = rate.powi(k as i32) * d0;
+                let bound = (rate.powi(k as i32) * d0).max(band);
                 if bound > 0.0 && *dk > abs_tol {
                     d_ratio = f64::max(d_ratio, dk / bound);
                 }
@@ -223,6 +258,7 @@ impl TheoryCheck {
             checked_steps: errors.len().saturating_sub(1),
             e0,
             d0,
+            band,
         }
     }
 
@@ -240,7 +276,7 @@ impl TheoryCheck {
                 "not checked: the run has no step after k = 0\n".to_string()
             } else if start.is_nan() {
                 "not checked: the initial distance could not be computed\n".to_string()
-            } else if start == 0.0 {
+            } else if start == 0.0 && self.band == 0.0 {
                 format!("{exact}\n")
             } else if ratio.is_nan() {
                 format!(
@@ -260,7 +296,14 @@ impl TheoryCheck {
             self.e0,
             "x_0 = x*_0, bound is 0 (exact start)",
         ));
-        s.push_str("Riemannian bound d_k <= (1-beta)^(k/2) d_0: ");
+        if self.band > 0.0 {
+            s.push_str(&format!(
+                "Riemannian band bound d_k <= max((1-beta)^(k/2) d_0, rho), rho = {:.4}: ",
+                self.band
+            ));
+        } else {
+            s.push_str("Riemannian bound d_k <= (1-beta)^(k/2) d_0: ");
+        }
         s.push_str(&bound_line(
             self.distance_bound_ratio,
             self.distance_violations,

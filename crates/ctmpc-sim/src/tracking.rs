@@ -79,6 +79,7 @@ where
             reference: &reference,
             realisation: &realisation,
             forecast_model: self.forecast_model,
+            prices: None,
         };
         let mut distance = GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
             .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;

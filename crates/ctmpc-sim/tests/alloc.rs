@@ -61,6 +61,7 @@ fn allocations_of_a_run(steps: usize) -> usize {
         reference: &reference,
         realisation: &realisation,
         forecast_model: ForecastModel::Deterministic,
+        prices: None,
     };
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     COUNTING.with(|c| c.set(true));

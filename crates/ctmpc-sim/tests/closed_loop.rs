@@ -189,6 +189,7 @@ impl Small {
             reference: &self.reference,
             realisation: &self.realisation,
             forecast_model: model,
+            prices: None,
         }
     }
 }
@@ -542,6 +543,7 @@ fn the_feedback_baseline_agrees_with_an_independent_implementation() {
         reference: &p.reference,
         realisation: &real,
         forecast_model: ForecastModel::Deterministic,
+        prices: None,
     };
     let run = simulate(&setup, &mut ours, &mut Euclidean, None).unwrap();
     assert!(run.completed() && theirs.run.completed());
@@ -665,6 +667,7 @@ fn tracking_equals_a_hand_built_run() {
         reference: &reference,
         realisation: &realisation,
         forecast_model: ForecastModel::Deterministic,
+        prices: None,
     };
     let mut distance = GeodesicDistance::new(metric().clone(), Default::default()).unwrap();
     let by_hand = simulate(&setup, &mut feedback(), &mut distance, None).unwrap();
@@ -680,7 +683,11 @@ fn tracking_equals_a_hand_built_run() {
         "{}",
         tracked.theory.report()
     );
-    assert_eq!(tracked.summary, Summary::of(&tracked.run));
+    // As JSON: the cost column is NaN (null) until a scenario's cost computes it.
+    assert_eq!(
+        serde_json::to_string(&tracked.summary).unwrap(),
+        serde_json::to_string(&Summary::of(&tracked.run)).unwrap()
+    );
 }
 
 /// A run that stops at step 0 does not report checks it never made, and a run stopped by

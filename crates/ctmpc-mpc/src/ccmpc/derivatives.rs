@@ -4,6 +4,7 @@ use ctmpc_metric::ContractionMetric;
 use ctmpc_model::Plant;
 use nalgebra::SVector;
 
+use super::workspace::stage_of;
 use super::CcMpc;
 use crate::error::in_domain;
 use crate::linalg::cholesky_in_place;
@@ -98,11 +99,12 @@ where
         ws.hessian.iter_mut().for_each(|v| *v = 0.0);
         let mut f = 0.0;
         for i in 0..=h {
+            let stage = stage_of(&ws.x_ref, &ws.u_ff, &ws.theta, ws.theta_width, i);
             let (value, gx, gu, hxx, hxu, huu) = if i < h {
-                let d = self.cost.derivatives(&ws.x[i], &ws.u[i]);
+                let d = self.cost.derivatives(&ws.x[i], &ws.u[i], &stage);
                 (d.value, d.gx, Some(d.gu), d.hxx, Some(d.hxu), Some(d.huu))
             } else {
-                let (v, gx, hxx) = self.cost.terminal_derivatives(&ws.x[i]);
+                let (v, gx, hxx) = self.cost.terminal_derivatives(&ws.x[i], &stage);
                 (v, gx, None, hxx, None, None)
             };
             f += value;

@@ -154,6 +154,7 @@ where
             (true, ForecastUse::Forecast) => format!("ccmpc_n{h}"),
             (true, ForecastUse::HoldMeasurement) => format!("ccmpc_hold_n{h}"),
         };
+        let ws = Workspace::new(h, cost.parameters());
         Ok(Self {
             u_box: plant.input_box(),
             plant,
@@ -167,7 +168,7 @@ where
             verifier: oracle,
             stage,
             cause: None,
-            ws: Workspace::new(h),
+            ws,
             settings,
         })
     }
@@ -214,7 +215,8 @@ where
     }
 
     /// The verified contraction residuals of the last step,
-    /// `d(x_hat_{i+1}, x*_{i+1}) - (1-beta)^{(i+1)/2} d_0` from cold geodesic solves
+    /// `d(x_hat_{i+1}, x*_{i+1}) - max((1-beta)^{(i+1)/2} d_0, rho)` (`rho` the economic
+    /// band, 0 by default) from cold geodesic solves
     /// (eq. cc_predH); NaN where not verified (verification off, or a fallback step,
     /// where only stage 0 is checked).
     pub fn verified_constraints(&self) -> &[f64] {
@@ -265,17 +267,18 @@ where
         };
         self.ws.verified.iter_mut().for_each(|v| *v = f64::NAN);
 
-        // On the reference: the feasible set is (a neighbourhood of round-off size of) the
+        // On the reference (and without a band): the feasible set is (a neighbourhood of round-off size of) the
         // reference itself. The plan is the contracting feedback at the feedforward at
         // every stage, u_i = u*_i + int K gamma_s (eq. pre ctl int): it equals the
         // least-squares feedforward at d_0 = 0, and for a d_0 below the floor but not
         // exactly zero its predictions contract (Theorem pre ctr con), where pure
         // feedforward would let them drift away on an open-loop unstable plant.
-        if self.settings.contraction && e0 <= self.settings.e0_floor {
+        let band_energy = self.settings.band * self.settings.band;
+        if self.settings.contraction && e0 <= self.settings.e0_floor && band_energy == 0.0 {
             self.feedback_rollout()?;
             report.status = Status::OnReference;
             report.applied = Applied::ClosedForm;
-            report.cost = horizon_cost(&self.cost, &self.ws.u, &self.ws.x);
+            report.cost = horizon_cost(&self.cost, &self.ws, &self.ws.u, &self.ws.x);
             return self.finish(
                 report,
                 t0,
@@ -285,7 +288,8 @@ where
             );
         }
         for i in 0..h {
-            self.ws.energy_bound[i] = (1.0 - self.beta).powi(i as i32 + 1) * e0;
+            // eq. cc_predH squared; with the economic band max(., rho^2).
+            self.ws.energy_bound[i] = ((1.0 - self.beta).powi(i as i32 + 1) * e0).max(band_energy);
         }
 
         // Initial guess: shifted previous solution, else the feedback rollout.
@@ -407,6 +411,40 @@ where
             };
             check_finite("forecast value", i, &self.ws.nu[i])?;
         }
+        let width = self.ws.theta_width;
+        if width > 0 {
+            let params = input.parameters;
+            if params.width != width || params.values.len() < (h + 1) * width {
+                return Err(MpcError::TooShort {
+                    what:
+                        "cost parameter forecast (theta_k..theta_{k+N}, width parameters per stage)",
+                    horizon: h,
+                    needed: (h + 1) * width,
+                    got: if params.width == width {
+                        params.values.len()
+                    } else {
+                        0
+                    },
+                });
+            }
+            for (i, (dst, src)) in self
+                .ws
+                .theta
+                .iter_mut()
+                .zip(&params.values[..(h + 1) * width])
+                .enumerate()
+            {
+                if !src.is_finite() {
+                    return Err(MpcError::NonFinite {
+                        what: "cost parameter forecast",
+                        index: i / width,
+                        component: i % width,
+                        value: *src,
+                    });
+                }
+                *dst = *src;
+            }
+        }
         for i in 0..h {
             self.ws.u_ff[i] = feedforward(
                 &self.plant,
@@ -463,17 +501,19 @@ fn rollout<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     }
 }
 
-/// `sum_{i<N} l(x_i, u_i) + l_N(x_N)`.
-fn horizon_cost<C: StageCost<N, M>, const N: usize, const M: usize>(
+/// `sum_{i<N} l(x_i, u_i, theta_i) + l_N(x_N, theta_N)` of the inputs `u` and states `x`
+/// (stage data from `ws`).
+fn horizon_cost<C: StageCost<N, M>, const N: usize, const M: usize, const P: usize>(
     cost: &C,
+    ws: &Workspace<N, M, P>,
     u: &[SVector<f64, M>],
     x: &[SVector<f64, N>],
 ) -> f64 {
     let mut f = 0.0;
     for i in 0..u.len() {
-        f += cost.eval(&x[i], &u[i]);
+        f += cost.eval(&x[i], &u[i], &ws.stage(i));
     }
-    f + cost.terminal(&x[u.len()])
+    f + cost.terminal(&x[u.len()], &ws.stage(u.len()))
 }
 
 #[cfg(test)]
@@ -538,7 +578,7 @@ mod tests {
                 for i in 0..h {
                     c[i] = mpc.ws.energy_trial[i] / mpc.ws.energy_bound[i] - 1.0;
                 }
-                *f = horizon_cost(&mpc.cost, &mpc.ws.u_trial, &mpc.ws.x_trial);
+                *f = horizon_cost(&mpc.cost, &mpc.ws, &mpc.ws.u_trial, &mpc.ws.x_trial);
             }
             for i in 0..h {
                 let fd = (cp[i] - cm[i]) / (2.0 * eps);

@@ -323,7 +323,7 @@ where
             self.cause = Some(e);
             return None;
         }
-        let ft = horizon_cost(&self.cost, &self.ws.u_trial, &self.ws.x_trial);
+        let ft = horizon_cost(&self.cost, &self.ws, &self.ws.u_trial, &self.ws.x_trial);
         let phit = ft + rho * self.violation(&self.ws.x_trial, &self.ws.energy_trial);
         phit.is_finite().then_some(phit)
     }

@@ -15,7 +15,9 @@ where
     O: PathOracle<N, M>,
 {
     /// Cold-started geodesic solves at the current predicted states (stages `0..stages`):
-    /// the verified residuals of eq. cc_predH in distance form; returns their maximum.
+    /// the verified residuals of eq. cc_predH in distance form,
+    /// `d - max((1 - beta)^{(i+1)/2} d_0, rho)` with the economic band `rho`; returns their
+    /// maximum.
     pub(super) fn verify(&mut self, d0: f64, stages: usize) -> Result<f64, MpcError> {
         let mut worst = f64::NEG_INFINITY;
         let domain = self.metric.domain();
@@ -28,7 +30,9 @@ where
                     &self.ws.x[i + 1],
                     false,
                 )?;
-                v.energy.max(0.0).sqrt() - (1.0 - self.beta).powf((i as f64 + 1.0) / 2.0) * d0
+                let bound =
+                    ((1.0 - self.beta).powf((i as f64 + 1.0) / 2.0) * d0).max(self.settings.band);
+                v.energy.max(0.0).sqrt() - bound
             } else {
                 f64::INFINITY
             };

@@ -4,6 +4,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::qp::DenseQp;
+use crate::Stage;
 
 /// Per-step data and scratch of the horizon solver. Vectors of length `N_h` (the horizon)
 /// are indexed by stage `i = 0..N_h` unless said otherwise; flat `f64` vectors are
@@ -45,6 +46,10 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
     pub(super) x_ref: Vec<SVector<f64, N>>,
     /// The least-squares feedforward `u*_i` of each stage (Cor. tracking offset).
     pub(super) u_ff: Vec<SVector<f64, M>>,
+    /// The cost parameters `theta_0..theta_{N_h}`, stage-major, `theta_width` per stage.
+    pub(super) theta: Vec<f64>,
+    /// Parameters per stage ([`crate::StageCost::parameters`]).
+    pub(super) theta_width: usize,
     /// Energies `E(x*_{i+1}, x_{i+1})` of the iterate.
     pub(super) energy: Vec<f64>,
     /// Energies of the trial point.
@@ -85,7 +90,7 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
 
 impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
     /// Storage for horizon `h` (the only allocation of the controller's workspace).
-    pub(super) fn new(h: usize) -> Self {
+    pub(super) fn new(h: usize, theta_width: usize) -> Self {
         let n = h * M;
         let rows = h + h * N;
         Self {
@@ -107,6 +112,8 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
             nu: vec![SVector::zeros(); h],
             x_ref: vec![SVector::zeros(); h + 1],
             u_ff: vec![SVector::zeros(); h],
+            theta: vec![0.0; (h + 1) * theta_width],
+            theta_width,
             energy: vec![0.0; h],
             energy_trial: vec![0.0; h],
             energy_grad: vec![SVector::zeros(); h],
@@ -146,5 +153,33 @@ impl Kkt {
         self.stationarity
             .max(self.feasibility)
             .max(self.complementarity)
+    }
+}
+
+impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
+    /// What the stage cost sees at stage `i` (`0..=N_h`; `N_h` is the terminal stage):
+    /// the reference `x*_{k+i}`, the feedforward (stage `N_h - 1`'s at the terminal
+    /// stage) and `theta_{k+i}`.
+    pub(super) fn stage(&self, i: usize) -> Stage<'_, N, M> {
+        stage_of(&self.x_ref, &self.u_ff, &self.theta, self.theta_width, i)
+    }
+}
+
+/// [`Workspace::stage`] from the fields it reads (so that the other fields stay free to
+/// be borrowed mutably).
+pub(super) fn stage_of<'a, const N: usize, const M: usize>(
+    x_ref: &'a [SVector<f64, N>],
+    u_ff: &'a [SVector<f64, M>],
+    theta: &'a [f64],
+    width: usize,
+    i: usize,
+) -> Stage<'a, N, M> {
+    let h = u_ff.len();
+    Stage {
+        index: i,
+        terminal: i == h,
+        reference: &x_ref[i],
+        reference_input: &u_ff[i.min(h.saturating_sub(1))],
+        parameters: &theta[i * width..(i + 1) * width],
     }
 }

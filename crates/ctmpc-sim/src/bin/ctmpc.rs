@@ -52,6 +52,7 @@ struct Cli {
 #[value(rename_all = "snake_case")]
 enum Kind {
     Ccmpc,
+    CcmpcBand,
     CcmpcHold,
     Empc,
     FeedbackFf,
@@ -63,6 +64,7 @@ impl From<Kind> for ControllerKind {
         match k {
             Kind::Ccmpc => ControllerKind::Ccmpc,
             Kind::CcmpcHold => ControllerKind::CcmpcHold,
+            Kind::CcmpcBand => ControllerKind::CcmpcBand,
             Kind::Empc => ControllerKind::Empc,
             Kind::FeedbackFf => ControllerKind::FeedbackFf,
             Kind::OpenLoop => ControllerKind::OpenLoop,
