@@ -63,7 +63,10 @@ impl<'a> ParameterForecast<'a> {
     /// The number of stages it covers (`values.len() / width`; `usize::MAX` for a width
     /// of 0: a cost without parameters needs none).
     pub fn stages(&self) -> usize {
-        self.values.len().checked_div(self.width).unwrap_or(usize::MAX)
+        self.values
+            .len()
+            .checked_div(self.width)
+            .unwrap_or(usize::MAX)
     }
 
     /// The parameters of stage `i` (empty beyond the end or for width 0).

@@ -232,9 +232,11 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
     );
     let _ = writeln!(
         out,
-        "  sum|x - x*| = {:.4}, sum u^2 = {:.4}, max|u| = {:.4}, fallback {:.1}%, final |x - x*| = {:.3e}, step median {}, p95 {}",
+        "  sum|x - x*| = {:.4}, cost = {:.4} ({}), sum|u - u*|^2 = {:.4}, max|u| = {:.4}, fallback {:.1}%, final |x - x*| = {:.3e}, step median {}, p95 {}",
         s.tracking,
-        s.input_energy,
+        s.cost,
+        result.cost_label,
+        s.input_deviation,
         s.max_abs_input,
         100.0 * s.fallback_share,
         s.final_error,

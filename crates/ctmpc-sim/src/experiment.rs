@@ -467,6 +467,7 @@ where
             ..Summary::of(&run)
         };
         Ok(RunResult {
+            cost_label: self.scenario.cost.label(),
             kind,
             run,
             summary,
@@ -491,4 +492,6 @@ pub struct RunResult<const N: usize, const M: usize, const P: usize> {
     pub summary: Summary,
     /// The checks of the theory (with a metric).
     pub theory: Option<TheoryCheck>,
+    /// What [`Summary::cost`] is (the unit of an economic cost, else its formula).
+    pub cost_label: String,
 }

@@ -70,6 +70,7 @@ mod runner;
 pub mod scenario;
 pub mod series;
 mod summary;
+pub mod sweep;
 mod tracking;
 
 /// Serde for `f64` fields that may be `NaN` or infinite (a failed distance, a residual

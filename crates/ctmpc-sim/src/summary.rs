@@ -266,11 +266,19 @@ impl TheoryCheck {
     /// was (a run that stopped at step 0, an exact start, a distance that failed).
     pub fn report(&self) -> String {
         let mut s = String::new();
-        s.push_str(&format!(
-            "exponential bound |x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0| \
-             (beta = {}, sqrt(m_hi/m_lo) = {:.3}): ",
-            self.beta, self.overshoot
-        ));
+        if self.band > 0.0 {
+            s.push_str(&format!(
+                "exponential band bound |x_k - x*_k| <= max((1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0|, rho / sqrt(m_lo)) \
+                 (beta = {}, sqrt(m_hi/m_lo) = {:.3}): ",
+                self.beta, self.overshoot
+            ));
+        } else {
+            s.push_str(&format!(
+                "exponential bound |x_k - x*_k| <= (1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0| \
+                 (beta = {}, sqrt(m_hi/m_lo) = {:.3}): ",
+                self.beta, self.overshoot
+            ));
+        }
         let bound_line = |ratio: f64, violations: usize, start: f64, exact: &str| {
             if self.checked_steps == 0 {
                 "not checked: the run has no step after k = 0\n".to_string()

@@ -105,6 +105,21 @@ enum Command {
         #[arg(long)]
         results: Option<PathBuf>,
     },
+    /// The economic band's trade-off: run the banded CCMPC for each band and plot the
+    /// realised cost and the largest distance to the reference against it.
+    Sweep {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// The bands rho (Riemannian radii), comma-separated; 0 is the paper's CCMPC.
+        #[arg(long, value_delimiter = ',', required = true)]
+        band: Vec<f64>,
+        /// Noise realisations per band (mean and std).
+        #[arg(long, default_value_t = 1)]
+        seeds: usize,
+        /// Also write the sweep's table as Markdown to this file.
+        #[arg(long)]
+        results: Option<PathBuf>,
+    },
 }
 
 fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
@@ -165,6 +180,26 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
             };
             let (report, _) = compare_command(&loaded, &kinds, seeds, &opts, results.as_deref())?;
             print!("{report}");
+        }
+        Command::Sweep {
+            scenario,
+            band,
+            seeds,
+            results,
+        } => {
+            let s = load_scenario(&scenario, &opts)?;
+            let (report, sweep) = ctmpc_sim::sweep::sweep_command(&s, &band, seeds, &opts)?;
+            print!("{report}");
+            if let Some(path) = results {
+                let page = format!(
+                    "# Band sweep of `{}`\n\nRegenerate with `{}`.\n\n{}",
+                    sweep.scenario,
+                    opts.command,
+                    sweep.markdown()
+                );
+                ctmpc_sim::output::write_text(&path, &page)?;
+                println!("wrote {}", path.display());
+            }
         }
     }
     Ok(())

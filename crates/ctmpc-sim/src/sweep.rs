@@ -1,0 +1,252 @@
+//! The economic band's trade-off curve (`ctmpc sweep SCENARIO --band 0,0.01,...`): for each
+//! band `rho` the banded CCMPC (`rho = 0`: the paper's CCMPC) over a set of noise
+//! realisations, with its realised cost and the largest distance to the reference.
+
+use std::fmt::Write as _;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use ctmpc_model::Plant;
+
+use crate::app::{metric_report, CommonOptions};
+use crate::compare::{seeds, Stat};
+use crate::output::{check_writable, write_text};
+use crate::plot::{write_sweep, PlotOptions};
+use crate::scenario::{ControllerKind, PlantRunner};
+use crate::{obtain_metric, Prepared, Scenario, SimError};
+
+/// One band of a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SweepPoint {
+    /// The band `rho` (a Riemannian radius).
+    pub band: f64,
+    /// The realised cost over the runs (mean, std).
+    pub cost: Stat,
+    /// `max_k d(x_k, x*_k)` over each run (mean, std).
+    pub max_distance: Stat,
+    /// `mean_k d(x_k, x*_k)` over each run (mean, std).
+    pub mean_distance: Stat,
+    /// `sum_k |x_k - x*_k|` (mean, std).
+    pub tracking: Stat,
+    /// Violations of `d_k <= max((1-beta)^{k/2} d_0, rho)` summed over the runs.
+    pub band_violations: usize,
+    /// Share of fallback steps (mean over the runs).
+    pub fallback_share: f64,
+}
+
+/// A band sweep of one scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sweep {
+    /// The scenario.
+    pub scenario: String,
+    /// What the cost is (unit or formula).
+    pub cost_label: String,
+    /// Noise realisations per band.
+    pub runs: usize,
+    /// One point per band, in the order given.
+    pub points: Vec<SweepPoint>,
+}
+
+impl Sweep {
+    /// The sweep as a Markdown table.
+    pub fn markdown(&self) -> String {
+        let mut s = format!(
+            "| band rho | cost [{}] | max_k d(x_k, x*_k) | mean_k d(x_k, x*_k) | sum_k \\|x_k - x*_k\\| | band violations | fallback |\n|---:|---:|---:|---:|---:|---:|---:|\n",
+            self.cost_label
+        );
+        for p in &self.points {
+            let _ = writeln!(
+                s,
+                "| {:.4} | {:.5} ± {:.5} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.3} ± {:.3} | {} | {:.1}% |",
+                p.band,
+                p.cost.mean,
+                p.cost.std,
+                p.max_distance.mean,
+                p.max_distance.std,
+                p.mean_distance.mean,
+                p.mean_distance.std,
+                p.tracking.mean,
+                p.tracking.std,
+                p.band_violations,
+                100.0 * p.fallback_share
+            );
+        }
+        s
+    }
+}
+
+/// `ctmpc sweep`: run the banded CCMPC of `scenario` for each band in `bands` over
+/// `seeds` realisations (in parallel), write `{name}_band_sweep.{csv,json,svg,png}` and
+/// return the report with the sweep.
+///
+/// # Errors
+/// [`SimError::Invalid`] for an empty band list or a negative or non-finite band; the
+/// errors of [`obtain_metric`] and [`Prepared::run`].
+pub fn sweep_command(
+    scenario: &Scenario,
+    bands: &[f64],
+    seeds: usize,
+    opts: &CommonOptions,
+) -> Result<(String, Sweep), SimError> {
+    if bands.is_empty() {
+        return Err(SimError::invalid(
+            "--band",
+            "give at least one band, e.g. --band 0,0.05,0.1",
+        ));
+    }
+    if let Some(b) = bands.iter().find(|b| !(b.is_finite() && **b >= 0.0)) {
+        return Err(SimError::invalid(
+            "--band",
+            format!("= {b} is not a Riemannian radius; bands must be finite and nonnegative"),
+        ));
+    }
+    scenario.dispatch(SweepRun {
+        bands,
+        seeds: seeds.max(1),
+        opts,
+    })
+}
+
+struct SweepRun<'a> {
+    bands: &'a [f64],
+    seeds: usize,
+    opts: &'a CommonOptions,
+}
+
+impl PlantRunner for SweepRun<'_> {
+    type Output = (String, Sweep);
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<(String, Sweep), SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        let mut base = scenario.clone();
+        base.controller.band_fraction = None;
+        let mut prepared = Prepared::new(base, plant.clone(), None)?;
+        check_writable(&scenario.output.dir)?;
+        let (metric, origin) = obtain_metric(scenario, &plant)?;
+        let mut report = metric_report(&metric, &origin);
+        prepared.metric = Some(metric);
+        let seed_list = seeds(scenario.disturbance.seed, self.seeds);
+        let mut points = Vec::with_capacity(self.bands.len());
+        for &band in self.bands {
+            prepared.scenario.controller.band = band;
+            let kind = if band > 0.0 {
+                ControllerKind::CcmpcBand
+            } else {
+                ControllerKind::Ccmpc
+            };
+            let results: Vec<_> = seed_list
+                .par_iter()
+                .map(|&seed| prepared.run(kind, Some(seed), None))
+                .collect::<Result<_, _>>()?;
+            let col = |f: &dyn Fn(&crate::RunResult<N, M, P>) -> f64| {
+                Stat::of(&results.iter().map(f).collect::<Vec<_>>())
+            };
+            let band_violations = results
+                .iter()
+                .map(|r| {
+                    // The banded bound, whatever the kind's own check.
+                    let beta = prepared.metric.as_ref().map_or(0.0, |m| m.beta);
+                    let bounds = prepared
+                        .metric
+                        .as_ref()
+                        .map(ctmpc_metric::RiemannianMetric::bounds);
+                    bounds.map_or(0, |b| {
+                        crate::TheoryCheck::with_band(
+                            &r.run,
+                            beta,
+                            b,
+                            None,
+                            crate::TheoryCheck::DEFAULT_ABS_TOL,
+                            band,
+                        )
+                        .distance_violations
+                    })
+                })
+                .sum();
+            let point = SweepPoint {
+                band,
+                cost: col(&|r| r.summary.cost),
+                max_distance: col(&|r| r.run.distances().into_iter().fold(0.0, f64::max)),
+                mean_distance: col(&|r| {
+                    let d = r.run.distances();
+                    d.iter().sum::<f64>() / d.len().max(1) as f64
+                }),
+                tracking: col(&|r| r.summary.tracking),
+                band_violations,
+                fallback_share: results
+                    .iter()
+                    .map(|r| r.summary.fallback_share)
+                    .sum::<f64>()
+                    / results.len().max(1) as f64,
+            };
+            let _ = writeln!(
+                report,
+                "band {band:.4}: cost {:.5} ± {:.5} {}, max d {:.4}, {} band violation(s)",
+                point.cost.mean,
+                point.cost.std,
+                scenario.cost.label(),
+                point.max_distance.mean,
+                point.band_violations
+            );
+            points.push(point);
+        }
+        let sweep = Sweep {
+            scenario: scenario.name.clone(),
+            cost_label: scenario.cost.label(),
+            runs: seed_list.len(),
+            points,
+        };
+        let o = &scenario.output;
+        let stem = format!("{}_band_sweep", scenario.name);
+        let mut csv = String::from("band,cost_mean,cost_std,max_distance_mean,max_distance_std,mean_distance_mean,mean_distance_std,tracking_mean,tracking_std,band_violations,fallback_share\n");
+        for p in &sweep.points {
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                p.band,
+                p.cost.mean,
+                p.cost.std,
+                p.max_distance.mean,
+                p.max_distance.std,
+                p.mean_distance.mean,
+                p.mean_distance.std,
+                p.tracking.mean,
+                p.tracking.std,
+                p.band_violations,
+                p.fallback_share
+            );
+        }
+        write_text(&o.dir.join(format!("{stem}.csv")), &csv)?;
+        let json = serde_json::to_string_pretty(&sweep)
+            .map_err(|e| SimError::invalid("sweep", e.to_string()))?;
+        write_text(&o.dir.join(format!("{stem}.json")), &json)?;
+        let plots = write_sweep(
+            &sweep,
+            &PlotOptions {
+                dir: o.dir.clone(),
+                prefix: scenario.name.clone(),
+                svg: o.svg,
+                png: o.png,
+                beta: None,
+                size: (700, 460),
+            },
+        )?;
+        report.push('\n');
+        report.push_str(&sweep.markdown());
+        let _ = writeln!(
+            report,
+            "wrote {} files to {} ({})",
+            plots.len() + 2,
+            o.dir.display(),
+            self.opts.command
+        );
+        Ok((report, sweep))
+    }
+}
