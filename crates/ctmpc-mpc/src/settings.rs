@@ -47,7 +47,9 @@ pub struct MpcSettings {
     /// SQP iteration cap. Default 25 (warm steps need about 5).
     pub max_iterations: usize,
     /// Wall-clock budget of one step's NLP solve in seconds (`None`: unlimited),
-    /// checked between SQP iterations. Default `Some(0.05)`.
+    /// checked before each SQP iteration and before each trial point of its line search,
+    /// so a step overruns it by at most one QP solve and one trial point (rollout and
+    /// geodesics). Default `Some(0.05)`.
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses

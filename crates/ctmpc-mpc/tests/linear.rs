@@ -657,3 +657,79 @@ fn fallback_keeps_its_cause() {
     assert_eq!(rep.status, Status::Solved, "{rep:?}");
     assert!(Controller::<2, 1, 1>::fallback_cause(&mpc).is_none());
 }
+
+/// The straight-line energy, 1 ms per call; from the second call on (every trial point
+/// of the line search) an energy so large that the trial is rejected.
+struct SlowRejecting {
+    calls: usize,
+}
+
+impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
+    fn energy<Me: ctmpc_metric::RiemannianMetric<2>>(
+        &mut self,
+        metric: &Me,
+        x_star: &SVector<f64, 2>,
+        x: &SVector<f64, 2>,
+        warm: bool,
+    ) -> Result<ctmpc_mpc::EnergyValue<2>, MpcError> {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        self.calls += 1;
+        let mut v = <StraightLine as ctmpc_mpc::PathOracle<2, 1>>::energy(
+            &mut StraightLine,
+            metric,
+            x_star,
+            x,
+            warm,
+        )?;
+        if self.calls > 1 {
+            v.energy = 1e6 * (1.0 + v.energy);
+        }
+        Ok(v)
+    }
+
+    fn feedback<Me: ctmpc_metric::ContractionMetric<2, 1>>(
+        &mut self,
+        metric: &Me,
+        x_star: &SVector<f64, 2>,
+        x: &SVector<f64, 2>,
+        u_star: &SVector<f64, 1>,
+        saturate: Option<&ctmpc_model::BoxSet<1>>,
+    ) -> Result<(SVector<f64, 1>, f64), MpcError> {
+        StraightLine.feedback(metric, x_star, x, u_star, saturate)
+    }
+
+    fn duplicate(&self) -> Result<Self, MpcError> {
+        Ok(Self { calls: 0 })
+    }
+}
+
+/// The time budget is enforced inside an SQP iteration: a line search whose trial points
+/// are all rejected (21 trials of 3 ms each, about 63 ms) stops at the first trial past
+/// the 10 ms budget (`TimeBudget`, not `LineSearchFailed` after the whole search) and
+/// falls back to the contracting feedback.
+#[test]
+fn budget_is_enforced_inside_the_line_search() {
+    let (metric, _) = linear_metric(BETA);
+    let reference = linear_reference(10);
+    let s = MpcSettings {
+        time_budget: Some(0.010),
+        ..settings(3)
+    };
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, SlowRejecting { calls: 0 }, s).unwrap();
+    let x = vector![1.0, 2.0];
+    let (_, rep) = step(
+        &mut mpc,
+        0,
+        &x,
+        &vector![0.1],
+        &forecast(&[0.1; 3]),
+        &reference,
+    )
+    .unwrap();
+    assert_eq!(rep.status, Status::TimeBudget, "{rep:?}");
+    assert_eq!(rep.applied, Applied::Fallback);
+    assert_eq!(rep.iterations, 1);
+    // Budget + one trial (3 ms) + the fallback's verification, with room for a slow machine;
+    // the whole line search would take more than 60 ms.
+    assert!(rep.solve_time < 0.040, "{rep:?}");
+}

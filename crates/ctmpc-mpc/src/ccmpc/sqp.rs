@@ -61,11 +61,9 @@ where
             if iter >= self.settings.max_iterations {
                 break;
             }
-            if let Some(budget) = self.settings.time_budget {
-                if t0.elapsed().as_secs_f64() > budget {
-                    status = Status::TimeBudget;
-                    break;
-                }
+            if self.out_of_time(t0) {
+                status = Status::TimeBudget;
+                break;
             }
             iter += 1;
             self.build_qp();
@@ -77,9 +75,16 @@ where
             }
             let multiplier_max = self.take_multipliers();
             rho = rho.max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor);
-            let Some(alpha) = self.line_search(f, rho, report) else {
-                status = Status::LineSearchFailed;
-                break;
+            let alpha = match self.line_search(f, rho, t0, report) {
+                Search::Accepted(alpha) => alpha,
+                Search::Failed => {
+                    status = Status::LineSearchFailed;
+                    break;
+                }
+                Search::OutOfTime => {
+                    status = Status::TimeBudget;
+                    break;
+                }
             };
             small_steps = if alpha < sqp.stall_step {
                 small_steps + 1
@@ -133,8 +138,10 @@ where
     /// Backtracking line search on the l1 merit `phi = f + rho * violation` along the QP
     /// step, with one second-order correction when the full step is rejected (Maratos
     /// effect). Returns the accepted step length (the trial point is in the workspace's
-    /// trial storage), or `None` when no step decreases the merit enough.
-    fn line_search(&mut self, f: f64, rho: f64, report: &mut StepReport) -> Option<f64> {
+    /// trial storage), [`Search::Failed`] when no step decreases the merit enough, and
+    /// [`Search::OutOfTime`] when the time budget runs out between two trial points (so a
+    /// step overruns its budget by at most one QP solve and one trial point).
+    fn line_search(&mut self, f: f64, rho: f64, t0: Instant, report: &mut StepReport) -> Search {
         let sqp = self.settings.sqp;
         self.ws.qp_step.copy_from_slice(&self.ws.qp.p);
         let viol0 = self.violation(&self.ws.x, &self.ws.energy);
@@ -144,10 +151,13 @@ where
         let armijo = sqp.armijo;
         let mut alpha = 1.0;
         for attempt in 0..=sqp.max_backtracks {
+            if self.out_of_time(t0) {
+                return Search::OutOfTime;
+            }
             let full_ok = self.trial(false, alpha, rho);
             if let Some(phit) = full_ok {
                 if phit <= phi0 + armijo * alpha * dphi + slack {
-                    return Some(alpha);
+                    return Search::Accepted(alpha);
                 }
             }
             if attempt == 0
@@ -158,13 +168,20 @@ where
                 if let Some((phit, qit)) = self.second_order_correction(rho) {
                     report.qp_iterations += qit;
                     if phit <= phi0 + armijo * dphi + slack {
-                        return Some(alpha);
+                        return Search::Accepted(alpha);
                     }
                 }
             }
             alpha *= sqp.backtrack_factor;
         }
-        None
+        Search::Failed
+    }
+
+    /// Whether the step's time budget (if any) is spent.
+    fn out_of_time(&self, t0: Instant) -> bool {
+        self.settings
+            .time_budget
+            .is_some_and(|budget| t0.elapsed().as_secs_f64() > budget)
     }
 
     /// Make the accepted trial point the iterate.
@@ -367,4 +384,15 @@ where
         ws.correction_step.copy_from_slice(&ws.qp.p);
         self.trial(true, 1.0, rho).map(|phi| (phi, qit))
     }
+}
+
+/// How a line search ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Search {
+    /// A step of this length was accepted.
+    Accepted(f64),
+    /// No step decreased the merit enough.
+    Failed,
+    /// The time budget ran out between two trial points.
+    OutOfTime,
 }
