@@ -1,20 +1,36 @@
-//! Writing a run as CSV and JSON.
+//! Writing a run as CSV and JSON (streamed to the files).
 
-use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use crate::{Run, SimError};
 
-/// The run as CSV text: one header line, one line per step.
+/// The run as CSV text: one header line, one line per step ([`write_csv`] into a string).
 ///
 /// Columns: `k`, `x1..xN`, `xref1..xrefN`, `u1..uM`, `uref1..urefM`, `nu1..nuP` (actual,
 /// measured), `nu_det1..` (deterministic part), `nu_pred1..` (one-step-ahead forecast),
-/// `distance`, `error_norm`, `status` (of the horizon problem), `applied` (which input),
-/// `fallback`, `iterations`, `kkt_residual`,
-/// `contraction_residual`, `step_time_s`,
-/// `state_in_box`, `input_in_box`, `note`.
+/// `price` (the actual price of an economic cost, `NaN` without one), `distance`,
+/// `error_norm`, `status` (of the horizon problem), `applied` (which input), `fallback`,
+/// `iterations`, `kkt_residual`, `contraction_residual`, `step_time_s`, `state_in_box`,
+/// `input_in_box`, `note`.
 pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> String {
-    let mut s = String::from("k");
+    let mut buf = Vec::new();
+    // Writing into a Vec cannot fail.
+    let _ = write_csv(run, &mut buf);
+    String::from_utf8_lossy(&buf).into_owned()
+}
+
+/// Write the run as CSV ([`run_csv`]'s columns) into `w`, line by line (a file writer
+/// keeps the memory flat in the number of steps).
+///
+/// # Errors
+/// The writer's I/O errors.
+pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
+    run: &Run<N, M, P>,
+    w: &mut W,
+) -> std::io::Result<()> {
+    write!(w, "k")?;
     for (prefix, n) in [
         ("x", N),
         ("xref", N),
@@ -25,12 +41,12 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
         ("nu_pred", P),
     ] {
         for i in 1..=n {
-            let _ = write!(s, ",{prefix}{i}");
+            write!(w, ",{prefix}{i}")?;
         }
     }
-    s.push_str(",distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,note\n");
+    writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,note")?;
     for r in &run.steps {
-        let _ = write!(s, "{}", r.k);
+        write!(w, "{}", r.k)?;
         let cols = r
             .state
             .iter()
@@ -41,16 +57,17 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
             .chain(r.deterministic.iter())
             .chain(r.predicted.iter());
         for v in cols {
-            let _ = write!(s, ",{v:e}");
+            write!(w, ",{v:e}")?;
         }
         let note = r
             .note
             .as_deref()
             .unwrap_or("")
             .replace([',', '\n', '"'], " ");
-        let _ = writeln!(
-            s,
-            ",{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{}",
+        writeln!(
+            w,
+            ",{:e},{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{}",
+            r.price,
             r.distance,
             r.error_norm,
             r.status,
@@ -63,9 +80,21 @@ pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P
             r.state_in_box,
             r.input_in_box,
             note
-        );
+        )?;
     }
-    s
+    Ok(())
+}
+
+/// A buffered writer of a new file at `path` (its folder created).
+fn create(path: &Path) -> Result<BufWriter<File>, SimError> {
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;
+        }
+    }
+    File::create(path)
+        .map(BufWriter::new)
+        .map_err(|e| SimError::io("write", path, e))
 }
 
 /// Write `text` to `path`, creating the folder.
@@ -92,19 +121,25 @@ pub fn write_run<const N: usize, const M: usize, const P: usize>(
     csv: bool,
     json: bool,
 ) -> Result<Vec<PathBuf>, SimError> {
+    // Streamed to the files: no copy of the record as text in memory (a JSON string of
+    // a 1e5-step run is about 100 MB).
     let mut out = Vec::new();
     if csv {
         let p = dir.join(format!("{prefix}.csv"));
-        write_text(&p, &run_csv(run))?;
+        let mut w = create(&p)?;
+        write_csv(run, &mut w)
+            .and_then(|()| w.flush())
+            .map_err(|e| SimError::io("write", &p, e))?;
         out.push(p);
     }
     if json {
         let p = dir.join(format!("{prefix}.json"));
-        let text = serde_json::to_string_pretty(run).map_err(|source| SimError::Json {
+        let mut w = create(&p)?;
+        serde_json::to_writer_pretty(&mut w, run).map_err(|source| SimError::Json {
             path: p.clone(),
             source,
         })?;
-        write_text(&p, &text)?;
+        w.flush().map_err(|e| SimError::io("write", &p, e))?;
         out.push(p);
     }
     Ok(out)
