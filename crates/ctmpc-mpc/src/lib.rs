@@ -161,7 +161,7 @@ pub use error::MpcError;
 pub use feedforward::feedforward;
 pub use geodesic::GeodesicOracle;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
-pub use qp::QpSettings;
+pub use qp::{QpFormulation, QpSettings};
 pub use report::{Applied, Status, StepReport};
 pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON, MIN_BETA};
 pub use step::{Controller, StepInput};

@@ -32,6 +32,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::MpcError;
 
+pub(crate) mod riccati;
+
 /// The outcome of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum QpStatus {
@@ -144,6 +146,44 @@ pub struct QpSettings {
     /// and the first shift (relative to its largest diagonal) when it is numerically
     /// indefinite. Default `1e-12`.
     pub regularisation: f64,
+    /// How the subproblem is formulated and factorised: condensed (dense in `N_h M`
+    /// inputs) or lifted with a Riccati recursion (linear in the horizon); both solve the
+    /// same QP by the same iteration. Default [`QpFormulation::Auto`].
+    pub formulation: QpFormulation,
+}
+
+/// The formulation of the SQP's QP subproblem (the same QP and the same interior-point
+/// iteration either way, see the module documentation of the solvers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpFormulation {
+    /// [`QpFormulation::Condensed`] up to [`QpFormulation::AUTO_CONDENSED_MAX`] decision
+    /// variables `N_h M`, [`QpFormulation::Riccati`] beyond.
+    #[default]
+    Auto,
+    /// Condensed: the Hessian `H = S^T Q S + ...` is formed through the rollout
+    /// sensitivities `S` (`O(N_h^3)`) and the Newton matrix is factorised densely,
+    /// `O((N_h M)^3)` per interior-point iteration.
+    Condensed,
+    /// Lifted in `(dx_i, du_i)` with the dynamics as equality constraints; each
+    /// interior-point iteration factorises the Newton system by a Riccati recursion,
+    /// `O(N_h (N + M)^3)`.
+    Riccati,
+}
+
+impl QpFormulation {
+    /// The largest number of decision variables `N_h M` that [`QpFormulation::Auto`]
+    /// solves condensed.
+    pub const AUTO_CONDENSED_MAX: usize = 16;
+
+    /// The formulation used for `n_vars = N_h M` decision variables (resolves `Auto`).
+    pub fn resolve(self, n_vars: usize) -> Self {
+        match self {
+            Self::Auto if n_vars <= Self::AUTO_CONDENSED_MAX => Self::Condensed,
+            Self::Auto => Self::Riccati,
+            other => other,
+        }
+    }
 }
 
 impl Default for QpSettings {
@@ -156,6 +196,7 @@ impl Default for QpSettings {
             step_to_boundary: 0.99,
             acceptable_factor: 100.0,
             regularisation: 1e-12,
+            formulation: QpFormulation::Auto,
         }
     }
 }

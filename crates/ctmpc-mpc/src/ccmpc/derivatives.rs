@@ -96,6 +96,7 @@ where
         // Cost: gradient and Gauss-Newton Hessian.
         ws.cost_grad.iter_mut().for_each(|v| *v = 0.0);
         ws.hessian.iter_mut().for_each(|v| *v = 0.0);
+        let mut lifted = ws.qp.lifted();
         let mut f = 0.0;
         for i in 0..=h {
             let (value, gx, gu, hxx, hxu, huu) = if i < h {
@@ -113,6 +114,22 @@ where
                         ws.cost_grad[c] += ws.sensitivity[off + r * n + c] * gx[r];
                     }
                 }
+            }
+            if let Some(qp) = lifted.as_deref_mut() {
+                // Riccati formulation: the stage matrices as they are (no condensing).
+                qp.q_xx[i] = hxx;
+                qp.q_x[i] = gx;
+                if let (Some(gu), Some(hxu), Some(huu)) = (gu, hxu, huu) {
+                    for j in 0..M {
+                        ws.cost_grad[i * M + j] += gu[j];
+                    }
+                    qp.a[i] = ws.jac_a[i];
+                    qp.b[i] = ws.jac_bu[i];
+                    qp.r_u[i] = gu;
+                    qp.s_xu[i] = hxu;
+                    qp.r_uu[i] = huu;
+                }
+                continue;
             }
             if hxx.iter().any(|v| *v != 0.0) {
                 for r in 0..N {
@@ -185,6 +202,11 @@ where
             if self.settings.contraction && lam > 0.0 {
                 let m = self.metric.m(&ws.x[i + 1])?;
                 let scale = 2.0 * lam / r_i;
+                if let Some(qp) = ws.qp.lifted() {
+                    // Riccati formulation: the curvature sits on x_{i+1} directly.
+                    qp.q_xx[i + 1] += m * scale;
+                    continue;
+                }
                 for r in 0..N {
                     for s in 0..N {
                         let w = m[(r, s)] * scale;
@@ -208,6 +230,30 @@ where
     fn convexify(&mut self) {
         let ws = &mut self.ws;
         let n = ws.n_vars;
+        if let Some(qp) = ws.qp.lifted() {
+            // Riccati formulation: the same policy, with the positive definiteness of the
+            // condensed Hessian decided by the pivots of its Riccati recursion.
+            let diag_max = qp.hessian_diag_max();
+            let mut shift = 0.0;
+            for _ in 0..self.settings.sqp.max_hessian_shifts {
+                if qp.factor_hessian(shift) {
+                    break;
+                }
+                shift = if shift == 0.0 {
+                    self.settings.sqp.hessian_shift * (1.0 + diag_max)
+                } else {
+                    shift * self.settings.sqp.hessian_shift_growth
+                };
+            }
+            if shift > 0.0 {
+                for r in qp.r_uu.iter_mut() {
+                    for j in 0..M {
+                        r[(j, j)] += shift;
+                    }
+                }
+            }
+            return;
+        }
         let diag_max = (0..n).fold(0.0f64, |m, j| m.max(ws.hessian[j * n + j].abs()));
         let mut shift = 0.0;
         for _ in 0..self.settings.sqp.max_hessian_shifts {

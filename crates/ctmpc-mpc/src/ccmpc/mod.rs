@@ -167,7 +167,7 @@ where
             verifier: oracle,
             stage,
             cause: None,
-            ws: Workspace::new(h),
+            ws: Workspace::new(h, settings.qp.formulation),
             settings,
         })
     }

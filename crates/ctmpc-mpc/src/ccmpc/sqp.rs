@@ -7,7 +7,7 @@ use ctmpc_metric::ContractionMetric;
 use ctmpc_model::Plant;
 use nalgebra::SVector;
 
-use super::workspace::Kkt;
+use super::workspace::{Kkt, Subproblem};
 use super::{horizon_cost, rollout, CcMpc};
 use crate::linalg::{dot, norm_inf};
 use crate::qp::QpStatus;
@@ -112,21 +112,23 @@ where
         let mut multiplier_max: f64 = 0.0;
         for i in 0..h {
             ws.lambda[i] = if self.settings.contraction {
-                ws.qp.y_hi[i]
+                ws.qp.row_multipliers().1[i]
             } else {
                 0.0
             };
             multiplier_max = multiplier_max.max(ws.lambda[i]);
         }
+        let (y_lo, y_hi) = ws.qp.row_multipliers();
         for idx in 0..h * N {
-            ws.state_mult_lo[idx] = ws.qp.y_lo[h + idx];
-            ws.state_mult_hi[idx] = ws.qp.y_hi[h + idx];
+            ws.state_mult_lo[idx] = y_lo[h + idx];
+            ws.state_mult_hi[idx] = y_hi[h + idx];
             multiplier_max = multiplier_max
                 .max(ws.state_mult_lo[idx])
                 .max(ws.state_mult_hi[idx]);
         }
-        ws.input_mult_lo.copy_from_slice(&ws.qp.z_lo);
-        ws.input_mult_hi.copy_from_slice(&ws.qp.z_hi);
+        let (z_lo, z_hi) = ws.qp.bound_multipliers();
+        ws.input_mult_lo.copy_from_slice(z_lo);
+        ws.input_mult_hi.copy_from_slice(z_hi);
         multiplier_max
     }
 
@@ -136,7 +138,7 @@ where
     /// trial storage), or `None` when no step decreases the merit enough.
     fn line_search(&mut self, f: f64, rho: f64, report: &mut StepReport) -> Option<f64> {
         let sqp = self.settings.sqp;
-        self.ws.qp_step.copy_from_slice(&self.ws.qp.p);
+        self.ws.qp_step.copy_from_slice(self.ws.qp.p());
         let viol0 = self.violation(&self.ws.x, &self.ws.energy);
         let phi0 = f + rho * viol0;
         let dphi = (dot(&self.ws.cost_grad, &self.ws.qp_step) - rho * viol0).min(0.0);
@@ -254,25 +256,48 @@ where
         }
     }
 
-    /// Fill the QP subproblem at the current iterate.
+    /// Fill the QP subproblem at the current iterate (condensed: Hessian, gradient and
+    /// rows in `u`; Riccati: the contraction rows `dE/dx / r_i` on `dx_{i+1}`, the stage
+    /// matrices having been set by the derivatives), then the bounds common to both.
     fn build_qp(&mut self) {
         let ws = &mut self.ws;
         let (h, n) = (ws.horizon, ws.n_vars);
-        let qp = &mut ws.qp;
-        qp.h.copy_from_slice(&ws.hessian);
-        qp.g.copy_from_slice(&ws.cost_grad);
+        match &mut ws.qp {
+            Subproblem::Condensed(qp) => {
+                qp.h.copy_from_slice(&ws.hessian);
+                qp.g.copy_from_slice(&ws.cost_grad);
+                for i in 0..h {
+                    qp.a[i * n..(i + 1) * n]
+                        .copy_from_slice(&ws.constraint_grad[i * n..(i + 1) * n]);
+                    qp.row_len[i] = (i + 1) * M;
+                }
+                for i in 0..h {
+                    for r in 0..N {
+                        let row = h + i * N + r;
+                        let off = ((i + 1) * N + r) * n;
+                        qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sensitivity[off..off + n]);
+                        qp.row_len[row] = (i + 1) * M;
+                    }
+                }
+            }
+            Subproblem::Riccati(qp) => {
+                for i in 0..h {
+                    qp.row[i] = ws.energy_grad[i] / ws.energy_bound[i];
+                }
+            }
+        }
+        let (lo, hi) = ws.qp.bounds_mut();
         for i in 0..h {
             for j in 0..M {
                 let c = i * M + j;
-                qp.lo[c] = self.u_box.lo()[j] - ws.u[i][j];
-                qp.hi[c] = self.u_box.hi()[j] - ws.u[i][j];
+                lo[c] = self.u_box.lo()[j] - ws.u[i][j];
+                hi[c] = self.u_box.hi()[j] - ws.u[i][j];
             }
         }
+        let (rl, ru) = ws.qp.row_bounds_mut();
         for i in 0..h {
-            qp.a[i * n..(i + 1) * n].copy_from_slice(&ws.constraint_grad[i * n..(i + 1) * n]);
-            qp.row_len[i] = (i + 1) * M;
-            qp.rl[i] = f64::NEG_INFINITY;
-            qp.ru[i] = if self.settings.contraction {
+            rl[i] = f64::NEG_INFINITY;
+            ru[i] = if self.settings.contraction {
                 -ws.constraint[i]
             } else {
                 f64::INFINITY
@@ -281,9 +306,6 @@ where
         for i in 0..h {
             for r in 0..N {
                 let row = h + i * N + r;
-                let off = ((i + 1) * N + r) * n;
-                qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sensitivity[off..off + n]);
-                qp.row_len[row] = (i + 1) * M;
                 let (lo, hi) = (self.x_box.lo()[r], self.x_box.hi()[r]);
                 let xv = ws.x[i + 1][r];
                 // Screening: a side of the state box enters the QP only when the
@@ -293,8 +315,8 @@ where
                 let margin = self.settings.sqp.state_screen * (hi - lo);
                 let use_lo = self.settings.state_constraints && xv - lo <= margin;
                 let use_hi = self.settings.state_constraints && hi - xv <= margin;
-                qp.rl[row] = if use_lo { lo - xv } else { f64::NEG_INFINITY };
-                qp.ru[row] = if use_hi { hi - xv } else { f64::INFINITY };
+                rl[row] = if use_lo { lo - xv } else { f64::NEG_INFINITY };
+                ru[row] = if use_hi { hi - xv } else { f64::INFINITY };
             }
         }
     }
@@ -337,10 +359,11 @@ where
         {
             let ws = &mut self.ws;
             let (h, n) = (ws.horizon, ws.n_vars);
+            let (rl, ru) = ws.qp.row_bounds_mut();
             if self.settings.contraction {
                 for i in 0..h {
                     let ct = ws.energy_trial[i] / ws.energy_bound[i] - 1.0;
-                    ws.qp.ru[i] = -ct + dot(&ws.constraint_grad[i * n..(i + 1) * n], &ws.qp_step);
+                    ru[i] = -ct + dot(&ws.constraint_grad[i * n..(i + 1) * n], &ws.qp_step);
                 }
             }
             if self.settings.state_constraints {
@@ -349,11 +372,11 @@ where
                         let row = h + i * N + r;
                         let off = ((i + 1) * N + r) * n;
                         let sp = dot(&ws.sensitivity[off..off + n], &ws.qp_step);
-                        if ws.qp.rl[row].is_finite() {
-                            ws.qp.rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
+                        if rl[row].is_finite() {
+                            rl[row] = self.x_box.lo()[r] - ws.x_trial[i + 1][r] + sp;
                         }
-                        if ws.qp.ru[row].is_finite() {
-                            ws.qp.ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
+                        if ru[row].is_finite() {
+                            ru[row] = self.x_box.hi()[r] - ws.x_trial[i + 1][r] + sp;
                         }
                     }
                 }
@@ -364,7 +387,7 @@ where
             return None;
         }
         let ws = &mut self.ws;
-        ws.correction_step.copy_from_slice(&ws.qp.p);
+        ws.correction_step.copy_from_slice(ws.qp.p());
         self.trial(true, 1.0, rho).map(|phi| (phi, qit))
     }
 }

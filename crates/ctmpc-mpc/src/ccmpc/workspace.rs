@@ -3,7 +3,8 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::qp::DenseQp;
+use crate::qp::riccati::RiccatiQp;
+use crate::qp::{DenseQp, QpFormulation, QpSettings, QpStatus};
 
 /// Per-step data and scratch of the horizon solver. Vectors of length `N_h` (the horizon)
 /// are indexed by stage `i = 0..N_h` unless said otherwise; flat `f64` vectors are
@@ -71,7 +72,8 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
     pub(super) correction_step: Vec<f64>,
     /// Gradients of `c_i` in `u`, `N_h x N_h M` row-major.
     pub(super) constraint_grad: Vec<f64>,
-    /// The Gauss-Newton Hessian, `N_h M x N_h M`.
+    /// The Gauss-Newton Hessian, `N_h M x N_h M` (condensed formulation; empty for the
+    /// Riccati one, whose stage matrices live in its QP).
     pub(super) hessian: Vec<f64>,
     /// Scratch for its Cholesky factor (the convexifying shift).
     pub(super) hessian_factor: Vec<f64>,
@@ -80,14 +82,87 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
     /// Verified residuals of eq. cc_predH of the last step.
     pub(super) verified: Vec<f64>,
     /// The QP subproblem's data and scratch.
-    pub(super) qp: DenseQp,
+    pub(super) qp: Subproblem<N, M>,
+}
+
+/// The SQP's QP subproblem in the formulation chosen by [`QpSettings::formulation`]: the
+/// same QP (variables `p = du`, rows `0..N_h` contraction, `N_h + i N + r` state box)
+/// either way.
+pub(super) enum Subproblem<const N: usize, const M: usize> {
+    /// Dense in the `N_h M` inputs (the Hessian formed through the sensitivities).
+    Condensed(DenseQp),
+    /// Lifted stage by stage, Riccati recursion.
+    Riccati(RiccatiQp<N, M>),
+}
+
+impl<const N: usize, const M: usize> Subproblem<N, M> {
+    /// Solve; the status and the interior-point iterations.
+    pub(super) fn solve(&mut self, settings: &QpSettings) -> (QpStatus, usize) {
+        match self {
+            Self::Condensed(qp) => qp.solve(settings),
+            Self::Riccati(qp) => qp.solve(settings),
+        }
+    }
+
+    /// The lifted QP's stage data, `None` for the condensed formulation.
+    pub(super) fn lifted(&mut self) -> Option<&mut RiccatiQp<N, M>> {
+        match self {
+            Self::Condensed(_) => None,
+            Self::Riccati(qp) => Some(qp),
+        }
+    }
+
+    /// The step `p`.
+    pub(super) fn p(&self) -> &[f64] {
+        match self {
+            Self::Condensed(qp) => &qp.p,
+            Self::Riccati(qp) => &qp.p,
+        }
+    }
+
+    /// The multipliers of the bounds on `p`, lower and upper.
+    pub(super) fn bound_multipliers(&self) -> (&[f64], &[f64]) {
+        match self {
+            Self::Condensed(qp) => (&qp.z_lo, &qp.z_hi),
+            Self::Riccati(qp) => (&qp.z_lo, &qp.z_hi),
+        }
+    }
+
+    /// The multipliers of the rows, lower and upper (the caller's scaling).
+    pub(super) fn row_multipliers(&self) -> (&[f64], &[f64]) {
+        match self {
+            Self::Condensed(qp) => (&qp.y_lo, &qp.y_hi),
+            Self::Riccati(qp) => (&qp.y_lo, &qp.y_hi),
+        }
+    }
+
+    /// The bounds on `p`, lower and upper.
+    pub(super) fn bounds_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        match self {
+            Self::Condensed(qp) => (&mut qp.lo, &mut qp.hi),
+            Self::Riccati(qp) => (&mut qp.lo, &mut qp.hi),
+        }
+    }
+
+    /// The row bounds, lower and upper.
+    pub(super) fn row_bounds_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        match self {
+            Self::Condensed(qp) => (&mut qp.rl, &mut qp.ru),
+            Self::Riccati(qp) => (&mut qp.rl, &mut qp.ru),
+        }
+    }
 }
 
 impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
-    /// Storage for horizon `h` (the only allocation of the controller's workspace).
-    pub(super) fn new(h: usize) -> Self {
+    /// Storage for horizon `h` and the QP `formulation` (resolved for `h M` variables;
+    /// the only allocation of the controller's workspace).
+    pub(super) fn new(h: usize, formulation: QpFormulation) -> Self {
         let n = h * M;
         let rows = h + h * N;
+        let (qp, dense) = match formulation.resolve(n) {
+            QpFormulation::Riccati => (Subproblem::Riccati(RiccatiQp::new(h)), 0),
+            _ => (Subproblem::Condensed(DenseQp::new(n, rows)), n * n),
+        };
         Self {
             horizon: h,
             n_vars: n,
@@ -120,11 +195,11 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
             qp_step: vec![0.0; n],
             correction_step: vec![0.0; n],
             constraint_grad: vec![0.0; h * n],
-            hessian: vec![0.0; n * n],
-            hessian_factor: vec![0.0; n * n],
+            hessian: vec![0.0; dense],
+            hessian_factor: vec![0.0; dense],
             stationarity: vec![0.0; n],
             verified: vec![f64::NAN; h],
-            qp: DenseQp::new(n, rows),
+            qp,
         }
     }
 }
