@@ -7,9 +7,13 @@
 //! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 10), no verification;
 //! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
 //! - `mpc/lv/step_d6/N5`: geodesic degree 6;
+//! - `mpc/lv/step_{condensed,riccati}/N5`: `N = 5` with each QP formulation
+//!   (`QpSettings::formulation`; `Auto` picks the condensed one at this size);
 //! - `mpc/quadruple_tank/step/N{10,20,40}`: the quadruple-tank process (4 states, 2
 //!   inputs, its proven constant metric), episodes of 60 steps from the P- operating point
-//!   towards the lower levels (14, 14) cm under a draw-off of 0.1 cm^3/s.
+//!   towards the lower levels (14, 14) cm under a draw-off of 0.1 cm^3/s (the default
+//!   `Auto` formulation: Riccati at these sizes);
+//! - `mpc/quadruple_tank/step_condensed/N{10,40}`: the same with the condensed QP.
 //!
 //! `cargo bench --bench mpc -- --warm-up-time 1 --measurement-time 3`. After each bench an
 //! untimed episode prints the mean SQP iterations and the statuses.
@@ -22,7 +26,10 @@ use ctmpc::model::{
     Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
     Trajectory,
 };
-use ctmpc::mpc::{CcMpc, Ccmpc, InputEnergy, MpcSettings, Status, StepInput, StepReport};
+use ctmpc::mpc::{
+    CcMpc, Ccmpc, InputEnergy, MpcSettings, QpFormulation, QpSettings, Status, StepInput,
+    StepReport,
+};
 use nalgebra::{vector, SVector};
 
 type Lv = Ccmpc<LotkaVolterra, 2, 1, 1>;
@@ -42,13 +49,23 @@ struct Loop {
 }
 
 impl Loop {
-    fn new(metric: &Metric<2, 1>, h: usize, degree: usize, verify: bool) -> Self {
+    fn new(
+        metric: &Metric<2, 1>,
+        h: usize,
+        degree: usize,
+        verify: bool,
+        formulation: QpFormulation,
+    ) -> Self {
         let plant = LotkaVolterra::default();
         let settings = MpcSettings {
             horizon: h,
             time_budget: None,
             verify,
             geodesic: GeodesicSettings::with_degree(degree),
+            qp: QpSettings {
+                formulation,
+                ..QpSettings::default()
+            },
             ..MpcSettings::default()
         };
         let mpc = CcMpc::with_geodesics(plant, metric.clone(), InputEnergy, settings).unwrap();
@@ -111,11 +128,12 @@ fn run(
     h: usize,
     degree: usize,
     verify: bool,
+    formulation: QpFormulation,
 ) {
-    let mut lp = Loop::new(metric, h, degree, verify);
+    let mut lp = Loop::new(metric, h, degree, verify, formulation);
     lp.step(); // past the cold first step
     c.bench_function(name, |b| b.iter(|| lp.step()));
-    let mut rec = Loop::new(metric, h, degree, verify);
+    let mut rec = Loop::new(metric, h, degree, verify, formulation);
     let (mut iters, mut solved, mut time) = (0usize, 0usize, 0.0f64);
     let mut other = Vec::new();
     for _ in 0..EPISODE {
@@ -140,11 +158,26 @@ fn bench_step(c: &mut Criterion) {
     // The default geodesic degree, as the docs above say (the first version of this
     // bench used 8 by mistake).
     let d = GeodesicSettings::default().degree;
+    let auto = QpFormulation::Auto;
     for h in [5usize, 10, 20, 40] {
-        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, d, false);
+        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, d, false, auto);
     }
-    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true);
-    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false);
+    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true, auto);
+    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false, auto);
+    for (name, f) in [
+        ("condensed", QpFormulation::Condensed),
+        ("riccati", QpFormulation::Riccati),
+    ] {
+        run(
+            c,
+            &metric,
+            &format!("mpc/lv/step_{name}/N5"),
+            5,
+            d,
+            false,
+            f,
+        );
+    }
 }
 
 /// The quadruple-tank loop: the CCMPC at n = 4, m = 2 from the P- operating point.
@@ -160,7 +193,7 @@ struct TankLoop {
 const TANK_START: [f64; 4] = [12.262968, 12.783158, 1.633941, 1.409045];
 
 impl TankLoop {
-    fn new(h: usize) -> Self {
+    fn new(h: usize, formulation: QpFormulation) -> Self {
         let metric = Metric::<4, 2>::from_json(include_str!(
             "../crates/ctmpc-mpc/tests/data/quadruple_tank_metric.json"
         ))
@@ -170,6 +203,10 @@ impl TankLoop {
             horizon: h,
             time_budget: None,
             verify: false,
+            qp: QpSettings {
+                formulation,
+                ..QpSettings::default()
+            },
             ..MpcSettings::default()
         };
         let mpc = CcMpc::with_geodesics(plant, metric, InputEnergy, settings).unwrap();
@@ -207,12 +244,19 @@ impl TankLoop {
 }
 
 fn bench_tank(c: &mut Criterion) {
-    for h in [10usize, 20, 40] {
-        let name = format!("mpc/quadruple_tank/step/N{h}");
-        let mut lp = TankLoop::new(h);
+    let runs = [
+        (10usize, "step", QpFormulation::Auto),
+        (20, "step", QpFormulation::Auto),
+        (40, "step", QpFormulation::Auto),
+        (10, "step_condensed", QpFormulation::Condensed),
+        (40, "step_condensed", QpFormulation::Condensed),
+    ];
+    for (h, kind, formulation) in runs {
+        let name = format!("mpc/quadruple_tank/{kind}/N{h}");
+        let mut lp = TankLoop::new(h, formulation);
         lp.step();
         c.bench_function(&name, |b| b.iter(|| lp.step()));
-        let mut rec = TankLoop::new(h);
+        let mut rec = TankLoop::new(h, formulation);
         let mut times: Vec<f64> = (0..EPISODE).map(|_| rec.step().solve_time).collect();
         times.sort_by(f64::total_cmp);
         eprintln!(

@@ -1,5 +1,6 @@
 //! The per-step hot path does not touch the heap: a counting global allocator sees no
-//! allocation during warm steps of the production configuration (geodesic oracle).
+//! allocation during warm steps of the production configuration (geodesic oracle), with
+//! either QP formulation (condensed and Riccati, `QpSettings::formulation`).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -11,7 +12,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::{forecast, linear_metric, linear_reference, Linear};
 use ctmpc_model::Plant;
-use ctmpc_mpc::{CcMpc, GeodesicOracle, InputEnergy, MpcSettings, Status, StepInput};
+use ctmpc_mpc::{
+    CcMpc, GeodesicOracle, InputEnergy, MpcSettings, QpFormulation, QpSettings, Status, StepInput,
+};
 use nalgebra::vector;
 
 struct Counting;
@@ -38,13 +41,29 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+const FORMULATIONS: [QpFormulation; 2] = [QpFormulation::Condensed, QpFormulation::Riccati];
+
+fn qp(formulation: QpFormulation) -> QpSettings {
+    QpSettings {
+        formulation,
+        ..QpSettings::default()
+    }
+}
+
 #[test]
 fn warm_steps_do_not_allocate() {
+    for formulation in FORMULATIONS {
+        warm_steps_of_the_linear_plant(formulation);
+    }
+}
+
+fn warm_steps_of_the_linear_plant(formulation: QpFormulation) {
     let (metric, _) = linear_metric(0.3);
     let reference = linear_reference(40);
     let settings = MpcSettings {
         horizon: 5,
         time_budget: None,
+        qp: qp(formulation),
         ..MpcSettings::default()
     };
     let oracle = GeodesicOracle::new(Default::default()).unwrap();
@@ -65,17 +84,26 @@ fn warm_steps_do_not_allocate() {
         if rep.status == Status::Solved {
             solved += 1;
         }
-        assert_eq!(during, 0, "step {k} allocated {during} times ({rep:?})");
+        assert_eq!(
+            during, 0,
+            "{formulation:?}: step {k} allocated {during} times ({rep:?})"
+        );
         x = Linear.step_unchecked(&x, &u, &nu);
     }
-    assert!(solved > 25);
+    assert!(solved > 25, "{formulation:?}");
 }
 
 /// The same at n = 4, m = 2: warm steps of the CCMPC on the quadruple-tank process (its
 /// proven metric from `ctmpc synthesize examples/scenarios/quadruple_tank.toml`) do not
-/// allocate.
+/// allocate, with either formulation.
 #[test]
 fn quadruple_tank_warm_steps_do_not_allocate() {
+    for formulation in FORMULATIONS {
+        warm_steps_of_the_quadruple_tank(formulation);
+    }
+}
+
+fn warm_steps_of_the_quadruple_tank(formulation: QpFormulation) {
     use ctmpc_metric::Metric;
     use ctmpc_model::{Forecast, QuadrupleTank};
     use nalgebra::SVector;
@@ -85,6 +113,7 @@ fn quadruple_tank_warm_steps_do_not_allocate() {
     let settings = MpcSettings {
         horizon: 10,
         time_budget: None,
+        qp: qp(formulation),
         ..MpcSettings::default()
     };
     let mut mpc = CcMpc::with_geodesics(plant, metric, InputEnergy, settings).unwrap();
@@ -101,11 +130,14 @@ fn quadruple_tank_warm_steps_do_not_allocate() {
             .unwrap();
         COUNTING.with(|c| c.set(false));
         let during = ALLOCS.load(Ordering::Relaxed) - before;
-        assert_eq!(during, 0, "step {k} allocated {during} times ({rep:?})");
+        assert_eq!(
+            during, 0,
+            "{formulation:?}: step {k} allocated {during} times ({rep:?})"
+        );
         if rep.status == Status::Solved {
             solved += 1;
         }
         x = plant.step_unchecked(&x, &u, &vector![0.1]);
     }
-    assert!(solved > 30, "{solved} of 40 solved");
+    assert!(solved > 30, "{formulation:?}: {solved} of 40 solved");
 }
