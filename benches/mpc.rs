@@ -8,11 +8,11 @@
 //! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
 //! - `mpc/lv/step_d6/N5`: geodesic degree 6;
 //! - `mpc/lv/step_{condensed,riccati}/N5`: `N = 5` with each QP formulation
-//!   (`QpSettings::formulation`; `Auto` picks the condensed one at this size);
+//!   (`QpSettings::formulation`; the default is Riccati);
 //! - `mpc/quadruple_tank/step/N{10,20,40}`: the quadruple-tank process (4 states, 2
 //!   inputs, its proven constant metric), episodes of 60 steps from the P- operating point
 //!   towards the lower levels (14, 14) cm under a draw-off of 0.1 cm^3/s (the default
-//!   `Auto` formulation: Riccati at these sizes);
+//!   Riccati QP);
 //! - `mpc/quadruple_tank/step_condensed/N{10,40}`: the same with the condensed QP.
 //!
 //! `cargo bench --bench mpc -- --warm-up-time 1 --measurement-time 3`. After each bench an
@@ -158,12 +158,20 @@ fn bench_step(c: &mut Criterion) {
     // The default geodesic degree, as the docs above say (the first version of this
     // bench used 8 by mistake).
     let d = GeodesicSettings::default().degree;
-    let auto = QpFormulation::Auto;
+    let default = QpFormulation::default();
     for h in [5usize, 10, 20, 40] {
-        run(c, &metric, &format!("mpc/lv/step/N{h}"), h, d, false, auto);
+        run(
+            c,
+            &metric,
+            &format!("mpc/lv/step/N{h}"),
+            h,
+            d,
+            false,
+            default,
+        );
     }
-    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true, auto);
-    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false, auto);
+    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true, default);
+    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false, default);
     for (name, f) in [
         ("condensed", QpFormulation::Condensed),
         ("riccati", QpFormulation::Riccati),
@@ -245,9 +253,9 @@ impl TankLoop {
 
 fn bench_tank(c: &mut Criterion) {
     let runs = [
-        (10usize, "step", QpFormulation::Auto),
-        (20, "step", QpFormulation::Auto),
-        (40, "step", QpFormulation::Auto),
+        (10usize, "step", QpFormulation::default()),
+        (20, "step", QpFormulation::default()),
+        (40, "step", QpFormulation::default()),
         (10, "step_condensed", QpFormulation::Condensed),
         (40, "step_condensed", QpFormulation::Condensed),
     ];

@@ -37,15 +37,22 @@
 //! loop:
 //!     roll out x_i(u); energies E_{i+1}, dE/dx (one warm geodesic solve per stage)
 //!     S_i, grad f, grad c_i;  H = GN(cost) + sum_i lam_i S_{i+1}^T 2 M(x_{i+1}) S_{i+1} / r_i
+//!       (lifted QP: the stage blocks, lam_i 2 M(x_{i+1}) / r_i on x_{i+1}, H never formed)
 //!     KKT = max(stationarity, feasibility, complementarity) <= tol  ->  Solved
 //!     QP:  min 1/2 p^T H p + grad f^T p
 //!          s.t. c_i + grad c_i^T p <= 0,  U - u,  X - x_{i+1} <= S_{i+1} p (linearised box)
 //!     backtrack on phi = f + rho (sum c_i^+ + box violation), rho >= 1.5 max multiplier
 //! fallback (not solved): u_0 = contracting feedback with feedforward (Cor. cccontroller)
 //! ```
-//! The QP is solved by a dense Mehrotra interior point on preallocated storage: with
-//! `N M = 5` variables a hand-written dense solver costs microseconds and allocates
-//! nothing, while clarabel would rebuild sparse KKT data on each call.
+//! The QP is solved by a Mehrotra interior point on preallocated storage (a hand-written
+//! solver costs microseconds and allocates nothing, while clarabel would rebuild sparse KKT
+//! data on each call), in one of two formulations of the same QP
+//! ([`QpSettings::formulation`]): lifted in `(dx_i, du_i)` with a Riccati recursion per
+//! interior-point iteration (the default, `O(N (n_x + n_u)^3)`, linear in the horizon), or
+//! condensed in `u` with the Hessian formed through the sensitivities and a dense
+//! Cholesky factor (`O((N n_u)^3)`, as fast at the paper's `N n_u = 5` and 9x slower on
+//! the quadruple tank at `N = 40`). Both run the same iteration and give the same closed
+//! loops (inputs equal to `1e-9`).
 //! The Hessian uses the Gauss-Newton model of each energy, `2 M(x)` in `x` (exact for a
 //! constant metric and a linear plant), so it is positive semidefinite and the QP convex;
 //! nonconvex economic costs are shifted until a Cholesky factor exists.
@@ -82,7 +89,7 @@
 //!   strongly curved constraint `E <= r` near a small `d_0`), and the l1 penalty taken from
 //!   the multipliers (`rho = 1.5 max lambda`), not a fixed constant.
 //! - **QP**: rows carry their rollout support (a stage-`i` row involves only the first
-//!   `i M` inputs); a side of the state box enters the QP only when the prediction is
+//!   `i M` inputs, condensed) or act on one stage's state (lifted); a side of the state box enters the QP only when the prediction is
 //!   within a quarter of the box width of it (the merit function and the KKT test see
 //!   every bound). Relative dual tolerance and a floor on the centring target keep the
 //!   interior point stable when barrier weights grow.

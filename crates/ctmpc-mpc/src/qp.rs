@@ -1,5 +1,5 @@
-//! A dense primal-dual interior-point solver (Mehrotra predictor-corrector) for the
-//! convex QP subproblems of the SQP method:
+//! Primal-dual interior-point solvers (Mehrotra predictor-corrector) for the convex QP
+//! subproblems of the SQP method, in the condensed form
 //!
 //! ```text
 //! min_p  1/2 p^T H p + g^T p
@@ -7,19 +7,42 @@
 //!        rl <= A p <= ru          (rows;   a side may be infinite)
 //! ```
 //!
-//! Why a hand-written dense solver and not clarabel: the subproblems have `N * M`
-//! variables (5 for the paper's example) and a few dozen rows. A clarabel solve builds
-//! sparse CSC data, a KKT symbolic factorisation and its own workspace on every call
-//! (allocation), while a dense interior point on a workspace allocated once factorises a
-//! `5 x 5` matrix per iteration: microseconds per QP and no heap traffic. Interior
-//! point (rather than active set) because it is robust to the degenerate and nearly
-//! parallel constraint rows the linearised state box and contraction constraints produce.
+//! Two formulations of the same QP ([`QpFormulation`], `QpSettings::formulation`), run
+//! by the same iteration (below) with the same row scaling, starting point and stopping
+//! tests, so that their iterates agree up to round-off:
+//!
+//! - [`DenseQp`], condensed: `p = du` in `R^{N_h M}`, `H` and the rows `A` formed through
+//!   the rollout sensitivities `S_{i+1} = dx_{i+1}/du`, the Newton matrix factorised by a
+//!   dense Cholesky, `O((N_h M)^3)` per iteration.
+//! - [`riccati::RiccatiQp`], lifted: the stage data `Q_i, S_i, R_i, A_i, B_i` as they are
+//!   (the condensed `H`, `A` are never formed); the barrier terms are folded into the
+//!   stage matrices and the Newton system is solved by a Riccati recursion, `O(N_h (N +
+//!   M)^3)` per iteration on fixed-size matrices. The default.
+//!
+//! Why hand-written solvers and not clarabel: the subproblems have `N_h M` variables (5
+//! for the paper's example) and a few dozen rows. A clarabel solve builds sparse CSC data,
+//! a KKT symbolic factorisation and its own workspace on every call (allocation), while
+//! these interior points work on workspaces allocated once: microseconds per QP and no
+//! heap traffic. Interior point (rather than active set) because it is robust to the
+//! degenerate and nearly parallel constraint rows the linearised state box and
+//! contraction constraints produce.
+//!
+//! Why the dense solver first, and why the Riccati one now: at the paper's size the dense
+//! factor of a `5 x 5` matrix is as cheap as anything, but the condensed cost grows like
+//! `(N_h M)^3`: on the quadruple tank (`N = 4`, `M = 2`) at `N_h = 40` the condensed QP,
+//! its Cholesky factors and the forming of `H` were 54% of a 18.6 ms step, and the step
+//! time grew 22-fold from `N_h = 10` to 40. With the Riccati QP the step grows about
+//! linearly (3-4x from `N_h = 10` to 40, the geodesic solves and the `O(N_h^2)`
+//! sensitivities of the SQP's gradients included) and is as fast as the condensed one at
+//! `N_h M = 5` (`docs/design.md`, "The hot path", has the figures).
 //!
 //! Pseudocode (one iteration):
 //! ```text
 //! r_d = H p + g + (z_hi - z_lo) + A^T (y_hi - y_lo)      dual residual
 //! r_p = slack equations, mu = s^T z / #sides
-//! K   = H + diag(z/s) + A^T diag(y/t) A ;  Cholesky K
+//! K   = H + diag(z/s) + A^T diag(y/t) A ;  factor K (dense Cholesky, or the Riccati
+//!       recursion of the lifted form: a pivot that is not positive definite is a K
+//!       that is not, and is retried with a growing diagonal shift as the Cholesky is)
 //! predictor: (dp, ds, dz) with complementarity target 0;   sigma = (mu_aff / mu)^3
 //! corrector: complementarity target sigma mu - ds_aff dz_aff (same factor)
 //! step alpha = min(1, 0.99 * step to the boundary), common for primal and dual
@@ -120,7 +143,7 @@ pub(crate) struct DenseQp {
     k0: Vec<f64>,
 }
 
-/// Settings of the dense interior-point QP solver of the SQP subproblems: plain data,
+/// Settings of the interior-point QP solvers of the SQP subproblems: plain data,
 /// `Default` = the values the controller has always used, checked by
 /// [`QpSettings::validate`] (through [`crate::MpcSettings::validate`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -148,42 +171,27 @@ pub struct QpSettings {
     pub regularisation: f64,
     /// How the subproblem is formulated and factorised: condensed (dense in `N_h M`
     /// inputs) or lifted with a Riccati recursion (linear in the horizon); both solve the
-    /// same QP by the same iteration. Default [`QpFormulation::Auto`].
+    /// same QP by the same iteration. Default [`QpFormulation::Riccati`].
     pub formulation: QpFormulation,
 }
 
-/// The formulation of the SQP's QP subproblem (the same QP and the same interior-point
-/// iteration either way, see the module documentation of the solvers).
+/// The formulation of the SQP's QP subproblem: the same QP and the same interior-point
+/// iteration either way (iterates equal up to round-off), only the linear algebra
+/// differs (the crate documentation, "Algorithm", says why two).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum QpFormulation {
-    /// [`QpFormulation::Condensed`] up to [`QpFormulation::AUTO_CONDENSED_MAX`] decision
-    /// variables `N_h M`, [`QpFormulation::Riccati`] beyond.
-    #[default]
-    Auto,
-    /// Condensed: the Hessian `H = S^T Q S + ...` is formed through the rollout
-    /// sensitivities `S` (`O(N_h^3)`) and the Newton matrix is factorised densely,
-    /// `O((N_h M)^3)` per interior-point iteration.
+    /// Condensed in the `N_h M` inputs: the Hessian `H = S^T Q S + ...` is formed through
+    /// the rollout sensitivities `S` (`O(N_h^3)` per SQP iteration) and the Newton matrix
+    /// is factorised densely, `O((N_h M)^3)` per interior-point iteration.
     Condensed,
-    /// Lifted in `(dx_i, du_i)` with the dynamics as equality constraints; each
+    /// Lifted in `(dx_i, du_i)` with the linearised dynamics as equality constraints; each
     /// interior-point iteration factorises the Newton system by a Riccati recursion,
-    /// `O(N_h (N + M)^3)`.
+    /// `O(N_h (N + M)^3)`, on fixed-size stage matrices. The default: as fast as the
+    /// condensed QP at the paper's `N_h M = 5` and faster beyond (1.7x on the quadruple
+    /// tank at `N_h = 10`, 9x at `N_h = 40`).
+    #[default]
     Riccati,
-}
-
-impl QpFormulation {
-    /// The largest number of decision variables `N_h M` that [`QpFormulation::Auto`]
-    /// solves condensed.
-    pub const AUTO_CONDENSED_MAX: usize = 16;
-
-    /// The formulation used for `n_vars = N_h M` decision variables (resolves `Auto`).
-    pub fn resolve(self, n_vars: usize) -> Self {
-        match self {
-            Self::Auto if n_vars <= Self::AUTO_CONDENSED_MAX => Self::Condensed,
-            Self::Auto => Self::Riccati,
-            other => other,
-        }
-    }
 }
 
 impl Default for QpSettings {
@@ -196,7 +204,7 @@ impl Default for QpSettings {
             step_to_boundary: 0.99,
             acceptable_factor: 100.0,
             regularisation: 1e-12,
-            formulation: QpFormulation::Auto,
+            formulation: QpFormulation::Riccati,
         }
     }
 }

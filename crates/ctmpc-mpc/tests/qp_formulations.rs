@@ -12,10 +12,11 @@ mod common;
 use common::step;
 use ctmpc_metric::{synthesize_lotka_volterra, Metric};
 use ctmpc_model::{
-    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Trajectory,
+    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Real, Trajectory,
 };
 use ctmpc_mpc::{
-    CcMpc, InputEnergy, MpcSettings, QpFormulation, QpSettings, Status, StepInput, StepReport,
+    CcMpc, InputEnergy, MpcSettings, QpFormulation, QpSettings, StageCost, Status, StepInput,
+    StepReport,
 };
 use nalgebra::{vector, SVector};
 
@@ -139,4 +140,57 @@ fn lotka_volterra_closed_loops_coincide() {
         );
         eprintln!("LV N{h}: largest input difference {worst:e}");
     }
+}
+
+/// An economic cost with negative curvature in the state, `l = |u|^2 - 2 |x - 1|^2`:
+/// the Gauss-Newton Hessian is indefinite and the SQP shifts it (the condensed solver
+/// decides by a Cholesky factor of `H`, the Riccati one by the pivots of its recursion).
+/// The closed loops still coincide.
+struct Nonconvex;
+
+impl StageCost<2, 1> for Nonconvex {
+    fn eval<T: Real>(&self, x: &SVector<T, 2>, u: &SVector<T, 1>) -> T {
+        let (a, b) = (x[0] - 1.0, x[1] - 1.0);
+        u[0] * u[0] - (a * a + b * b) * 2.0
+    }
+}
+
+#[test]
+fn nonconvex_cost_closed_loops_coincide() {
+    let metric = synthesize_lotka_volterra().unwrap();
+    let lv = LotkaVolterra::default();
+    let (steps, h) = (25, 8);
+    let reference = Trajectory::generate(
+        &lv,
+        &vector![0.99, 0.99],
+        steps + h + 1,
+        |_| SVector::zeros(),
+        |_| SVector::zeros(),
+        true,
+    )
+    .unwrap()
+    .states;
+    let base = MpcSettings {
+        horizon: h,
+        time_budget: None,
+        verify: false,
+        ..MpcSettings::default()
+    };
+    let build = |f| {
+        CcMpc::with_geodesics(lv, metric.clone(), Nonconvex, with_formulation(&base, f)).unwrap()
+    };
+    let mut condensed = build(QpFormulation::Condensed);
+    let mut riccati = build(QpFormulation::Riccati);
+    let forecast = Forecast::new(vec![SVector::<f64, 1>::zeros(); h]).unwrap();
+    let mut x = vector![1.4, 0.6];
+    let mut solved = 0;
+    for k in 0..steps {
+        let input = StepInput::new(k, &x, &forecast, &reference[k..]);
+        let c = condensed.step(&input).unwrap();
+        let r = riccati.step(&input).unwrap();
+        assert_same("LV nonconvex", k, &c, &r);
+        solved += usize::from(c.1.status == Status::Solved);
+        x = lv.step(&x, &c.0, &SVector::zeros()).unwrap();
+    }
+    assert!(solved >= steps * 4 / 5, "{solved} of {steps} solved");
 }

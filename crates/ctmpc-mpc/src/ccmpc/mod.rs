@@ -1,5 +1,6 @@
 //! The contraction-constrained economic MPC (eqs. EMPCini, cc_predH, EMPCu): single
-//! shooting in `u`, SQP with nested geodesic solves, dense interior-point QPs.
+//! shooting in `u`, SQP with nested geodesic solves, interior-point QPs (lifted with a
+//! Riccati recursion, or condensed and dense).
 //!
 //! One file per stage of the algorithm: [`workspace`](self) (the storage allocated once),
 //! `warm_start` (initial guesses), `derivatives` (energies, sensitivities, gradients,
@@ -45,8 +46,9 @@ use workspace::Workspace;
 /// (each warm-starts from its own previous geodesic; they are rotated with the shift of
 /// the warm start), one for `E_0`, one for the contracting feedback and one for the cold
 /// verification; the predicted states, inputs, energies and their gradients, the
-/// rollout sensitivities `dx_i/du` (`(N+1) n_x x N n_u`), the Jacobians, the Hessian and
-/// the QP data and scratch. [`CcMpc::step`] does not touch the heap (unless a step falls
+/// rollout sensitivities `dx_i/du` (`(N+1) n_x x N n_u`), the Jacobians, the condensed
+/// Hessian (condensed QP only) and the QP data and scratch (stage matrices for the
+/// Riccati QP). [`CcMpc::step`] does not touch the heap (unless a step falls
 /// back because of an error, whose cause is kept: [`Controller::fallback_cause`]).
 pub struct CcMpc<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> {
     plant: Pl,

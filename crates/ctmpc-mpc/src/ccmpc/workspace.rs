@@ -154,14 +154,14 @@ impl<const N: usize, const M: usize> Subproblem<N, M> {
 }
 
 impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
-    /// Storage for horizon `h` and the QP `formulation` (resolved for `h M` variables;
-    /// the only allocation of the controller's workspace).
+    /// Storage for horizon `h` and the QP `formulation` (the only allocation of the
+    /// controller's workspace).
     pub(super) fn new(h: usize, formulation: QpFormulation) -> Self {
         let n = h * M;
         let rows = h + h * N;
-        let (qp, dense) = match formulation.resolve(n) {
+        let (qp, dense) = match formulation {
             QpFormulation::Riccati => (Subproblem::Riccati(RiccatiQp::new(h)), 0),
-            _ => (Subproblem::Condensed(DenseQp::new(n, rows)), n * n),
+            QpFormulation::Condensed => (Subproblem::Condensed(DenseQp::new(n, rows)), n * n),
         };
         Self {
             horizon: h,

@@ -91,6 +91,8 @@ pub(crate) struct RiccatiQp<const N: usize, const M: usize> {
     row_scale: Vec<f64>,
     rls: Vec<f64>,
     rus: Vec<f64>,
+    // The rows with a finite side after scaling (the others never move: t = 1, y = 0).
+    active: Vec<usize>,
     // Condensed vectors (length N_h M): gradient, H p, A^T w, dual residual.
     g_cond: Vec<f64>,
     hp: Vec<f64>,
@@ -171,6 +173,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
             row_scale: vec![1.0; m],
             rls: vm(),
             rus: vm(),
+            active: Vec::with_capacity(m),
             g_cond: vn(),
             hp: vn(),
             atw: vn(),
@@ -420,9 +423,29 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                 &mut sides,
             );
         }
+        // Rows: every one starts inactive (t = 1, y = 0, no direction); those with a
+        // finite side are listed in `active` and initialised from the row values.
+        self.active.clear();
+        for r in 0..m {
+            if self.rls[r].is_finite() || self.rus[r].is_finite() {
+                self.active.push(r);
+            }
+            self.t_lo[r] = 1.0;
+            self.t_hi[r] = 1.0;
+            self.y_lo[r] = 0.0;
+            self.y_hi[r] = 0.0;
+            self.rr_lo[r] = 0.0;
+            self.rr_hi[r] = 0.0;
+            self.dt_lo[r] = 0.0;
+            self.dt_hi[r] = 0.0;
+            self.dy_lo[r] = 0.0;
+            self.dy_hi[r] = 0.0;
+            self.dr[r] = 0.0;
+            self.br[r] = 0.0;
+        }
         self.rollout_p();
         row_values(&self.gs, &self.row_scale, &self.dx, &mut self.av);
-        for r in 0..m {
+        for &r in &self.active {
             let v = self.av[r];
             init_side(
                 self.rls[r].is_finite(),
@@ -474,7 +497,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                 prim = prim.max(self.rb_lo[j].abs()).max(self.rb_hi[j].abs());
                 comp += self.s_lo[j] * self.z_lo[j] + self.s_hi[j] * self.z_hi[j];
             }
-            for r in 0..m {
+            for &r in &self.active {
                 let v = self.av[r];
                 self.rr_lo[r] =
                     side_residual(self.rls[r].is_finite(), v - self.rls[r] - self.t_lo[r]);
@@ -510,7 +533,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                     diag_max = diag_max.max((self.r_uu[i][(c, c)] + self.db[i * M + c]).abs());
                 }
             }
-            for r in 0..m {
+            for &r in &self.active {
                 self.dr[r] = self.y_lo[r] / self.t_lo[r] + self.y_hi[r] / self.t_hi[r];
             }
             let mut factored = self.factor(true, settings.regularisation);
@@ -531,7 +554,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                 self.rc_blo[j] = self.s_lo[j] * self.z_lo[j];
                 self.rc_bhi[j] = self.s_hi[j] * self.z_hi[j];
             }
-            for r in 0..m {
+            for &r in &self.active {
                 self.rc_rlo[r] = self.t_lo[r] * self.y_lo[r];
                 self.rc_rhi[r] = self.t_hi[r] * self.y_hi[r];
             }
@@ -544,7 +567,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                 comp_aff += (self.s_hi[j] + alpha_aff * self.ds_hi[j])
                     * (self.z_hi[j] + alpha_aff * self.dz_hi[j]);
             }
-            for r in 0..m {
+            for &r in &self.active {
                 comp_aff += (self.t_lo[r] + alpha_aff * self.dt_lo[r])
                     * (self.y_lo[r] + alpha_aff * self.dy_lo[r]);
                 comp_aff += (self.t_hi[r] + alpha_aff * self.dt_hi[r])
@@ -564,7 +587,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                     self.s_hi[j] * self.z_hi[j] + self.ds_hi[j] * self.dz_hi[j] - target,
                 );
             }
-            for r in 0..m {
+            for &r in &self.active {
                 self.rc_rlo[r] = corrector(
                     self.rls[r].is_finite(),
                     self.t_lo[r] * self.y_lo[r] + self.dt_lo[r] * self.dy_lo[r] - target,
@@ -587,7 +610,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                     self.z_hi[j] += alpha * self.dz_hi[j];
                 }
             }
-            for r in 0..m {
+            for &r in &self.active {
                 if self.rls[r].is_finite() {
                     self.t_lo[r] += alpha * self.dt_lo[r];
                     self.y_lo[r] += alpha * self.dy_lo[r];
@@ -645,8 +668,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
     fn direction(&mut self) {
         let h = self.horizon;
         let n = h * M;
-        let m = self.rl.len();
-        for r in 0..m {
+        for &r in &self.active {
             let mut b = 0.0;
             if self.rls[r].is_finite() {
                 b += (self.rc_rlo[r] + self.y_lo[r] * self.rr_lo[r]) / self.t_lo[r];
@@ -701,7 +723,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
             }
         }
         row_values(&self.gs, &self.row_scale, &self.ddx, &mut self.adv);
-        for r in 0..m {
+        for &r in &self.active {
             if self.rls[r].is_finite() {
                 self.dt_lo[r] = self.adv[r] + self.rr_lo[r];
                 self.dy_lo[r] = -(self.rc_rlo[r] + self.y_lo[r] * self.dt_lo[r]) / self.t_lo[r];
@@ -733,7 +755,7 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
             limit(self.s_hi[j], self.ds_hi[j]);
             limit(self.z_hi[j], self.dz_hi[j]);
         }
-        for r in 0..self.rl.len() {
+        for &r in &self.active {
             limit(self.t_lo[r], self.dt_lo[r]);
             limit(self.y_lo[r], self.dy_lo[r]);
             limit(self.t_hi[r], self.dt_hi[r]);
