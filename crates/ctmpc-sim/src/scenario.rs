@@ -29,7 +29,8 @@
 //! # tolerance = 1e-6               # (kkt_tolerance), max_iterations, time_budget, ...
 //! # saturate = true                # the feedback baseline saturates to U
 //! # [controller.sqp]               # SqpSettings (armijo, max_backtracks, ...)
-//! # [controller.qp]                # QpSettings (tolerance, max_iterations, ...)
+//! # [controller.qp]                # QpSettings (tolerance, max_iterations, formulation =
+//! #                                #   "riccati" (default) | "condensed", ...)
 //! # [controller.geodesic]          # the controllers' geodesic solver (GeodesicSettings)
 //! # degree = 10
 //!

@@ -507,7 +507,7 @@ fn controller_table_maps_onto_mpc_settings() {
 
     let tuned = paper_text().replace(
         "tolerance = 1e-6\n",
-        "tolerance = 1e-7\ne0_floor = 1e-9\n\n[controller.sqp]\narmijo = 0.2\nstall_count = 5\n\n[controller.qp]\ntolerance = 1e-9\n",
+        "tolerance = 1e-7\ne0_floor = 1e-9\n\n[controller.sqp]\narmijo = 0.2\nstall_count = 5\n\n[controller.qp]\ntolerance = 1e-9\nformulation = \"condensed\"\n",
     );
     let s = parse(&tuned).unwrap();
     let m = s.controller.mpc_settings(ControllerKind::Ccmpc);
@@ -517,6 +517,7 @@ fn controller_table_maps_onto_mpc_settings() {
     assert_eq!(m.sqp.stall_count, 5);
     assert_eq!(m.qp.tolerance, 1e-9);
     assert_eq!(m.qp.max_iterations, 60);
+    assert_eq!(m.qp.formulation, ctmpc_mpc::QpFormulation::Condensed);
 
     for (table, key) in [
         ("[controller.sqp]\narmijo = 0.7\n", "controller.sqp.armijo"),

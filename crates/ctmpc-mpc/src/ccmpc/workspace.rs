@@ -90,9 +90,9 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
 /// either way.
 pub(super) enum Subproblem<const N: usize, const M: usize> {
     /// Dense in the `N_h M` inputs (the Hessian formed through the sensitivities).
-    Condensed(DenseQp),
+    Condensed(Box<DenseQp>),
     /// Lifted stage by stage, Riccati recursion.
-    Riccati(RiccatiQp<N, M>),
+    Riccati(Box<RiccatiQp<N, M>>),
 }
 
 impl<const N: usize, const M: usize> Subproblem<N, M> {
@@ -108,7 +108,7 @@ impl<const N: usize, const M: usize> Subproblem<N, M> {
     pub(super) fn lifted(&mut self) -> Option<&mut RiccatiQp<N, M>> {
         match self {
             Self::Condensed(_) => None,
-            Self::Riccati(qp) => Some(qp),
+            Self::Riccati(qp) => Some(qp.as_mut()),
         }
     }
 
@@ -160,8 +160,11 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
         let n = h * M;
         let rows = h + h * N;
         let (qp, dense) = match formulation {
-            QpFormulation::Riccati => (Subproblem::Riccati(RiccatiQp::new(h)), 0),
-            QpFormulation::Condensed => (Subproblem::Condensed(DenseQp::new(n, rows)), n * n),
+            QpFormulation::Riccati => (Subproblem::Riccati(Box::new(RiccatiQp::new(h))), 0),
+            QpFormulation::Condensed => (
+                Subproblem::Condensed(Box::new(DenseQp::new(n, rows))),
+                n * n,
+            ),
         };
         Self {
             horizon: h,
