@@ -50,7 +50,7 @@
 //! ([`QpSettings::formulation`]): lifted in `(dx_i, du_i)` with a Riccati recursion per
 //! interior-point iteration (the default, `O(N (n_x + n_u)^3)`, linear in the horizon), or
 //! condensed in `u` with the Hessian formed through the sensitivities and a dense
-//! Cholesky factor (`O((N n_u)^3)`, as fast at the paper's `N n_u = 5` and 9x slower on
+//! Cholesky factor (`O((N n_u)^3)`, as fast at the paper's `N n_u = 5` and 8x slower on
 //! the quadruple tank at `N = 40`). Both run the same iteration and give the same closed
 //! loops (inputs equal to `1e-9`).
 //! The Hessian uses the Gauss-Newton model of each energy, `2 M(x)` in `x` (exact for a

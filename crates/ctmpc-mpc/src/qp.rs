@@ -188,8 +188,8 @@ pub enum QpFormulation {
     /// Lifted in `(dx_i, du_i)` with the linearised dynamics as equality constraints; each
     /// interior-point iteration factorises the Newton system by a Riccati recursion,
     /// `O(N_h (N + M)^3)`, on fixed-size stage matrices. The default: as fast as the
-    /// condensed QP at the paper's `N_h M = 5` and faster beyond (1.7x on the quadruple
-    /// tank at `N_h = 10`, 9x at `N_h = 40`).
+    /// condensed QP at the paper's `N_h M = 5` and faster beyond (a step of the CCMPC on
+    /// the quadruple tank 1.6-1.7x faster at `N_h = 10`, 8x at `N_h = 40`).
     #[default]
     Riccati,
 }

@@ -20,7 +20,7 @@
 //!
 //! ```text
 //! row norms |S_{i+1}^T v| from the Gram recursion G_{i+1} = A_i G_i A_i^T + B_i B_i^T
-//! residual  r_d = H p + g + z + A^T y  by one adjoint (costate) sweep, O(N_h (N^2 + N M))
+//! residual  r_d = H p + g + z + A^T y  by adjoint (costate) sweeps, O(N_h (N^2 + N M))
 //! Newton    K = H + diag(z/s) + A^T diag(y/t) A: the barrier weights of the bounds go on
 //!           the diagonal of R_i, those of the box rows on the diagonal of Q_{i+1}, the
 //!           general row adds the rank-one term (y/t) g_i g_i^T to Q_{i+1}; then
@@ -30,6 +30,11 @@
 //!   solve (twice per iteration, predictor and corrector): backward p_v, k_i, forward
 //!     du_i = K_i dx_i + k_i, dx_{i+1} = A_i dx_i + B_i du_i
 //! ```
+//!
+//! One deliberate difference: the scale of the relative dual tolerance takes the largest
+//! entry of `A^T (y_hi - y_lo)` where the dense solver takes the largest single term
+//! `|a_rj (y_hi - y_lo)_r|` (that would need the condensed rows); on the test instances the
+//! two stop at the same iteration.
 //!
 //! `O(N_h (N + M)^3)` per iteration instead of `O((N_h M)^3)`, on fixed-size matrices with
 //! no allocation after [`RiccatiQp::new`]. `K` is positive definite exactly when every
@@ -1103,8 +1108,8 @@ mod tests {
     }
 
     /// The Riccati interior point and the dense one agree on random instances of every
-    /// kind: status, step and every multiplier to 1e-8 (relative to their size), and
-    /// their iteration counts are close (the same iteration on the same QP).
+    /// kind: status, step and every multiplier to 1e-8 (relative to their size), and the
+    /// same iteration count (the same iteration on the same QP).
     #[test]
     fn agrees_with_the_condensed_solver() {
         let settings = QpSettings::default();
@@ -1128,7 +1133,7 @@ mod tests {
                 let what = format!("{kind:?} trial {trial} (h = {h})");
                 assert_eq!(ds, QpStatus::Solved, "{what}: dense");
                 assert_eq!(rs, QpStatus::Solved, "{what}: riccati");
-                assert!(dit.abs_diff(rit) <= 2, "{what}: iterations {dit} vs {rit}");
+                assert_eq!(dit, rit, "{what}: iterations");
                 let scale = 1.0 + norm_inf(&dense.p);
                 let dp = max_diff(&qp.p, &dense.p);
                 assert!(dp <= 1e-8 * scale, "{what}: p differs by {dp:e}");
