@@ -12,6 +12,7 @@ use crate::MetricError;
 /// Evaluation of values, gradients and Hessians works on the fly from the exponents and
 /// does not allocate.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Monomials {
     n_states: usize,
     vars: Vec<usize>,
@@ -35,8 +36,16 @@ impl Monomials {
                 "basis variables {vars:?} must be distinct state indices below {n_states}"
             )));
         }
+        if basis_len(sorted.len(), degree).is_none() {
+            return Err(MetricError::InvalidSettings(format!(
+                "a basis of degree {degree} in {} variables has more than {MAX_BASIS_LEN} functions; lower the degree",
+                sorted.len()
+            )));
+        }
         let mut exponents = Vec::new();
-        for total in 0..=degree {
+        // Without variables only the constant exists, whatever the degree.
+        let top = if sorted.is_empty() { 0 } else { degree };
+        for total in 0..=top {
             let mut current = vec![0u32; sorted.len()];
             push_compositions(total, 0, &mut current, &mut exponents);
         }
@@ -246,6 +255,25 @@ impl Monomials {
     pub fn is_consistent(&self) -> bool {
         Monomials::new(self.n_states, &self.vars, self.degree).is_ok_and(|b| b == *self)
     }
+}
+
+/// The most functions a basis may have (far beyond what an SDP can handle; the bound keeps
+/// a hand-edited degree from allocating without limit).
+pub const MAX_BASIS_LEN: usize = 10_000;
+
+/// `binomial(vars + degree, vars)`, the number of monomials of total degree `<= degree` in
+/// `vars` variables, or `None` beyond [`MAX_BASIS_LEN`].
+fn basis_len(vars: usize, degree: u32) -> Option<usize> {
+    let d = degree as usize;
+    let mut len: usize = 1;
+    for i in 1..=vars {
+        // len * (d + i) / i stays an integer: it is binomial(d + i, i).
+        len = len.checked_mul(d.checked_add(i)?)? / i;
+        if len > MAX_BASIS_LEN {
+            return None;
+        }
+    }
+    (len <= MAX_BASIS_LEN).then_some(len)
 }
 
 /// `x[i]`, or NaN when `x` is too short.

@@ -118,6 +118,27 @@ pub enum MetricError {
         /// What is missing or inconsistent.
         reason: String,
     },
+    /// A metric file's `w_lo` or `w_hi` that its `W` does not bear out: checked on load by
+    /// interval branch and bound over the whole domain, never trusted (they bound the
+    /// Riemannian distance in the theory checks, `m_hi = 1 / w_lo`, `m_lo = 1 / w_hi`).
+    #[error("the metric file's `{key}` = {claimed:e} {verdict}; re-run `ctmpc synthesize` (its proof writes bounds that W bears out), or set `{key}` to what W gives")]
+    BoundClaim {
+        /// `"w_lo"` or `"w_hi"`.
+        key: &'static str,
+        /// The value in the file.
+        claimed: f64,
+        /// What the check found.
+        verdict: BoundVerdict,
+    },
+    /// A value in a metric file that cannot be right (a swapped domain, a negative
+    /// `alpha`, another plant's dimensions).
+    #[error("the metric file's `{key}` {reason}")]
+    FileValue {
+        /// The key, as a dotted path (`domain.lo[1]`).
+        key: String,
+        /// What is wrong and what to change.
+        reason: String,
+    },
     /// clarabel rejected the problem data or its settings.
     #[error("clarabel could not set up the SDP: {0}")]
     Solver(String),
@@ -135,4 +156,54 @@ pub enum MetricError {
     /// An error from the plant layer.
     #[error(transparent)]
     Model(#[from] ModelError),
+}
+
+/// What the check of a claimed bound of `W` found ([`MetricError::BoundClaim`]).
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum BoundVerdict {
+    /// The claim is false: at `point`, `W` has an eigenvalue beyond it (floating point, at a
+    /// cell centre of the interval search).
+    False {
+        /// The state.
+        point: Vec<f64>,
+        /// The eigenvalue of `W(point)` beyond the claim (NaN when `W(point)` is not
+        /// finite).
+        eigenvalue: f64,
+    },
+    /// The claim holds but is looser than `W` by more than `factor`: the bound `proven`
+    /// (`factor` times tighter) is proven on the whole domain, so the checks the claim
+    /// feeds would be vacuous.
+    Vacuous {
+        /// The tighter bound that is proven.
+        proven: f64,
+        /// How much tighter.
+        factor: f64,
+    },
+    /// Neither proven nor refuted within the check's budget.
+    Unproven {
+        /// Why.
+        reason: String,
+    },
+}
+
+impl std::fmt::Display for BoundVerdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BoundVerdict::False { point, eigenvalue } if eigenvalue.is_finite() => write!(
+                f,
+                "is false: W(x) at x = {point:?} has the eigenvalue {eigenvalue:e}, beyond it"
+            ),
+            BoundVerdict::False { point, .. } => {
+                write!(f, "cannot hold: W(x) at x = {point:?} is not finite")
+            }
+            BoundVerdict::Vacuous { proven, factor } => write!(
+                f,
+                "is true but vacuous: even {proven:e} ({factor} times tighter) is proven on the whole domain, so the bound checks it feeds would say nothing"
+            ),
+            BoundVerdict::Unproven { reason } => {
+                write!(f, "cannot be proven on the domain ({reason})")
+            }
+        }
+    }
 }

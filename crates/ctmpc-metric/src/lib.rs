@@ -101,8 +101,8 @@ mod verify;
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests;
 
-pub use basis::Monomials;
-pub use error::MetricError;
+pub use basis::{Monomials, MAX_BASIS_LEN};
+pub use error::{BoundVerdict, MetricError};
 pub use field::{ConstantMetric, ContractionMetric, MetricBounds, RiemannianMetric};
 pub use grid::{random_points, tensor_grid, Sample};
 pub use metric::{Metric, METRIC_FORMAT_VERSION};

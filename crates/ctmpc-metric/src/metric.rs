@@ -158,16 +158,28 @@ impl<const N: usize, const M: usize> Metric<N, M> {
     }
 
     /// A metric from JSON **without requiring a proof** (named so that nobody takes the
-    /// result for proven): format version, dimensions, coefficient counts, `beta`, bounds,
-    /// a symmetric `W`, and `W` positive definite with `w_lo <= lambda(W) <= w_hi` on a
-    /// 16-point-per-axis grid of the domain (a sample, not a proof).
+    /// result for proven). Everything in the file is checked, nothing is trusted:
+    /// - the dimensions: `W` over `N` states (`w.basis.n_states`, `w.coeffs`), `L` with `M`
+    ///   rows (`l.coeffs`), before the numbers are read;
+    /// - the format version, the domain finite and ordered (`domain.lo[i] <= domain.hi[i]`),
+    ///   consistent bases, finite coefficients, `beta`, `alpha` positive or absent, a
+    ///   symmetric `W`, `W` positive definite on a 16-point-per-axis grid of the domain;
+    /// - the bounds `w_lo`, `w_hi`: **proven** against `W` on the whole domain by the
+    ///   proof's interval branch and bound (every rounding accounted for, so a narrow dip of
+    ///   `W` between sample points cannot fool it), to a relative `1e-9`, and refused when
+    ///   false, not provable, or looser than `W` by more than a factor 2 (`w_lo = 5e-324`
+    ///   would make the bound checks that use `m_hi = 1 / w_lo` vacuous).
     ///
     /// # Errors
-    /// [`MetricError::Json`] for malformed JSON, [`MetricError::FormatVersion`] for another
-    /// format version, [`MetricError::NotPositiveDefinite`] for `W` not positive definite at
-    /// a grid point, [`MetricError::InvalidSettings`] for an asymmetric `W` or bounds that
-    /// the grid contradicts, and the errors of [`Metric::new`] / [`PolyMatrix::new`].
+    /// [`MetricError::Json`] for malformed JSON or unknown keys,
+    /// [`MetricError::FileValue`] for another plant's dimensions, a swapped or non-finite
+    /// domain, a non-positive `alpha`, [`MetricError::FormatVersion`] for another format
+    /// version, [`MetricError::NotPositiveDefinite`] for `W` not positive definite at a
+    /// grid point, [`MetricError::BoundClaim`] for `w_lo`/`w_hi` that `W` does not bear
+    /// out, [`MetricError::InvalidSettings`] for an inconsistent basis or an asymmetric
+    /// `W`, and the errors of [`Metric::new`] / [`PolyMatrix::new`].
     pub fn from_json_unproven(json: &str) -> Result<Self, MetricError> {
+        check_dimensions::<N, M>(json)?;
         let m: Self = serde_json::from_str(json)?;
         if m.version != METRIC_FORMAT_VERSION {
             return Err(MetricError::FormatVersion {
@@ -175,11 +187,30 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 expected: METRIC_FORMAT_VERSION,
             });
         }
+        // The domain finite and ordered (deserialisation does not go through BoxSet::new).
+        for i in 0..N {
+            let (lo, hi) = (m.domain.lo()[i], m.domain.hi()[i]);
+            if !(lo.is_finite() && hi.is_finite()) {
+                return Err(MetricError::FileValue {
+                    key: format!("domain (component {i})"),
+                    reason: format!("[{lo}, {hi}] is not finite; re-run `ctmpc synthesize`"),
+                });
+            }
+            if lo > hi {
+                return Err(MetricError::FileValue {
+                    key: format!("domain.lo[{i}]"),
+                    reason: format!(
+                        "= {lo} exceeds `domain.hi[{i}]` = {hi}: the lower corner of the domain must not exceed the upper one (swapped bounds?); swap them back or re-run `ctmpc synthesize`"
+                    ),
+                });
+            }
+        }
         // Re-validate the parts (a hand-edited file may be inconsistent).
         for (what, b) in [("W", m.w.basis()), ("L", m.l.basis())] {
             if !b.is_consistent() {
                 return Err(MetricError::InvalidSettings(format!(
-                    "the basis of {what} in the metric file is inconsistent (exponents do not match vars and degree); re-run the synthesis"
+                    "the basis of {what} in the metric file is inconsistent (exponents do not match n_states, vars and degree, or it has more than {} functions); re-run the synthesis",
+                    crate::basis::MAX_BASIS_LEN
                 )));
             }
         }
@@ -188,9 +219,12 @@ impl<const N: usize, const M: usize> Metric<N, M> {
         Metric::new(w, l, m.beta, m.domain, m.w_lo, m.w_hi)?;
         if let Some(a) = m.alpha {
             if !(a.is_finite() && a > 0.0) {
-                return Err(MetricError::InvalidSettings(format!(
-                    "the metric file's alpha = {a} must be finite and positive (or absent)"
-                )));
+                return Err(MetricError::FileValue {
+                    key: "alpha".into(),
+                    reason: format!(
+                        "= {a}: an L2 gain must be finite and positive; remove the value (null) or re-run `ctmpc synthesize`"
+                    ),
+                });
             }
         }
         if !m.w.is_symmetric() {
@@ -198,30 +232,91 @@ impl<const N: usize, const M: usize> Metric<N, M> {
                 "the metric file's W coefficients are not symmetric; re-run the synthesis".into(),
             ));
         }
-        // The domain finite and ordered (deserialisation does not go through BoxSet::new).
-        BoxSet::new("the metric file's domain", *m.domain.lo(), *m.domain.hi())?;
-        // W on a grid of the domain: positive definite and within the file's bounds.
+        // W positive definite on a grid of the domain (a clear message for a negated or
+        // indefinite W; the bounds below are then proven on the whole domain).
         let grid = crate::tensor_grid(&m.domain, 16)?;
         for x in &grid {
-            let (lo, hi) = crate::verify::eig_range(&m.w.eval(x.as_slice()));
+            let (lo, _) = crate::verify::eig_range(&m.w.eval(x.as_slice()));
             if lo.is_nan() || lo <= 0.0 {
                 return Err(MetricError::NotPositiveDefinite {
                     point: x.iter().copied().collect(),
                     domain: format!("{:?}", m.domain),
                 });
             }
-            let tol = 1e-9 * hi.abs();
-            if lo < m.w_lo - tol || hi > m.w_hi + tol {
-                return Err(MetricError::InvalidSettings(format!(
-                    "the metric file claims w_lo = {}, w_hi = {} but W at {:?} has eigenvalues in [{lo}, {hi}]; re-run the synthesis",
-                    m.w_lo,
-                    m.w_hi,
-                    x.as_slice()
-                )));
-            }
         }
+        crate::proof::check_w_claims(&m)?;
         Ok(m)
     }
+}
+
+/// The dimensions a metric file is for, read before its numbers: another plant's file is
+/// refused with the key and the dimensions, not with a serde message about array lengths.
+fn check_dimensions<const N: usize, const M: usize>(json: &str) -> Result<(), MetricError> {
+    use serde::de::IgnoredAny;
+    #[derive(Deserialize)]
+    struct Basis {
+        n_states: Option<usize>,
+    }
+    #[derive(Deserialize)]
+    struct Poly {
+        basis: Option<Basis>,
+        coeffs: Option<Vec<Vec<IgnoredAny>>>,
+    }
+    #[derive(Deserialize)]
+    struct Header {
+        w: Option<Poly>,
+        l: Option<Poly>,
+    }
+    // Malformed files are left to the full parse, which says where.
+    let Ok(h) = serde_json::from_str::<Header>(json) else {
+        return Ok(());
+    };
+    let advice = "use a metric synthesised for this plant (`ctmpc synthesize` with its scenario)";
+    let wrong = |key: &str, reason: String| {
+        Err(MetricError::FileValue {
+            key: key.into(),
+            reason: format!("{reason}; {advice}"),
+        })
+    };
+    for (key, p) in [("w", &h.w), ("l", &h.l)] {
+        if let Some(n) = p
+            .as_ref()
+            .and_then(|p| p.basis.as_ref())
+            .and_then(|b| b.n_states)
+        {
+            if n != N {
+                return wrong(
+                    &format!("{key}.basis.n_states"),
+                    format!("= {n}: the file is for a plant with {n} states, this plant has {N}"),
+                );
+            }
+        }
+    }
+    let len = |p: &Option<Poly>| {
+        p.as_ref()
+            .and_then(|p| p.coeffs.as_ref())
+            .and_then(|c| c.iter().map(Vec::len).find(|&l| l != 0))
+    };
+    if let Some(k) = len(&h.w).filter(|&k| k != N * N) {
+        return wrong(
+            "w.coeffs",
+            format!(
+                "has matrices of {k} entries; W of a plant with {N} states has {}",
+                N * N
+            ),
+        );
+    }
+    if let Some(k) = len(&h.l).filter(|&k| k != M * N) {
+        return wrong(
+            "l.coeffs",
+            format!(
+                "has matrices of {k} entries (a plant with {} inputs); L of this plant ({M} inputs, {N} states) has {}",
+                k / N.max(1),
+                M * N
+            ),
+        );
+    }
+    Ok(())
 }
 
 impl<const N: usize, const M: usize> RiemannianMetric<N> for Metric<N, M> {

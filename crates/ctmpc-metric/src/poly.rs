@@ -10,6 +10,7 @@ use crate::{MetricError, Monomials};
 /// basis. Evaluation of the value and of first and second partial derivatives does not
 /// allocate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PolyMatrix<const R: usize, const C: usize> {
     basis: Monomials,
     coeffs: Vec<SMatrix<f64, R, C>>,

@@ -34,6 +34,12 @@ pub(crate) enum Form {
         /// The shift.
         shift: f64,
     },
+    /// `W(x) - shift I` (`N x N`): a positive lower bound of its smallest eigenvalue proves
+    /// `lambda_min(W) > shift` (the check of a metric file's claimed `w_lo`).
+    WAbove {
+        /// The shift.
+        shift: f64,
+    },
 }
 
 impl Form {
@@ -42,7 +48,7 @@ impl Form {
         match self {
             Form::Contraction => 2 * n,
             Form::L2 { .. } => 3 * n + p,
-            Form::WLower | Form::WUpper { .. } => n,
+            Form::WLower | Form::WUpper { .. } | Form::WAbove { .. } => n,
         }
     }
 }
@@ -104,6 +110,14 @@ impl<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                     for j in i..N {
                         let v = -wx[(i, j)];
                         set(i, j, if i == j { v + shift } else { v });
+                    }
+                }
+            }
+            Form::WAbove { shift } => {
+                for i in 0..N {
+                    for j in i..N {
+                        let v = wx[(i, j)];
+                        set(i, j, if i == j { v + (-shift) } else { v });
                     }
                 }
             }

@@ -24,6 +24,7 @@
 //! over intervals and dual numbers of intervals ([`ctmpc_model::Interval`]), so its one
 //! generic implementation gives every enclosure.
 
+mod claims;
 mod enclose;
 mod psd;
 mod search;
@@ -34,6 +35,7 @@ use ctmpc_model::{BoxSet, Plant};
 use serde::{Deserialize, Serialize};
 
 use crate::{Metric, MetricError};
+pub(crate) use claims::check_w_claims;
 use enclose::{Coord, Form, LmiFunction};
 pub(crate) use search::Witness;
 use search::{oracle, search, Limits, Outcome, MAX_DIMS};
@@ -454,7 +456,9 @@ fn run_part<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     for idx in 0..N + M + P {
         let independent = match form {
             // W depends on its basis' states only.
-            Form::WLower | Form::WUpper { .. } => idx >= N || !metric.w.basis().depends_on(idx),
+            Form::WLower | Form::WUpper { .. } | Form::WAbove { .. } => {
+                idx >= N || !metric.w.basis().depends_on(idx)
+            }
             _ => f.independent_of(idx, &boxes.lo, &boxes.hi),
         };
         if independent {
