@@ -62,6 +62,7 @@ pub mod compare;
 mod distance;
 mod error;
 pub mod experiment;
+mod keys;
 pub mod output;
 pub mod plot;
 pub mod results;

@@ -474,11 +474,12 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-/// Turn a TOML error into [`SimError::Parse`] with the line of the key. For errors found
-/// inside a buffered (tagged) table, the reader only knows the table's span; when the
-/// message names the key (`unknown field `x``), the key's own line within that span is
-/// found and reported instead.
-fn parse_error(text: &str, path: &str, err: &toml::de::Error) -> SimError {
+/// Turn a TOML error at the dotted `key` into [`SimError::Parse`] with the line of the
+/// key, in the words of [`crate::keys::phrase`]. For errors found inside a buffered
+/// (tagged) table, the reader only knows the table's span; when the message names the key
+/// (`unknown field `x``), the key's own line within that span is found and reported
+/// instead.
+fn parse_error(text: &str, path: &str, key: &str, err: &toml::de::Error) -> SimError {
     let message = err.message().trim().replace('\n', "; ");
     let (mut start, end) = err.span().map_or((0, 0), |s| (s.start, s.end));
     if let Some(key) = message
@@ -501,7 +502,7 @@ fn parse_error(text: &str, path: &str, err: &toml::de::Error) -> SimError {
         path: path.to_string(),
         line,
         column,
-        message,
+        message: crate::keys::phrase(key, &message),
     }
 }
 
@@ -547,7 +548,8 @@ impl Scenario {
     /// # Errors
     /// As [`Scenario::load`].
     pub fn parse(text: &str, origin: &str, base_dir: &Path) -> Result<Self, SimError> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| parse_error(text, origin, &e))?;
+        let mut s: Scenario =
+            crate::keys::from_str(text).map_err(|(key, e)| parse_error(text, origin, &key, &e))?;
         s.base_dir = base_dir.to_path_buf();
         s.validate()?;
         Ok(s)

@@ -120,7 +120,7 @@ fn wrong_type_names_line() {
         } => {
             assert_eq!(*line, line_of(&text, "steps ="), "{err}");
             assert_eq!(*column, 9, "{err}");
-            assert!(message.contains("invalid type"), "{err}");
+            assert!(message.contains("expected a positive integer"), "{err}");
         }
         other => panic!("unexpected {other:?}"),
     }
@@ -632,5 +632,79 @@ fn unreadable_text_and_unwritable_folders_say_what_is_wrong() {
             }
         ),
         "{err}"
+    );
+}
+
+/// Type errors name the dotted key and what was expected, with the file's line (issue 14).
+#[test]
+fn type_errors_name_the_dotted_key_and_what_was_expected() {
+    for (from, to, needle, want) in [
+        (
+            "horizon = 5",
+            "horizon = \"five\"",
+            "horizon =",
+            "`controller.horizon`: expected a positive integer, got \"five\"",
+        ),
+        (
+            "horizon = 5",
+            "horizon = -3",
+            "horizon =",
+            "`controller.horizon`: expected a positive integer, got -3",
+        ),
+        (
+            "horizon = 5",
+            "horizon = 2.5",
+            "horizon =",
+            "`controller.horizon`: expected a positive integer, got 2.5",
+        ),
+        (
+            "steps = 300",
+            "steps = \"many\"",
+            "steps =",
+            "`steps`: expected a positive integer, got \"many\"",
+        ),
+        (
+            "u_max = 1.0",
+            "u_max = true",
+            "u_max",
+            "`plant.lotka_volterra.u_max`: expected a number, got true",
+        ),
+        (
+            "seed = 1",
+            "seed = \"one\"",
+            "seed =",
+            "`disturbance.seed`: expected a non-negative integer, got \"one\"",
+        ),
+        (
+            "noise_std = 0.1",
+            "noise_std = [0.1]",
+            "noise_std",
+            "`disturbance.channels[0].noise_std`: expected a number, got an array",
+        ),
+        (
+            "state = [0.99, 0.99]",
+            "state = [0.99, \"x\"]",
+            "state =",
+            "`initial.state[1]`: expected a number, got \"x\"",
+        ),
+    ] {
+        let text = paper_text().replace(from, to);
+        assert_ne!(text, paper_text(), "{from}");
+        let err = parse(&text).unwrap_err();
+        match &err {
+            SimError::Parse { line, message, .. } => {
+                assert_eq!(message, want, "{err}");
+                assert_eq!(*line, line_of(&text, needle), "{err}");
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+        assert!(err.to_string().starts_with("test.toml:"), "{err}");
+    }
+    // Errors that are not type errors keep their words and gain their table.
+    let text = paper_text().replace("horizon = 5", "horizon = 5\nhorizn = 6");
+    let msg = parse(&text).unwrap_err().to_string();
+    assert!(
+        msg.contains("`controller`: unknown field `horizn`"),
+        "{msg}"
     );
 }
