@@ -112,3 +112,16 @@ fn got_words(got: &str) -> String {
         other => other.into(),
     }
 }
+
+/// A message for a reader error without one: what stands at byte `at` of `text`.
+pub(crate) fn unexpected(text: &str, at: usize) -> String {
+    let c = text.get(at..).and_then(|t| t.chars().next());
+    match c {
+        Some(c) if c.is_control() => format!(
+            "a control character (U+{:04X}) is not allowed here; delete it",
+            u32::from(c)
+        ),
+        Some(c) => format!("`{c}` is not valid TOML here; fix or delete it"),
+        None => "the file ends where a value or key is expected; complete it".into(),
+    }
+}

@@ -498,6 +498,12 @@ fn parse_error(text: &str, path: &str, key: &str, err: &toml::de::Error) -> SimE
         }
     }
     let (line, column) = line_col(text, start);
+    // The reader has no words for some faults (a control character in a comment).
+    let message = if message.is_empty() {
+        crate::keys::unexpected(text, start)
+    } else {
+        message
+    };
     SimError::Parse {
         path: path.to_string(),
         line,

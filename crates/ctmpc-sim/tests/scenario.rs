@@ -708,3 +708,18 @@ fn type_errors_name_the_dotted_key_and_what_was_expected() {
         "{msg}"
     );
 }
+
+/// Found by the fuzzer (tests/fuzz.rs): a control character in a comment gave the reader's
+/// empty message, `fuzz.toml:5:24: ` and nothing else.
+#[test]
+fn a_control_character_is_named() {
+    let text = paper_text().replacen("# ", "# \u{1a} ", 1);
+    let err = parse(&text).unwrap_err();
+    match &err {
+        SimError::Parse { message, line, .. } => {
+            assert!(message.contains("control character (U+001A)"), "{err}");
+            assert_eq!(*line, line_of(&text, "\u{1a}"), "{err}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
