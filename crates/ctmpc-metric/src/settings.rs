@@ -4,6 +4,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::{MetricError, ProofSettings};
 
+/// The most verification points that get a local grid ([`SynthesisSettings::verify_local_points`]).
+pub(crate) const MAX_LOCAL_POINTS: usize = 10_000;
+/// The most points per axis of a local grid ([`SynthesisSettings::verify_local_per_dim`]).
+pub(crate) const MAX_LOCAL_PER_DIM: usize = 64;
+/// The most cutting-plane re-solves ([`SynthesisSettings::max_rounds`]).
+pub(crate) const MAX_ROUNDS: usize = 1_000;
+
 /// What the SDP optimises.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -244,6 +251,36 @@ impl SynthesisSettings {
         }
         if self.max_cuts_per_round == 0 {
             return bad("max_cuts_per_round must be at least 1".into());
+        }
+        // Counts that size allocations or loops: sane limits before any work (a count
+        // such as verify_random_points = 4294967296 would allocate 64 GB).
+        let max_points = crate::grid::MAX_GRID_POINTS;
+        for (name, value, limit) in [
+            ("grid_per_dim", self.grid_per_dim, max_points),
+            ("input_grid_per_dim", self.input_grid_per_dim, max_points),
+            ("verify_refinement", self.verify_refinement, max_points),
+            (
+                "verify_random_points",
+                self.verify_random_points,
+                max_points,
+            ),
+            (
+                "verify_local_points",
+                self.verify_local_points,
+                MAX_LOCAL_POINTS,
+            ),
+            (
+                "verify_local_per_dim",
+                self.verify_local_per_dim,
+                MAX_LOCAL_PER_DIM,
+            ),
+            ("extra_points", self.extra_points.len(), max_points),
+            ("max_rounds", self.max_rounds, MAX_ROUNDS),
+            ("max_cuts_per_round", self.max_cuts_per_round, max_points),
+        ] {
+            if value > limit {
+                return bad(format!("{name} = {value} must be at most {limit}"));
+            }
         }
         if !(0.0..=1.0).contains(&self.cut_fraction) {
             return bad(format!(

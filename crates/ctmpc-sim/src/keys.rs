@@ -125,3 +125,61 @@ pub(crate) fn unexpected(text: &str, at: usize) -> String {
         None => "the file ends where a value or key is expected; complete it".into(),
     }
 }
+
+/// The dotted key of the value at byte `at`, read from the text, for errors of the reader
+/// itself (`number too large to fit in target type`), which come without a serde path: the
+/// key before the last `=` on the line (inside an inline table, after the line's own key),
+/// under the last table header above (`[[...]]` headers counted for the index).
+pub(crate) fn key_at(text: &str, at: usize) -> Option<String> {
+    let at = at.min(text.len());
+    let start = text.get(..at)?.rfind('\n').map_or(0, |p| p + 1);
+    let line_end = text.get(at..)?.find('\n').map_or(text.len(), |p| at + p);
+    let line = text.get(start..line_end)?;
+    let col = at - start;
+    let ident = |s: &str| -> Option<String> {
+        let s = s.trim_end();
+        let begin = s
+            .rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.'))
+            .map_or(0, |p| p + 1);
+        let k = &s[begin..];
+        (!k.is_empty()).then(|| k.to_string())
+    };
+    let before = line.get(..col)?;
+    let eq = before.rfind('=')?;
+    let inner = ident(&before[..eq])?;
+    let first = line.find('=').and_then(|e| ident(&line[..e]));
+    let mut key = match first {
+        Some(f) if f != inner => format!("{f}.{inner}"),
+        _ => inner,
+    };
+    // The table: the last header above, with its index for an array of tables.
+    let above = &text[..start];
+    let header = above
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['));
+    if let Some(h) = header {
+        let array = h.starts_with("[[");
+        let name = h
+            .trim_start_matches('[')
+            .split(']')
+            .next()
+            .unwrap_or("")
+            .trim();
+        if !name.is_empty() {
+            let table = if array {
+                let index = above
+                    .lines()
+                    .filter(|l| l.trim() == h)
+                    .count()
+                    .saturating_sub(1);
+                format!("{name}[{index}]")
+            } else {
+                name.to_string()
+            };
+            key = format!("{table}.{key}");
+        }
+    }
+    Some(key)
+}

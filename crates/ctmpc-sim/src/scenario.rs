@@ -504,6 +504,22 @@ fn parse_error(text: &str, path: &str, key: &str, err: &toml::de::Error) -> SimE
     } else {
         message
     };
+    // Errors of the reader itself come without a serde path: read the key from the text.
+    let serde_level = [
+        "missing field",
+        "unknown field",
+        "unknown variant",
+        "duplicate",
+    ]
+    .iter()
+    .any(|p| message.starts_with(p));
+    let found;
+    let key = if key.is_empty() && !serde_level {
+        found = crate::keys::key_at(text, start).unwrap_or_default();
+        found.as_str()
+    } else {
+        key
+    };
     SimError::Parse {
         path: path.to_string(),
         line,

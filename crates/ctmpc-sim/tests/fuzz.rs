@@ -756,3 +756,104 @@ fn the_harness_reports_panics_hangs_and_silent_rejections() {
     assert!(rejected(&"  ").is_err());
     assert_eq!(rejected(&"no"), Ok(Verdict::Rejected("no".into())));
 }
+
+/// The shipped file `name` with `from` replaced by `to` (which must change it).
+fn edited(name: &str, from: &str, to: &str) -> Vec<u8> {
+    let text = std::fs::read_to_string(scenarios_dir().join(name)).unwrap();
+    let out = text.replacen(from, to, 1);
+    assert_ne!(out, text, "{from}");
+    out.into_bytes()
+}
+
+/// A case of the harness that must be refused with a message naming `key`.
+fn assert_refused(bytes: Vec<u8>, key: &str) {
+    let dir = scratch(&format!("regression-{key}"));
+    let d = dir.clone();
+    let out = guarded(CASE_LIMIT, move || scenario_case(&bytes, &d, true));
+    let _ = std::fs::remove_dir_all(&dir);
+    match out {
+        Ok(Verdict::Rejected(msg)) => assert!(msg.contains(key), "{key}: {msg}"),
+        other => panic!("{key}: {other:?}"),
+    }
+}
+
+/// Issue 14's crash cases: counts that overflowed (`steps + horizon`), allocated without
+/// limit (`Trajectory::generate` with 2^32 steps aborted the process) or panicked
+/// (`capacity overflow`) are refused at load, naming the key.
+#[test]
+fn regression_issue_14_counts_are_refused_before_any_allocation() {
+    let t0 = Instant::now();
+    for (from, to, key) in [
+        (
+            "horizon = 5",
+            "horizon = 4611686018427387904",
+            "controller.horizon",
+        ),
+        ("horizon = 5", "horizon = 4294967296", "controller.horizon"),
+        ("steps = 300", "steps = 4294967296", "steps"),
+        ("steps = 300", "steps = 18446744073709551615", "steps"),
+    ] {
+        assert_refused(edited("lotka_volterra.toml", from, to), key);
+    }
+    // The command line's --steps goes through the same validation.
+    for steps in [usize::MAX, 4_294_967_296] {
+        let opts = CommonOptions {
+            steps: Some(steps),
+            ..CommonOptions::default()
+        };
+        let err =
+            ctmpc_sim::app::load_scenario(&scenarios_dir().join("lotka_volterra.toml"), &opts)
+                .unwrap_err();
+        assert!(
+            matches!(&err, SimError::Invalid { key, .. } if key == "steps"),
+            "{steps}: {err}"
+        );
+    }
+    assert!(t0.elapsed() < Duration::from_secs(10), "{:?}", t0.elapsed());
+}
+
+/// Issue 14: `u_max = 1e308` in the offset scenario hung in the plots' tick search after 4
+/// of 12 files. With plots on, the run ends (the metric file is accepted unproven: the
+/// proof is for `u_max = 1`).
+#[test]
+fn regression_issue_14_an_unbounded_input_box_is_plotted() {
+    let bytes = String::from_utf8(edited(
+        "lotka_volterra_offset.toml",
+        "u_max = 1.0",
+        "u_max = 1e308",
+    ))
+    .unwrap()
+    .replacen("[metric]\n", "[metric]\nallow_unproven = true\n", 1)
+    .into_bytes();
+    let dir = scratch("u-max");
+    let d = dir.clone();
+    let out = guarded(CASE_LIMIT, move || scenario_case(&bytes, &d, true));
+    let files = std::fs::read_dir(dir.join("out")).map_or(0, |r| r.count());
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(out, Ok(Verdict::Ran));
+    assert!(files >= 12, "{files} files");
+}
+
+/// Counts of `[metric.synthesis]` that size allocations are refused at load (found by
+/// reading what the fuzzer cannot reach, the synthesis: `verify_random_points =
+/// 4294967296` would have allocated 64 GB of random points before the first SDP).
+#[test]
+fn regression_synthesis_counts_are_refused_at_load() {
+    for (key, value) in [
+        ("verify_random_points", "4294967296"),
+        ("verify_local_points", "18446744073709551615"),
+        ("verify_local_per_dim", "1000000"),
+        ("grid_per_dim", "4294967296"),
+        ("verify_refinement", "4611686018427387904"),
+        ("max_rounds", "1000000000"),
+        ("max_cuts_per_round", "18446744073709551615"),
+    ] {
+        let bytes = edited(
+            "lotka_volterra.toml",
+            "[metric]\nbeta = 0.1\n",
+            &format!("[metric]\nbeta = 0.1\n[metric.synthesis]\n{key} = {value}\n"),
+        );
+        assert_refused(bytes.clone(), "metric.synthesis");
+        assert_refused(bytes, key);
+    }
+}

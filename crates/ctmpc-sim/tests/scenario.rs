@@ -723,3 +723,38 @@ fn a_control_character_is_named() {
         other => panic!("unexpected {other:?}"),
     }
 }
+
+/// Integers beyond the reader's range name their key too (the reader's error has no serde
+/// path: the key is read from the text).
+#[test]
+fn out_of_range_integers_name_the_key() {
+    for (from, to, key) in [
+        ("steps = 300", "steps = 18446744073709551615", "`steps`"),
+        (
+            "horizon = 5",
+            "horizon = 99999999999999999999",
+            "`controller.horizon`",
+        ),
+        (
+            "seed = 1",
+            "seed = 18446744073709551616",
+            "`disturbance.seed`",
+        ),
+        (
+            "amplitude = 0.1",
+            "amplitude = 0.1, phase = 99999999999999999999",
+            "`disturbance.channels[0].signal.phase`",
+        ),
+    ] {
+        let text = paper_text().replacen(from, to, 1);
+        assert_ne!(text, paper_text(), "{from}");
+        let err = parse(&text).unwrap_err();
+        match &err {
+            SimError::Parse { message, line, .. } => {
+                assert!(message.starts_with(key), "{err}");
+                assert_eq!(*line, line_of(&text, to), "{err}");
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
