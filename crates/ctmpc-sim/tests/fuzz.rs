@@ -358,7 +358,7 @@ fn mutate_once(rng: &mut Rng, text: &[u8], pool: &[String], kind: usize) -> (Vec
             lines.insert(i, l.clone());
             (join(&lines), format!("insert at line {}: {l}", i + 1))
         }
-        4 | 5 | 6 => {
+        4..=6 => {
             // A number replaced (the most common mutation: most values are numbers).
             let candidates: Vec<(usize, (usize, usize))> = lines
                 .iter()
