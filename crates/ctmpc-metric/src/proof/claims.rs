@@ -21,6 +21,8 @@
 //! of the domain. The cells of the domain are those of the proof ([`super::prove`]): `W`
 //! depends on its basis' states only, the others are fixed.
 
+use std::time::{Duration, Instant};
+
 use ctmpc_model::{BoxSet, Plant, Real};
 use nalgebra::{SMatrix, SVector};
 
@@ -39,7 +41,8 @@ pub(crate) const CLAIM_LOOSENESS: f64 = 2.0;
 /// Cells per decision (a 1-D `W` of degree 4 needs about a hundred, a constant one 8).
 const CLAIM_CELLS: usize = 100_000;
 
-/// Wall-clock limit of one decision (s): a bound on the time a hostile file can cost.
+/// Wall-clock limit of all four decisions of a file (s): a bound on the time a hostile file
+/// can cost (the shipped files need about a millisecond).
 const CLAIM_SECONDS: f64 = 10.0;
 
 /// `W` alone: the proof's matrices of `W` do not evaluate the plant, so the bounds of a
@@ -87,6 +90,7 @@ fn decide<const N: usize, const M: usize>(
     metric: &Metric<N, M>,
     form: Form,
     max_cells: usize,
+    deadline: Instant,
 ) -> Result<Decision, MetricError> {
     let boxes = Boxes {
         lo: metric
@@ -108,9 +112,7 @@ fn decide<const N: usize, const M: usize>(
         target_fraction: 0.0,
         max_depth: 40,
         max_cells,
-        deadline: Some(
-            std::time::Instant::now() + std::time::Duration::from_secs_f64(CLAIM_SECONDS),
-        ),
+        deadline: Some(deadline),
         initial_per_dim: 8,
         max_counterexamples: 1,
     };
@@ -162,9 +164,11 @@ pub(crate) fn check_w_claims<const N: usize, const M: usize>(
         })
     };
     let (w_lo, w_hi) = (metric.w_lo, metric.w_hi);
+    let deadline = Instant::now() + Duration::from_secs_f64(CLAIM_SECONDS);
+    let run = |form: Form, cells: usize| decide(metric, form, cells, deadline);
     // w_lo: sound, then not vacuous.
     let shift = w_lo * (1.0 - CLAIM_ROUNDING);
-    match decide(metric, Form::WAbove { shift }, CLAIM_CELLS)? {
+    match run(Form::WAbove { shift }, CLAIM_CELLS)? {
         Decision::Proven => {}
         Decision::Refuted { point, value } => {
             return refuse(
@@ -182,7 +186,7 @@ pub(crate) fn check_w_claims<const N: usize, const M: usize>(
     }
     let loose = CLAIM_LOOSENESS * w_lo;
     if loose.is_finite() {
-        if let Decision::Proven = decide(metric, Form::WAbove { shift: loose }, CLAIM_CELLS / 5)? {
+        if let Decision::Proven = run(Form::WAbove { shift: loose }, CLAIM_CELLS / 5)? {
             return refuse(
                 "w_lo",
                 w_lo,
@@ -196,7 +200,7 @@ pub(crate) fn check_w_claims<const N: usize, const M: usize>(
     // w_hi: sound (a bound beyond f64::MAX is true), then not vacuous.
     let shift = w_hi * (1.0 + CLAIM_ROUNDING);
     if shift.is_finite() {
-        match decide(metric, Form::WUpper { shift }, CLAIM_CELLS)? {
+        match run(Form::WUpper { shift }, CLAIM_CELLS)? {
             Decision::Proven => {}
             Decision::Refuted { point, value } => {
                 return refuse(
@@ -214,7 +218,7 @@ pub(crate) fn check_w_claims<const N: usize, const M: usize>(
         }
     }
     let loose = w_hi / CLAIM_LOOSENESS;
-    if let Decision::Proven = decide(metric, Form::WUpper { shift: loose }, CLAIM_CELLS / 5)? {
+    if let Decision::Proven = run(Form::WUpper { shift: loose }, CLAIM_CELLS / 5)? {
         return refuse(
             "w_hi",
             w_hi,
