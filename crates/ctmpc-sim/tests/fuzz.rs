@@ -857,3 +857,92 @@ fn regression_synthesis_counts_are_refused_at_load() {
         assert_refused(bytes, key);
     }
 }
+
+/// The LV fixture with `edit` applied to its JSON.
+fn metric_edited(edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let text = std::fs::read_to_string(fixture(PlantKind::LotkaVolterra)).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    edit(&mut v);
+    serde_json::to_string_pretty(&v).unwrap().into_bytes()
+}
+
+/// Issue 14, "metric files are trusted": each mutated file is refused through the whole
+/// scenario path (proven or `allow_unproven`), with a message naming what is wrong.
+#[test]
+fn regression_issue_14_metric_files_are_not_trusted() {
+    use serde_json::json;
+    let qt = std::fs::read(fixture(PlantKind::QuadrupleTank)).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "w_lo = 5e-324 (vacuous checks)",
+            metric_edited(|v| {
+                v["w_lo"] = json!(5e-324);
+                v["proof"]["w_lo"] = json!(5e-324);
+            }),
+            "`w_lo` = 5e-324 is true but vacuous",
+        ),
+        (
+            "w_lo = 100 (a false claim)",
+            metric_edited(|v| {
+                v["w_lo"] = json!(100.0);
+                v["proof"]["w_lo"] = json!(100.0);
+            }),
+            "`w_lo` = 1e2 is false",
+        ),
+        (
+            "swapped domain bounds",
+            metric_edited(|v| {
+                v["domain"]["lo"][0] = json!(2.0);
+                v["domain"]["hi"][0] = json!(0.1);
+            }),
+            "`domain.lo[0]` = 2 exceeds",
+        ),
+        (
+            "negative alpha",
+            metric_edited(|v| v["alpha"] = json!(-1.0)),
+            "`alpha` = -1",
+        ),
+        (
+            "negated W",
+            metric_edited(|v| {
+                for c in v["w"]["coeffs"].as_array_mut().unwrap() {
+                    for e in c.as_array_mut().unwrap() {
+                        *e = json!(-e.as_f64().unwrap());
+                    }
+                }
+            }),
+            "not positive definite",
+        ),
+        (
+            "slightly asymmetric W",
+            metric_edited(|v| {
+                let e = v["w"]["coeffs"][0][1].as_f64().unwrap();
+                v["w"]["coeffs"][0][1] = json!(e + 1e-9);
+            }),
+            "not symmetric",
+        ),
+        (
+            "unknown key",
+            metric_edited(|v| v["w_mid"] = json!(1.0)),
+            "unknown field `w_mid`",
+        ),
+        ("another plant's file", qt, "`w.basis.n_states` = 4"),
+    ];
+    for (what, bytes, needle) in cases {
+        for allow in [false, true] {
+            let dir = scratch("metric-regression");
+            let (b, d) = (bytes.clone(), dir.clone());
+            let out = guarded(CASE_LIMIT, move || metric_case(&b, &d, allow));
+            let _ = std::fs::remove_dir_all(&dir);
+            match out {
+                Ok(Verdict::Rejected(msg)) => {
+                    assert!(
+                        msg.contains(needle),
+                        "{what} (allow_unproven = {allow}): {msg}"
+                    )
+                }
+                other => panic!("{what} (allow_unproven = {allow}): {other:?}"),
+            }
+        }
+    }
+}
