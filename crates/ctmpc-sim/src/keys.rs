@@ -138,9 +138,13 @@ pub(crate) fn key_at(text: &str, at: usize) -> Option<String> {
     let col = at - start;
     let ident = |s: &str| -> Option<String> {
         let s = s.trim_end();
+        // After the last character that cannot be in a bare key (any width: the text may
+        // hold any UTF-8).
         let begin = s
-            .rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.'))
-            .map_or(0, |p| p + 1);
+            .char_indices()
+            .rev()
+            .find(|&(_, c)| !(c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.'))
+            .map_or(0, |(p, c)| p + c.len_utf8());
         let k = &s[begin..];
         (!k.is_empty()).then(|| k.to_string())
     };

@@ -946,3 +946,33 @@ fn regression_issue_14_metric_files_are_not_trusted() {
         }
     }
 }
+
+/// The fuzzer's finds, kept as files (`tests/data/fuzz/*.toml`, named for the defect): each
+/// goes through the harness and must be refused with a message.
+/// - `control_character_in_a_comment.toml`: the reader's message was empty
+///   (`fuzz.toml:4:55: ` and nothing else).
+/// - `key_at_inside_a_utf8_char.toml`: `'\u{fffd}\u{fffd}\u{fffd}uinput = [` panicked
+///   (`start byte index 8 is not a char boundary`) in the search for the key of a reader
+///   error, which stepped one byte past a three-byte character.
+#[test]
+fn regression_fuzzer_finds() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 2, "{files:?}");
+    for file in files {
+        let bytes = std::fs::read(&file).unwrap();
+        let scratch_dir = scratch("finds");
+        let d = scratch_dir.clone();
+        let out = guarded(CASE_LIMIT, move || scenario_case(&bytes, &d, false));
+        let _ = std::fs::remove_dir_all(&scratch_dir);
+        assert!(
+            matches!(out, Ok(Verdict::Rejected(_))),
+            "{}: {out:?}",
+            file.display()
+        );
+    }
+}

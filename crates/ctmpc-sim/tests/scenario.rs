@@ -758,3 +758,23 @@ fn out_of_range_integers_name_the_key() {
         }
     }
 }
+
+/// Found by the fuzzer: a reader error on a line with multi-byte characters before its key
+/// panicked in the search for the key (a byte index inside a character).
+#[test]
+fn a_reader_error_after_wide_characters_names_its_line() {
+    let text = paper_text().replacen(
+        "input = [{ kind = \"zero\" }]",
+        "'\u{fffd}\u{fffd}\u{fffd}uinput = [\n",
+        1,
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(matches!(err, SimError::Parse { .. }), "{err}");
+    let text = paper_text().replacen(
+        "horizon = 5",
+        "h\u{e9}\u{fffd}horizon = 99999999999999999999",
+        1,
+    );
+    let err = parse(&text).unwrap_err();
+    assert!(matches!(err, SimError::Parse { .. }), "{err}");
+}
