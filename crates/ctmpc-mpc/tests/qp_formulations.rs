@@ -194,3 +194,52 @@ fn nonconvex_cost_closed_loops_coincide() {
     }
     assert!(solved >= steps * 4 / 5, "{solved} of {steps} solved");
 }
+
+/// Regression: the economic MPC without the contraction constraint (the `empc`
+/// baseline) on the paper's scenario started on the reference (`ctmpc simulate
+/// examples/scenarios/lotka_volterra.toml --controller empc`: seed 1, deterministic
+/// forecast, `N = 5`). The Riccati QP failed at steps 0 and 1 (status `QpFailed`, the
+/// step fell back) where the condensed one solved; now the closed loops coincide.
+#[test]
+fn lotka_volterra_empc_closed_loops_coincide() {
+    let metric = synthesize_lotka_volterra().unwrap();
+    let lv = LotkaVolterra::default();
+    let (steps, h) = (12, 5);
+    let reference = Trajectory::generate(
+        &lv,
+        &vector![0.99, 0.99],
+        steps + h + 1,
+        |_| SVector::zeros(),
+        |_| SVector::zeros(),
+        true,
+    )
+    .unwrap()
+    .states;
+    let realisation = Disturbance::paper(1).realise::<1>(steps + h + 1).unwrap();
+    let base = MpcSettings {
+        horizon: h,
+        contraction: false,
+        time_budget: None,
+        verify: false,
+        ..MpcSettings::default()
+    };
+    let build = |f| {
+        CcMpc::with_geodesics(lv, metric.clone(), InputEnergy, with_formulation(&base, f)).unwrap()
+    };
+    let mut condensed = build(QpFormulation::Condensed);
+    let mut riccati = build(QpFormulation::Riccati);
+    let mut forecast = Forecast::with_capacity(h);
+    let mut x = vector![0.99, 0.99];
+    for k in 0..steps {
+        ForecastModel::Deterministic
+            .forecast(k, h, &realisation, &mut forecast)
+            .unwrap();
+        let nu = realisation.actual[k];
+        let c = step(&mut condensed, k, &x, &nu, &forecast, &reference[k..]).unwrap();
+        let r = step(&mut riccati, k, &x, &nu, &forecast, &reference[k..]).unwrap();
+        assert_ne!(r.1.status, Status::QpFailed, "LV EMPC step {k}: riccati");
+        assert_ne!(c.1.status, Status::QpFailed, "LV EMPC step {k}: condensed");
+        assert_same("LV EMPC", k, &c, &r);
+        x = lv.step(&x, &c.0, &nu).unwrap();
+    }
+}

@@ -75,7 +75,8 @@ pub(crate) struct RiccatiQp<const N: usize, const M: usize> {
     pub lo: Vec<f64>,
     /// See `lo`.
     pub hi: Vec<f64>,
-    /// The general row `g_i` of stage `i` (acting on `dx_{i+1}`), `N_h` of them.
+    /// The general row `g_i` of stage `i` (acting on `dx_{i+1}`), `N_h` of them; ignored
+    /// (may be non-finite) when both its sides are infinite.
     pub row: Vec<SVector<f64, N>>,
     /// Row bounds, `N_h (1 + N)` each, in the row order above (infinite sides ignored).
     pub rl: Vec<f64>,
@@ -357,7 +358,15 @@ impl<const N: usize, const M: usize> RiccatiQp<N, M> {
                 self.rls[k] = lo;
                 self.rus[k] = hi;
                 if r == N {
-                    self.gs[i] = self.row[i];
+                    // A general row without a finite side is absent, whatever its data
+                    // (the SQP's contraction rows are NaN when the contraction is off on
+                    // the reference, `0 / 0`): zero, so that its `y = 0` terms (`g y`,
+                    // `g b`, row values) stay finite, as the dense solver drops it.
+                    self.gs[i] = if lo.is_finite() || hi.is_finite() {
+                        self.row[i]
+                    } else {
+                        SVector::zeros()
+                    };
                 }
                 if !(lo.is_finite() || hi.is_finite()) {
                     continue;
@@ -1193,6 +1202,100 @@ mod tests {
                 assert!(max_diff(&qp.p, &dense.p) < 1e-8);
             }
         }
+    }
+
+    /// Regression (the `empc` baseline on the paper's LV scenario started on the
+    /// reference): with the contraction off the SQP leaves its general rows unbounded but
+    /// with data `dE/dx / r_i = 0 / 0 = NaN`. The dense solver drops such rows; the Riccati
+    /// one multiplied them by their zero multipliers (`NaN * 0`), its first Newton step
+    /// was NaN and it returned `NumericalFailure` after one iteration. The instance is the
+    /// QP of step 0 of that closed loop (`N = 2`, `M = 1`, input energy, `N_h = 5`).
+    #[test]
+    fn unbounded_nan_rows_are_ignored() {
+        let mut qp = RiccatiQp::<2, 1>::new(5);
+        let a = [
+            [1.0011, 0.099, -0.099, 0.9991],
+            [
+                1.0011891000000002,
+                0.09891090000000001,
+                -0.0991089,
+                0.9992089,
+            ],
+            [
+                1.0012673484129901,
+                0.09883265158701,
+                -0.09922675039299003,
+                0.99932675039299,
+            ],
+            [
+                1.0013338874568307,
+                0.0987661125431693,
+                -0.09935250525762676,
+                0.9994525052576267,
+            ],
+            [
+                1.0013879613841727,
+                0.09871203861582728,
+                -0.09948503031819461,
+                0.9995850303181946,
+            ],
+        ];
+        let r_u = [
+            0.046969411711184295,
+            -0.019966683329365464,
+            -0.039733866159012234,
+            -0.0591040413322682,
+            -0.07788366846173063,
+        ];
+        let lo = [
+            -1.023484705855592,
+            -0.9900166583353173,
+            -0.9801330669204938,
+            -0.970447979333866,
+            -0.9610581657691347,
+        ];
+        let hi = [
+            0.9765152941444079,
+            1.0099833416646828,
+            1.019866933079506,
+            1.0295520206661342,
+            1.0389418342308654,
+        ];
+        for i in 0..5 {
+            qp.a[i] = SMatrix::from_column_slice(&a[i]);
+            qp.b[i] = SMatrix::from_column_slice(&[1.0, 0.0]);
+            qp.r_uu[i][(0, 0)] = 2.0;
+            qp.r_u[i][0] = r_u[i];
+            qp.row[i] = SVector::repeat(f64::NAN);
+        }
+        qp.lo.copy_from_slice(&lo);
+        qp.hi.copy_from_slice(&hi);
+        // The reference: the dense solver on the same QP (rows A = 0, all unbounded).
+        let mut dense = DenseQp::new(5, qp.rl.len());
+        for i in 0..5 {
+            dense.h[i * 5 + i] = 2.0;
+            dense.g[i] = r_u[i];
+        }
+        dense.a.iter_mut().for_each(|v| *v = f64::NAN);
+        dense.lo.copy_from_slice(&lo);
+        dense.hi.copy_from_slice(&hi);
+        let settings = QpSettings::default();
+        let (ds, dit) = dense.solve(&settings);
+        let (rs, rit) = qp.solve(&settings);
+        assert_eq!(ds, QpStatus::Solved);
+        assert_eq!(rs, QpStatus::Solved);
+        assert_eq!(dit, rit);
+        assert!(
+            max_diff(&qp.p, &dense.p) <= 1e-10,
+            "{:?} {:?}",
+            qp.p,
+            dense.p
+        );
+        // Unconstrained minimiser inside the box: p = -r_u / 2.
+        for i in 0..5 {
+            assert!((qp.p[i] + r_u[i] / 2.0).abs() <= 1e-8, "{:?}", qp.p);
+        }
+        assert!(qp.y_lo.iter().chain(&qp.y_hi).all(|y| *y == 0.0));
     }
 
     /// The Riccati test of positive definiteness of the condensed Hessian (the SQP's
