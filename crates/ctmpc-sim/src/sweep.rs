@@ -148,27 +148,11 @@ impl PlantRunner for SweepRun<'_> {
             let col = |f: &dyn Fn(&crate::RunResult<N, M, P>) -> f64| {
                 Stat::of(&results.iter().map(f).collect::<Vec<_>>())
             };
+            // Each run was checked against this band by `Prepared::run` (its
+            // `checked_band` is the band for `ccmpc_band` and 0 for `ccmpc` at band 0).
             let band_violations = results
                 .iter()
-                .map(|r| {
-                    // The banded bound, whatever the kind's own check.
-                    let beta = prepared.metric.as_ref().map_or(0.0, |m| m.beta);
-                    let bounds = prepared
-                        .metric
-                        .as_ref()
-                        .map(ctmpc_metric::RiemannianMetric::bounds);
-                    bounds.map_or(0, |b| {
-                        crate::TheoryCheck::with_band(
-                            &r.run,
-                            beta,
-                            b,
-                            None,
-                            crate::TheoryCheck::DEFAULT_ABS_TOL,
-                            band,
-                        )
-                        .distance_violations
-                    })
-                })
+                .map(|r| r.theory.map_or(0, |t| t.distance_violations))
                 .sum();
             let point = SweepPoint {
                 band,

@@ -8,7 +8,7 @@ use super::workspace::stage_of;
 use super::CcMpc;
 use crate::error::in_domain;
 use crate::linalg::cholesky_in_place;
-use crate::{MpcError, PathOracle, StageCost};
+use crate::{MpcError, PathOracle, SqpSettings, StageCost};
 
 impl<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> CcMpc<Pl, Me, C, O, N, M, P>
 where
@@ -236,17 +236,9 @@ where
             // Riccati formulation: the same policy, with the positive definiteness of the
             // condensed Hessian decided by the pivots of its Riccati recursion.
             let diag_max = qp.hessian_diag_max();
-            let mut shift = 0.0;
-            for _ in 0..self.settings.sqp.max_hessian_shifts {
-                if qp.factor_hessian(shift) {
-                    break;
-                }
-                shift = if shift == 0.0 {
-                    self.settings.sqp.hessian_shift * (1.0 + diag_max)
-                } else {
-                    shift * self.settings.sqp.hessian_shift_growth
-                };
-            }
+            let shift = shift_until(&self.settings.sqp, diag_max, |shift| {
+                qp.factor_hessian(shift)
+            });
             if shift > 0.0 {
                 for r in qp.r_uu.iter_mut() {
                     for j in 0..M {
@@ -257,25 +249,38 @@ where
             return;
         }
         let diag_max = (0..n).fold(0.0f64, |m, j| m.max(ws.hessian[j * n + j].abs()));
-        let mut shift = 0.0;
-        for _ in 0..self.settings.sqp.max_hessian_shifts {
-            ws.hessian_factor.copy_from_slice(&ws.hessian);
+        let (hessian, factor) = (&ws.hessian, &mut ws.hessian_factor);
+        let shift = shift_until(&self.settings.sqp, diag_max, |shift| {
+            factor.copy_from_slice(hessian);
             for j in 0..n {
-                ws.hessian_factor[j * n + j] += shift;
+                factor[j * n + j] += shift;
             }
-            if cholesky_in_place(&mut ws.hessian_factor, n) {
-                break;
-            }
-            shift = if shift == 0.0 {
-                self.settings.sqp.hessian_shift * (1.0 + diag_max)
-            } else {
-                shift * self.settings.sqp.hessian_shift_growth
-            };
-        }
+            cholesky_in_place(factor, n)
+        });
         if shift > 0.0 {
             for j in 0..n {
                 ws.hessian[j * n + j] += shift;
             }
         }
     }
+}
+
+/// The convexifying shift of the SQP's Hessian: 0 if `factors(0)` succeeds, else
+/// `sqp.hessian_shift (1 + diag_max)` growing by `sqp.hessian_shift_growth` until
+/// `factors(shift)` succeeds or `sqp.max_hessian_shifts` are tried (the last one tried is
+/// returned). One policy for both QP formulations; `factors` says whether the Hessian plus
+/// `shift I` is positive definite.
+fn shift_until(sqp: &SqpSettings, diag_max: f64, mut factors: impl FnMut(f64) -> bool) -> f64 {
+    let mut shift = 0.0;
+    for _ in 0..sqp.max_hessian_shifts {
+        if factors(shift) {
+            break;
+        }
+        shift = if shift == 0.0 {
+            sqp.hessian_shift * (1.0 + diag_max)
+        } else {
+            shift * sqp.hessian_shift_growth
+        };
+    }
+    shift
 }
