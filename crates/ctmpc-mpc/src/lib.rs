@@ -154,6 +154,7 @@ mod cost;
 mod error;
 mod feedforward;
 mod geodesic;
+mod keep;
 mod linalg;
 mod oracle;
 mod qp;
@@ -167,9 +168,10 @@ pub use cost::{EconomicCost, InputEnergy, ParameterForecast, Stage, StageCost, S
 pub use error::MpcError;
 pub use feedforward::feedforward;
 pub use geodesic::GeodesicOracle;
+pub use keep::KeepControl;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
 pub use qp::{QpFormulation, QpSettings};
-pub use report::{Applied, Status, StepReport};
+pub use report::{Applied, Fault, Faults, Status, StepReport};
 pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON, MIN_BETA};
 pub use step::{Controller, StepInput};
 
@@ -188,9 +190,9 @@ pub type Ccmpc<Pl, const N: usize, const M: usize, const P: usize> =
 /// [`ctmpc_metric::synthesize`] and its settings.
 pub mod prelude {
     pub use crate::{
-        Applied, CcMpc, Ccmpc, Controller, EconomicCost, FeedbackController, FeedbackOptions,
-        ForecastUse, GeodesicOracle, InputEnergy, MpcError, MpcSettings, OpenLoop,
-        ParameterForecast, Stage, StageCost, Status, StepInput, StepReport,
+        Applied, CcMpc, Ccmpc, Controller, EconomicCost, Fault, Faults, FeedbackController,
+        FeedbackOptions, ForecastUse, GeodesicOracle, InputEnergy, KeepControl, MpcError,
+        MpcSettings, OpenLoop, ParameterForecast, Stage, StageCost, Status, StepInput, StepReport,
     };
     pub use ctmpc_geodesic::GeodesicSettings;
     pub use ctmpc_metric::{
