@@ -13,7 +13,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use common::{forecast, linear_metric, linear_reference, Linear};
 use ctmpc_model::Plant;
 use ctmpc_mpc::{
-    CcMpc, GeodesicOracle, InputEnergy, MpcSettings, QpFormulation, QpSettings, Status, StepInput,
+    CcMpc, Controller, Fault, FeedbackController, FeedbackOptions, GeodesicOracle, InputEnergy,
+    KeepControl, MpcSettings, QpFormulation, QpSettings, Status, StepInput,
 };
 use nalgebra::vector;
 
@@ -91,6 +92,64 @@ fn warm_steps_of_the_linear_plant(formulation: QpFormulation) {
         x = Linear.step_unchecked(&x, &u, &nu);
     }
     assert!(solved > 25, "{formulation:?}");
+}
+
+/// The keep-control policy adds no allocation: warm steps of the wrapped CCMPC, steps
+/// with a forecast clamped into `V` and steps outside the metric's domain (the feedback
+/// at the projection) do not touch the heap after the first step.
+#[test]
+fn keep_control_does_not_allocate() {
+    let (metric, _) = linear_metric(0.3);
+    let domain = ctmpc_metric::RiemannianMetric::domain(&metric);
+    let reference = linear_reference(40);
+    let settings = MpcSettings {
+        horizon: 5,
+        time_budget: None,
+        ..MpcSettings::default()
+    };
+    let oracle = || GeodesicOracle::new(Default::default()).unwrap();
+    let mpc = CcMpc::new(Linear, metric.clone(), InputEnergy, oracle(), settings).unwrap();
+    let fallback =
+        FeedbackController::new(Linear, metric, oracle(), FeedbackOptions::default()).unwrap();
+    let mut kept = KeepControl::new(
+        mpc,
+        fallback,
+        domain,
+        Linear.input_box(),
+        Linear.exogenous_box(),
+    );
+    let v_hi = Linear.exogenous_box().hi()[0];
+    let nus: Vec<f64> = (0..40).map(|k| 0.2 * (0.3 * k as f64).sin()).collect();
+    let mut x = vector![-1.0, 2.5];
+    let mut seen = [false; 2];
+    for k in 0..30 {
+        // Every fifth forecast reaches beyond V; steps 12 and 20 measure a state outside
+        // the domain (the plant itself stays where it is).
+        let mut values = nus[k..k + 5].to_vec();
+        if k % 5 == 1 {
+            values[3] = 3.0 * v_hi;
+        }
+        let f = forecast(&values);
+        let measured = if k == 12 || k == 20 {
+            vector![9.0, -7.0]
+        } else {
+            x
+        };
+        let before = ALLOCS.load(Ordering::Relaxed);
+        COUNTING.with(|c| c.set(true));
+        let (u, rep) = kept
+            .step(&StepInput::new(k, &measured, &f, &reference[k..]))
+            .unwrap();
+        COUNTING.with(|c| c.set(false));
+        let during = ALLOCS.load(Ordering::Relaxed) - before;
+        seen[0] |= rep.faults.contains(Fault::Forecast);
+        seen[1] |= rep.faults.contains(Fault::Domain);
+        if k > 0 {
+            assert_eq!(during, 0, "step {k} allocated {during} times ({rep:?})");
+        }
+        x = Linear.step_unchecked(&x, &u, &vector![nus[k]]);
+    }
+    assert_eq!(seen, [true, true], "both faults must have been exercised");
 }
 
 /// The same at n = 4, m = 2: warm steps of the CCMPC on the quadruple-tank process (its

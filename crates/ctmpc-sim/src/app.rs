@@ -27,6 +27,9 @@ pub struct CommonOptions {
     pub allow_unproven_metric: bool,
     /// Hide progress bars.
     pub quiet: bool,
+    /// Stop each run at its first fault instead of keeping control (`--strict`: sets
+    /// `controller.strict`).
+    pub strict: bool,
     /// The command line, recorded in `summary.json` and the results page.
     pub command: String,
 }
@@ -49,6 +52,9 @@ pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimE
     }
     if opts.allow_unproven_metric {
         s.metric.allow_unproven = true;
+    }
+    if opts.strict {
+        s.controller.strict = true;
     }
     if let Some(out) = &opts.out {
         s.output.dir = out.clone();
@@ -255,6 +261,15 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
             ctmpc_model::ForecastModel::HoldLast => "hold the measurement nu_k",
         }
     );
+    if s.degraded_steps > 0 {
+        let _ = writeln!(
+            out,
+            "  degraded steps (control kept, docs/design.md): {} of {} ({})",
+            s.degraded_steps,
+            s.steps,
+            s.faults.describe()
+        );
+    }
     if !s.max_contraction_residual.is_nan() {
         let _ = writeln!(
             out,

@@ -11,9 +11,10 @@ use serde::{Deserialize, Serialize};
 use ctmpc_model::BoxSet;
 use ctmpc_mpc::{
     feedforward, CcMpc, Controller, EconomicCost, FeedbackController, FeedbackOptions,
-    GeodesicOracle, MpcSettings, OpenLoop, Stage, StageCost,
+    GeodesicOracle, KeepControl, MpcSettings, OpenLoop, Stage, StageCost,
 };
 
+use crate::inject::Injection;
 use crate::runner::PriceSeries;
 use crate::scenario::ControllerKind;
 use crate::{
@@ -248,14 +249,39 @@ where
             other => other,
         })?;
         let cost = scenario.cost::<N, M>()?;
-        Ok(Self {
+        let prepared = Self {
             scenario,
             plant,
             x0,
             reference,
             metric,
             cost,
-        })
+        };
+        prepared.injection(None)?;
+        if !prepared.scenario.faults.disturbance_beyond_v {
+            prepared.check_disturbance_in_v()?;
+        }
+        Ok(prepared)
+    }
+
+    /// The deterministic part of the disturbance must stay in the exogenous box `V` (the
+    /// metric is proven there) over the `T + N` steps a run reads; its noise cannot be
+    /// bounded and is left to the keep-control policy.
+    fn check_disturbance_in_v(&self) -> Result<(), SimError> {
+        let v = self.plant.exogenous_box();
+        let realisation = self.realise(None)?;
+        for (k, nu) in realisation.deterministic.iter().enumerate() {
+            if let Some(j) = (0..P).find(|&j| !(nu[j] >= v.lo()[j] && nu[j] <= v.hi()[j])) {
+                return Err(SimError::invalid(
+                    format!("disturbance.channels[{j}]"),
+                    format!(
+                        "the deterministic part is {} at k = {k}, outside V = [{}, {}] where the metric is proven; keep the signal inside V, widen the plant's exogenous box and re-synthesise, or set faults.disturbance_beyond_v = true to run it as a fault",
+                        nu[j], v.lo()[j], v.hi()[j]
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The economic band `rho` (`controller.band`, or `controller.band_fraction` times the
@@ -346,12 +372,46 @@ where
     }
 
     /// Build a controller of the given kind with the scenario's settings (wiring only:
-    /// every controller is the MPC layer's).
+    /// every controller is the MPC layer's), wrapped in the keep-control policy
+    /// ([`KeepControl`], with the saturated contracting feedback as its fallback) unless
+    /// `controller.strict` is set or the kind is `open_loop`.
     ///
     /// # Errors
     /// [`SimError::Unavailable`] when the kind needs a metric and there is none, or a
     /// lower layer rejects the settings.
     pub fn controller(
+        &self,
+        kind: ControllerKind,
+    ) -> Result<Box<dyn Controller<N, M, P> + Send>, SimError> {
+        let bare = self.bare_controller(kind)?;
+        if self.scenario.controller.strict || kind == ControllerKind::OpenLoop {
+            return Ok(bare);
+        }
+        // Keep control (docs/design.md): the contracting feedback with feedforward,
+        // saturated, where the controller cannot act.
+        let metric = self.metric(kind)?;
+        let c = &self.scenario.controller;
+        let fallback = FeedbackController::new(
+            self.plant.clone(),
+            metric.clone(),
+            GeodesicOracle::<N, M>::new(c.geodesic)?,
+            FeedbackOptions {
+                compensate: true,
+                saturate: true,
+                verify: c.verify,
+            },
+        )?;
+        Ok(Box::new(KeepControl::new(
+            bare,
+            fallback,
+            metric.domain,
+            self.plant.input_box(),
+            self.plant.exogenous_box(),
+        )))
+    }
+
+    /// The controller of a kind without the keep-control policy (`controller.strict`).
+    fn bare_controller(
         &self,
         kind: ControllerKind,
     ) -> Result<Box<dyn Controller<N, M, P> + Send>, SimError> {
@@ -392,6 +452,20 @@ where
                 Box::new(mpc)
             }
         })
+    }
+
+    /// The faults `[faults]` injects into a run whose disturbance seed is `seed`
+    /// (default the scenario's): the fault draws are seeded from it.
+    ///
+    /// # Errors
+    /// As [`Injection::resolve`].
+    pub fn injection(&self, seed: Option<u64>) -> Result<Injection<N, P>, SimError> {
+        let f = &self.scenario.faults;
+        Injection::resolve(
+            f.measurement.as_ref(),
+            f.forecast.as_ref(),
+            seed.unwrap_or(self.scenario.disturbance.seed),
+        )
     }
 
     /// Realise the disturbance for `T + N` steps with an optional seed override.
@@ -440,6 +514,7 @@ where
                 realisation,
                 model: self.scenario.cost.price_forecast,
             }),
+            injection: self.injection(seed)?,
         };
         let (run, theory) = match &self.metric {
             Some(metric) => {

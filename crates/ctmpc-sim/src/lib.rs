@@ -48,7 +48,7 @@
 //!     scenario: "doc", plant: &plant, x0: vector![1.2, 0.9], steps,
 //!     reference: &reference, realisation: &realisation,
 //!     forecast_model: ForecastModel::Deterministic,
-//!     prices: None,
+//!     prices: None, injection: Default::default(),
 //! };
 //! let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None)?;
 //! assert_eq!(run.steps.len(), 50);
@@ -63,6 +63,7 @@ pub mod compare;
 mod distance;
 mod error;
 pub mod experiment;
+mod inject;
 mod keys;
 pub mod output;
 pub mod plot;
@@ -91,12 +92,39 @@ pub(crate) mod nan_null {
     pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
     }
+
+    /// The same for a vector: non-finite components as `null` (a lost measurement).
+    pub(crate) mod vector {
+        use nalgebra::SVector;
+        use serde::{Deserialize, Deserializer, Serializer};
+
+        pub(crate) fn serialize<S: Serializer, const D: usize>(
+            v: &SVector<f64, D>,
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            s.collect_seq(v.iter().map(|x| x.is_finite().then_some(*x)))
+        }
+
+        pub(crate) fn deserialize<'de, De: Deserializer<'de>, const D: usize>(
+            d: De,
+        ) -> Result<SVector<f64, D>, De::Error> {
+            let v = Vec::<Option<f64>>::deserialize(d)?;
+            if v.len() != D {
+                return Err(serde::de::Error::invalid_length(
+                    v.len(),
+                    &"one value per state",
+                ));
+            }
+            Ok(SVector::from_fn(|i, _| v[i].unwrap_or(f64::NAN)))
+        }
+    }
 }
 
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
 pub use experiment::{metric_diameter, obtain_metric, MetricOrigin, Prepared, RunResult};
+pub use inject::{ForecastFaults, Injection, MeasurementFaults};
 pub use results::{ResultsFile, ScenarioResults};
 pub use runner::{simulate, Outcome, PriceSeries, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, PlantRunner, Scenario};

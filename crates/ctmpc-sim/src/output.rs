@@ -10,10 +10,11 @@ use crate::{Run, SimError};
 ///
 /// Columns: `k`, `x1..xN`, `xref1..xrefN`, `u1..uM`, `uref1..urefM`, `nu1..nuP` (actual,
 /// measured), `nu_det1..` (deterministic part), `nu_pred1..` (one-step-ahead forecast),
-/// `price` (the actual price of an economic cost, `NaN` without one), `distance`,
-/// `error_norm`, `status` (of the horizon problem), `applied` (which input), `fallback`,
-/// `iterations`, `kkt_residual`, `contraction_residual`, `step_time_s`, `state_in_box`,
-/// `input_in_box`, `note`.
+/// `y1..yN` (the state the controller was given), `price` (the actual price of an
+/// economic cost, `NaN` without one), `distance`, `error_norm`, `status` (of the horizon
+/// problem), `applied` (which input), `fallback`, `iterations`, `kkt_residual`,
+/// `contraction_residual`, `step_time_s`, `state_in_box`, `input_in_box`, `faults` (the
+/// step's faults joined by `+`, `-` for none), `note`.
 pub fn run_csv<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> String {
     let mut buf = Vec::new();
     // Writing into a Vec cannot fail.
@@ -39,12 +40,13 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
         ("nu", P),
         ("nu_det", P),
         ("nu_pred", P),
+        ("y", N),
     ] {
         for i in 1..=n {
             write!(w, ",{prefix}{i}")?;
         }
     }
-    writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,note")?;
+    writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,faults,note")?;
     for r in &run.steps {
         write!(w, "{}", r.k)?;
         let cols = r
@@ -55,7 +57,8 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
             .chain(r.reference_input.iter())
             .chain(r.disturbance.iter())
             .chain(r.deterministic.iter())
-            .chain(r.predicted.iter());
+            .chain(r.predicted.iter())
+            .chain(r.measured.iter());
         for v in cols {
             write!(w, ",{v:e}")?;
         }
@@ -66,7 +69,7 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
             .replace([',', '\n', '"'], " ");
         writeln!(
             w,
-            ",{:e},{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{}",
+            ",{:e},{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{},{}",
             r.price,
             r.distance,
             r.error_norm,
@@ -79,6 +82,7 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
             r.step_time,
             r.state_in_box,
             r.input_in_box,
+            r.faults,
             note
         )?;
     }

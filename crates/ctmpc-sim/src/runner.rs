@@ -4,11 +4,19 @@
 //! ```text
 //! for k in 0..T:
 //!     forecast  <- (nu_k measured exactly, nu_hat_{k+1}, ..., nu_hat_{k+H-1})
-//!     u_k       <- controller.step(x_k, forecast, x*_k..x*_{k+H})   (timed)
+//!                  (then corrupted by [faults.forecast], if any)
+//!     y_k       <- x_k (plus [faults.measurement] noise, or lost)
+//!     u_k       <- controller.step(y_k, forecast, x*_k..x*_{k+H})   (timed)
 //!     d_k       <- d(x_k, x*_k)                                      (not timed)
-//!     record step k
+//!     record step k with its faults
 //!     x_{k+1}   <- f(x_k) + B_u u_k + B_nu nu_k                      (the actual nu_k)
 //! ```
+//!
+//! Every step records its [`Faults`]: those the controller reports (the keep-control
+//! policy of [`ctmpc_mpc::KeepControl`]) and those the loop knows of: an actual `nu_k`
+//! outside the exogenous box `V` ([`Fault::Disturbance`]), a noisy measurement
+//! ([`Fault::Noise`]), a lost forecast ([`Fault::Forecast`]) and a plant that differs
+//! from the controllers' model ([`Fault::Mismatch`]).
 //!
 //! The record is allocated once before the loop (`T` steps and `T H` forecast values), so
 //! the loop itself does not touch the heap unless a step falls back because of an error
@@ -20,8 +28,9 @@ use ctmpc_model::{Forecast, ForecastModel, Plant, Realisation, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use ctmpc_mpc::{Applied, Controller, ParameterForecast, Status, StepInput};
+use ctmpc_mpc::{Applied, Controller, Fault, Faults, ParameterForecast, Status, StepInput};
 
+use crate::inject::{Injection, Injector};
 use crate::{DistanceMeasure, SimError};
 
 /// Everything a closed-loop run needs besides the controller.
@@ -44,6 +53,8 @@ pub struct RunSetup<'a, Pl: ?Sized, const N: usize, const M: usize, const P: usi
     /// The price of an economic stage cost and how it is forecast (`None`: a cost
     /// without parameters). It must hold `T + H + 1` values.
     pub prices: Option<PriceSeries<'a>>,
+    /// The faults injected into the loop (`Injection::default()`: none).
+    pub injection: Injection<N, P>,
 }
 
 /// A realised price (the one parameter of [`ctmpc_mpc::EconomicCost`]) and its forecast
@@ -83,6 +94,10 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub k: usize,
     /// The plant state `x_k`.
     pub state: SVector<f64, N>,
+    /// The state the controller was given, `y_k` (`x_k` unless the scenario injects
+    /// measurement faults; NaN for a lost measurement).
+    #[serde(with = "crate::nan_null::vector")]
+    pub measured: SVector<f64, N>,
     /// The reference state `x*_k`.
     pub reference: SVector<f64, N>,
     /// The applied input `u_k`.
@@ -115,6 +130,9 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub applied: Applied,
     /// Whether `u_k` was a fallback input (`applied == Applied::Fallback`).
     pub fallback: bool,
+    /// What departed from the theory's assumptions at this step (empty on the normal
+    /// path; see [`Fault`]).
+    pub faults: Faults,
     /// Solver iterations.
     pub iterations: usize,
     /// The controller's KKT residual (`NaN` when none).
@@ -310,15 +328,32 @@ where
     let mut outcome = Outcome::Completed;
     let mut predicted = setup.realisation.actual[0];
     let mut theta = vec![0.0; if setup.prices.is_some() { h + 1 } else { 0 }];
+    let mut injector = Injector::new(setup.injection);
+    let corrupts = setup.injection.corrupts_forecast();
+    let mut corrupted = Forecast::<P>::with_capacity(if corrupts { h } else { 0 });
+    let vb = plant.exogenous_box();
     for k in 0..t {
         setup
             .forecast_model
             .forecast(k, h, setup.realisation, &mut forecast)?;
+        let mut faults = injector.standing();
+        let forecast = if corrupts {
+            faults = faults.union(injector.corrupt(&forecast, &mut corrupted));
+            &corrupted
+        } else {
+            &forecast
+        };
+        let (measured, noise) = injector.measure(&x);
+        faults = faults.union(noise);
+        let nu = setup.realisation.actual[k];
+        if !vb.contains(&nu) {
+            faults.insert(Fault::Disturbance);
+        }
         let xr = setup.reference.states[k];
         if let Some(p) = &setup.prices {
             p.forecast(k, &mut theta);
         }
-        let input = StepInput::new(k, &x, &forecast, &setup.reference.states[k..=k + h])
+        let input = StepInput::new(k, &measured, forecast, &setup.reference.states[k..=k + h])
             .with_reference_inputs(&setup.reference.inputs[k..k + h])
             .with_parameters(ParameterForecast::new(
                 &theta,
@@ -346,7 +381,7 @@ where
         } else {
             None
         };
-        let nu = setup.realisation.actual[k];
+        let faults = faults.union(report.faults);
         let d = match distance.distance(&xr, &x) {
             Ok(d) => d,
             Err(msg) => {
@@ -360,6 +395,7 @@ where
         steps.push(StepRecord {
             k,
             state: x,
+            measured,
             reference: xr,
             input: u,
             reference_input: setup.reference.inputs[k],
@@ -374,6 +410,7 @@ where
             status: report.status,
             applied: report.applied,
             fallback,
+            faults,
             iterations: report.iterations,
             kkt_residual: report.kkt_residual,
             contraction_residual: report.max_contraction_residual,

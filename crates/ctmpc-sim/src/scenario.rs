@@ -28,6 +28,8 @@
 //! horizon = 5                      # N; every key of ctmpc_mpc::MpcSettings may be given
 //! # tolerance = 1e-6               # (kkt_tolerance), max_iterations, time_budget, ...
 //! # saturate = true                # the feedback baseline saturates to U
+//! # strict = false                 # true: stop at the first fault instead of keeping
+//! #                                #   control (the `--strict` flag)
 //! # [controller.sqp]               # SqpSettings (armijo, max_backtracks, ...)
 //! # [controller.qp]                # QpSettings (tolerance, max_iterations, formulation =
 //! #                                #   "riccati" (default) | "condensed", ...)
@@ -58,6 +60,16 @@
 //!
 //! [output]
 //! dir = "out"
+//!
+//! # [faults]                       # injected faults (examples/scenarios/faults/)
+//! # disturbance_beyond_v = false   # accept a deterministic nu_k outside V as a fault
+//! # [faults.measurement]
+//! # noise_std = [0.01, 0.01]       # the controller sees x_k + noise
+//! # dropout = 0.02                 # probability a measurement is lost (NaN)
+//! # [faults.forecast]
+//! # scale = 1.5                    # nu_hat_i <- scale nu_hat_i + bias  (i >= 1)
+//! # bias = [0.05]
+//! # dropout = 0.1                  # probability the forecast is lost (measurement held)
 //! ```
 //!
 //! Every table denies unknown keys. Errors carry the file, line and column of the
@@ -76,6 +88,7 @@ use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, Sq
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use crate::inject::{ForecastFaults, MeasurementFaults};
 use crate::series::CsvSource;
 use crate::SimError;
 
@@ -112,6 +125,9 @@ pub struct Scenario {
     /// What is written where.
     #[serde(default)]
     pub output: OutputSection,
+    /// Faults injected into the closed loop (default none).
+    #[serde(default)]
+    pub faults: FaultsSection,
     /// The folder of the scenario file (relative paths in it are resolved from here).
     /// Not read from the file.
     #[serde(skip)]
@@ -373,6 +389,12 @@ pub struct ControllerSection {
     /// tolerances, ...; every key optional, default the geodesic layer's).
     #[serde(default)]
     pub geodesic: GeodesicSettings,
+    /// Stop the run at the first fault the controller cannot handle itself (a state
+    /// outside the metric's domain, a NaN measurement, a failed solve) instead of keeping
+    /// control ([`ctmpc_mpc::KeepControl`]); the command-line flag `--strict` sets it.
+    /// Default `false`.
+    #[serde(default)]
+    pub strict: bool,
 }
 
 /// The defaults of `[controller]`: the MPC layer's.
@@ -432,6 +454,24 @@ impl ControllerSection {
             geodesic: self.geodesic,
         }
     }
+}
+
+/// `[faults]`: faults injected into the closed loop, to see the keep-control policy at
+/// work (docs/design.md, "Keeping control"). Every part is optional.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// `[faults.measurement]`: measurement noise on the state and lost measurements.
+    #[serde(default)]
+    pub measurement: Option<MeasurementFaults>,
+    /// `[faults.forecast]`: a scaled, biased or lost forecast.
+    #[serde(default)]
+    pub forecast: Option<ForecastFaults>,
+    /// Accept a disturbance whose deterministic part leaves the exogenous box `V` (where
+    /// the metric is proven): such steps are then faults ([`ctmpc_mpc::Fault::Disturbance`])
+    /// instead of a refused scenario. Default `false`.
+    #[serde(default)]
+    pub disturbance_beyond_v: bool,
 }
 
 /// `[disturbance]`: the actual exogenous input `nu_k`, one channel per exogenous input.

@@ -1,6 +1,7 @@
 //! What a run amounts to: the comparison-table columns and the checks of the theory.
 
 use ctmpc_metric::MetricBounds;
+use ctmpc_mpc::{Fault, Faults};
 use serde::{Deserialize, Serialize};
 
 use crate::Run;
@@ -51,6 +52,77 @@ pub struct Summary {
     /// controller verifies none).
     #[serde(with = "crate::nan_null")]
     pub max_contraction_residual: f64,
+    /// Steps with at least one fault ([`crate::StepRecord::faults`]).
+    #[serde(default)]
+    pub degraded_steps: usize,
+    /// The steps with each fault (a step may count under several).
+    #[serde(default)]
+    pub faults: FaultCounts,
+}
+
+/// How many steps of a run had each [`Fault`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FaultCounts {
+    /// [`Fault::Measurement`]: a lost (non-finite) measurement, input held.
+    pub measurement: usize,
+    /// [`Fault::Forecast`]: a forecast clamped into `V` or lost.
+    pub forecast: usize,
+    /// [`Fault::Domain`]: the state outside the metric's domain.
+    pub domain: usize,
+    /// [`Fault::Controller`]: a controller error.
+    pub controller: usize,
+    /// [`Fault::Disturbance`]: the actual disturbance outside `V`.
+    pub disturbance: usize,
+    /// [`Fault::Noise`]: a noisy measurement.
+    pub noise: usize,
+    /// [`Fault::Mismatch`]: the plant differs from the model.
+    pub mismatch: usize,
+}
+
+impl FaultCounts {
+    /// The count of one fault.
+    pub fn get(&self, fault: Fault) -> usize {
+        match fault {
+            Fault::Measurement => self.measurement,
+            Fault::Forecast => self.forecast,
+            Fault::Domain => self.domain,
+            Fault::Controller => self.controller,
+            Fault::Disturbance => self.disturbance,
+            Fault::Noise => self.noise,
+            Fault::Mismatch => self.mismatch,
+        }
+    }
+
+    /// Count a step's faults.
+    pub fn add(&mut self, faults: Faults) {
+        for f in faults.iter() {
+            let c = match f {
+                Fault::Measurement => &mut self.measurement,
+                Fault::Forecast => &mut self.forecast,
+                Fault::Domain => &mut self.domain,
+                Fault::Controller => &mut self.controller,
+                Fault::Disturbance => &mut self.disturbance,
+                Fault::Noise => &mut self.noise,
+                Fault::Mismatch => &mut self.mismatch,
+            };
+            *c += 1;
+        }
+    }
+
+    /// `domain 10, controller 2` (the faults that occurred), `none` without any.
+    pub fn describe(&self) -> String {
+        let parts: Vec<String> = Fault::ALL
+            .into_iter()
+            .filter(|f| self.get(*f) > 0)
+            .map(|f| format!("{f} {}", self.get(f)))
+            .collect();
+        if parts.is_empty() {
+            "none".into()
+        } else {
+            parts.join(", ")
+        }
+    }
 }
 
 /// The `q`-quantile (`0 <= q <= 1`) of `values` by linear interpolation; `NaN` if empty.
@@ -104,8 +176,37 @@ impl Summary {
                 .iter()
                 .map(|r| r.contraction_residual)
                 .fold(f64::NAN, f64::max),
+            degraded_steps: s.iter().filter(|r| !r.faults.is_empty()).count(),
+            faults: s.iter().fold(FaultCounts::default(), |mut c, r| {
+                c.add(r.faults);
+                c
+            }),
         }
     }
+}
+
+/// The chains of steps the bounds apply to: `(j, end)` for each maximal run of steps
+/// `j, ..., end - 1` without a theory-breaking fault (`valid`), so that the values at
+/// `j + 1, ..., end` (of `len` values) follow from the value at `j` by the theory. A
+/// faulty step ends a chain; the next chain starts at the next valid step.
+fn chains(valid: &[bool], len: usize) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut j = 0;
+    while j < valid.len() && j < len {
+        if !valid[j] {
+            j += 1;
+            continue;
+        }
+        let mut end = j;
+        while end < valid.len() && valid[end] && end + 1 < len {
+            end += 1;
+        }
+        if end > j {
+            out.push((j, end));
+        }
+        j = end.max(j) + 1;
+    }
+    out
 }
 
 /// The checks of the theory on one run (Cor. cccontroller and Prop. dd_cc).
@@ -148,8 +249,18 @@ pub struct TheoryCheck {
     /// The synthesised `alpha` (Cor. dd_synth), if the metric has one.
     pub alpha: Option<f64>,
     /// The steps `k >= 1` the bounds were checked at (0 for a run that stopped at step 0
-    /// or 1: nothing was checked).
+    /// or 1: nothing was checked). With faults, only the steps that follow a chain of
+    /// fault-free steps are checked, against the chain's first value.
     pub checked_steps: usize,
+    /// Steps with a fault that breaks the theory's assumptions ([`Fault::breaks_theory`]):
+    /// the bounds are not checked at the step after each, and the L2 ratio leaves them
+    /// out.
+    #[serde(default)]
+    pub skipped_steps: usize,
+    /// The chains of fault-free steps the bounds were checked along (1 for a run without
+    /// faults): each starts its bound afresh from its first state.
+    #[serde(default)]
+    pub chains: usize,
     /// `|x_0 - x*_0|`.
     #[serde(with = "crate::nan_null")]
     pub e0: f64,
@@ -210,40 +321,58 @@ impl TheoryCheck {
         if run.completed() {
             errors.push((run.final_state - run.final_reference).norm());
         }
-        let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
-        if e0 > 0.0 || (band > 0.0 && !e0.is_nan()) {
-            for (k, e) in errors.iter().enumerate().skip(1) {
-                let bound = (rate.powi(k as i32) * overshoot * e0).max(e_band);
-                if bound > 0.0 && *e > abs_tol {
-                    // f64::max ignores the initial NaN.
-                    e_ratio = f64::max(e_ratio, e / bound);
+        let valid: Vec<bool> = run
+            .steps
+            .iter()
+            .map(|r| !r.faults.breaks_theory())
+            .collect();
+        let chains = chains(&valid, errors.len());
+        // Bound checks along each chain: `value(m) <= max(rate^(m - j) scale value(j),
+        // floor)` for m in j + 1 ..= end; a chain with a zero start and no band (an
+        // exact start: the bound is 0) or a NaN start is not checked.
+        let check = |values: &[f64], scale: f64, floor: f64, rel: f64| {
+            let (mut ratio, mut violations, mut checked) = (f64::NAN, 0, 0);
+            for &(j, end) in &chains {
+                let base = values[j];
+                if base.is_nan() || !(base > 0.0 || band > 0.0) {
+                    continue;
                 }
-                if *e > bound * (1.0 + 1e-9) + abs_tol {
-                    e_viol += 1;
+                for (m, v) in values.iter().enumerate().take(end + 1).skip(j + 1) {
+                    checked += 1;
+                    let bound = (rate.powi((m - j) as i32) * scale * base).max(floor);
+                    if bound > 0.0 && *v > abs_tol {
+                        // f64::max ignores the initial NaN.
+                        ratio = f64::max(ratio, v / bound);
+                    }
+                    if *v > bound * (1.0 + rel) + abs_tol {
+                        violations += 1;
+                    }
                 }
             }
-        }
+            (ratio, violations, checked)
+        };
+        let (e_ratio, e_viol, _) = check(&errors, overshoot, e_band, 1e-9);
         let d = run.distances();
         let d0 = d.first().copied().unwrap_or(f64::NAN);
-        let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
-        if d0 > 0.0 || (band > 0.0 && !d0.is_nan()) {
-            for (k, dk) in d.iter().enumerate().skip(1) {
-                let bound = (rate.powi(k as i32) * d0).max(band);
-                if bound > 0.0 && *dk > abs_tol {
-                    d_ratio = f64::max(d_ratio, dk / bound);
-                }
-                if *dk > bound * (1.0 + 1e-6) + abs_tol {
-                    d_viol += 1;
-                }
-            }
-        }
+        let (d_ratio, d_viol, _) = check(&d, 1.0, band, 1e-6);
+        let checked_steps: usize = chains.iter().map(|(j, end)| end - j).sum();
+        let in_chain = |k: usize| valid.get(k).copied().unwrap_or(false);
         let fe: f64 = run
             .steps
             .iter()
-            .map(|r| (r.disturbance - r.predicted).norm())
+            .enumerate()
+            .filter(|(k, _)| in_chain(*k))
+            .map(|(_, r)| (r.disturbance - r.predicted).norm())
             .sum::<f64>()
             + 0.0;
-        let tracking: f64 = run.steps.iter().map(|r| r.error_norm).sum::<f64>() + 0.0;
+        let tracking: f64 = run
+            .steps
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| in_chain(*k))
+            .map(|(_, r)| r.error_norm)
+            .sum::<f64>()
+            + 0.0;
         Self {
             beta,
             overshoot,
@@ -255,7 +384,9 @@ impl TheoryCheck {
             forecast_error_sum: fe,
             l2_ratio: if fe > 0.0 { tracking / fe } else { f64::NAN },
             alpha,
-            checked_steps: errors.len().saturating_sub(1),
+            checked_steps,
+            skipped_steps: valid.iter().filter(|v| !**v).count(),
+            chains: chains.len(),
             e0,
             d0,
             band,
@@ -266,6 +397,12 @@ impl TheoryCheck {
     /// was (a run that stopped at step 0, an exact start, a distance that failed).
     pub fn report(&self) -> String {
         let mut s = String::new();
+        if self.skipped_steps > 0 {
+            s.push_str(&format!(
+                "theory checked on {} steps in {} chain(s) of fault-free steps, each bound restarted at its chain's first state; {} step(s) with faults skipped\n",
+                self.checked_steps, self.chains, self.skipped_steps
+            ));
+        }
         if self.band > 0.0 {
             s.push_str(&format!(
                 "exponential band bound |x_k - x*_k| <= max((1-beta)^(k/2) sqrt(m_hi/m_lo) |x_0 - x*_0|, rho / sqrt(m_lo)) \
@@ -280,11 +417,16 @@ impl TheoryCheck {
             ));
         }
         let bound_line = |ratio: f64, violations: usize, start: f64, exact: &str| {
-            if self.checked_steps == 0 {
+            if self.checked_steps == 0 && self.skipped_steps > 0 {
+                format!(
+                    "not checked: every step had a fault that breaks the theory's assumptions ({} skipped)\n",
+                    self.skipped_steps
+                )
+            } else if self.checked_steps == 0 {
                 "not checked: the run has no step after k = 0\n".to_string()
-            } else if start.is_nan() {
+            } else if start.is_nan() && self.chains <= 1 {
                 "not checked: the initial distance could not be computed\n".to_string()
-            } else if start == 0.0 && self.band == 0.0 {
+            } else if start == 0.0 && self.band == 0.0 && self.chains <= 1 {
                 format!("{exact}\n")
             } else if ratio.is_nan() {
                 format!(
@@ -322,6 +464,8 @@ impl TheoryCheck {
             "L2 ratio sum|x - x*| / sum|nu - nu_hat| = {} (sum|nu - nu_hat| = {:.4}); alpha = {}\n",
             if !self.l2_ratio.is_nan() {
                 format!("{:.4}", self.l2_ratio)
+            } else if self.checked_steps == 0 && self.skipped_steps > 0 {
+                "n/a (no fault-free steps)".to_string()
             } else if self.checked_steps == 0 {
                 "n/a (no steps)".to_string()
             } else {
@@ -339,7 +483,23 @@ impl TheoryCheck {
 
 #[cfg(test)]
 mod tests {
-    use super::quantile;
+    use super::{chains, quantile};
+
+    #[test]
+    fn chains_restart_after_each_faulty_step() {
+        // Steps 0..6, a completed run: 7 values (x_0..x_6).
+        let t = true;
+        let f = false;
+        assert_eq!(chains(&[t; 6], 7), vec![(0, 6)]);
+        // Step 2 faulty: x_1, x_2 follow from x_0; x_3 is not bounded (step 2 faulty);
+        // the next chain starts at x_3.
+        assert_eq!(chains(&[t, t, f, t, t, t], 7), vec![(0, 2), (3, 6)]);
+        // A stopped run (no final value): 6 values.
+        assert_eq!(chains(&[t, t, f, t, t, t], 6), vec![(0, 2), (3, 5)]);
+        assert_eq!(chains(&[f, f, f], 4), vec![]);
+        assert_eq!(chains(&[f, t, f, t], 5), vec![(1, 2), (3, 4)]);
+        assert_eq!(chains(&[t], 1), vec![]);
+    }
 
     #[test]
     fn quantiles_interpolate() {

@@ -80,6 +80,7 @@ where
             realisation: &realisation,
             forecast_model: self.forecast_model,
             prices: None,
+            injection: Default::default(),
         };
         let mut distance = GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
             .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;

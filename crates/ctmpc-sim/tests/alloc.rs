@@ -62,6 +62,7 @@ fn allocations_of_a_run(steps: usize) -> usize {
         realisation: &realisation,
         forecast_model: ForecastModel::Deterministic,
         prices: None,
+        injection: Default::default(),
     };
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     COUNTING.with(|c| c.set(true));

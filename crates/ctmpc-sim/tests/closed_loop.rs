@@ -190,6 +190,7 @@ impl Small {
             realisation: &self.realisation,
             forecast_model: model,
             prices: None,
+            injection: Default::default(),
         }
     }
 }
@@ -544,6 +545,7 @@ fn the_feedback_baseline_agrees_with_an_independent_implementation() {
         realisation: &real,
         forecast_model: ForecastModel::Deterministic,
         prices: None,
+        injection: Default::default(),
     };
     let run = simulate(&setup, &mut ours, &mut Euclidean, None).unwrap();
     assert!(run.completed() && theirs.run.completed());
@@ -668,6 +670,7 @@ fn tracking_equals_a_hand_built_run() {
         realisation: &realisation,
         forecast_model: ForecastModel::Deterministic,
         prices: None,
+        injection: Default::default(),
     };
     let mut distance = GeodesicDistance::new(metric().clone(), Default::default()).unwrap();
     let by_hand = simulate(&setup, &mut feedback(), &mut distance, None).unwrap();

@@ -222,6 +222,7 @@ fn band_sweep_trades_cost_for_distance() {
         allow_unproven_metric: false,
         quiet: true,
         command: "test".into(),
+        ..CommonOptions::default()
     };
     let (report, sweep) =
         ctmpc_sim::sweep::sweep_command(&s, &[0.0, 0.02, 0.05], 1, &opts).unwrap();

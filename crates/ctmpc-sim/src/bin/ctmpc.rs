@@ -36,6 +36,10 @@ struct Cli {
     /// No progress bars.
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Stop each run at its first fault (a state outside the metric's domain, a lost
+    /// measurement, a failed solve) instead of keeping control; exit code 1.
+    #[arg(long, global = true)]
+    strict: bool,
     /// Worker threads for Monte Carlo runs (default: one per core). `--threads 1` gives
     /// step times without contention between runs.
     #[arg(long, global = true)]
@@ -133,6 +137,7 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
         metric: cli.metric,
         allow_unproven_metric: cli.allow_unproven_metric,
         quiet: cli.quiet,
+        strict: cli.strict,
         command,
     };
     match cli.command {
