@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use ctmpc_model::{ForecastModel, Plant};
 
 use crate::scenario::ControllerKind;
-use crate::{Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
+use crate::{FaultCounts, Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
 
 /// Mean and (sample) standard deviation of one column over the runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -94,6 +94,21 @@ pub struct Row {
     pub theory: Option<TheoryCheck>,
     /// The forecast model the controller ran with (on the scenario's own seed).
     pub forecast_model: Option<ForecastModel>,
+    /// Runs that panicked (a defect; their figures are missing from the row).
+    #[serde(default)]
+    pub panics: usize,
+    /// Runs with at least one degraded step (a fault; control kept).
+    #[serde(default)]
+    pub degraded_runs: usize,
+    /// The steps with each fault, summed over the runs.
+    #[serde(default)]
+    pub faults: FaultCounts,
+    /// Non-finite recorded inputs and states, summed over the runs.
+    #[serde(default)]
+    pub nonfinite_values: usize,
+    /// Steps with an input outside `U`, summed over the runs.
+    #[serde(default)]
+    pub inputs_outside_box: usize,
 }
 
 /// One run of a row: its seed, its figures and how it ended.
@@ -154,6 +169,17 @@ impl Row {
                         .collect::<Vec<_>>(),
                 )
             }),
+            panics: 0,
+            degraded_runs: values
+                .iter()
+                .filter(|v| v.summary.degraded_steps > 0)
+                .count(),
+            faults: values.iter().fold(FaultCounts::default(), |mut c, v| {
+                c.merge(&v.summary.faults);
+                c
+            }),
+            nonfinite_values: values.iter().map(|v| v.summary.nonfinite_values).sum(),
+            inputs_outside_box: values.iter().map(|v| v.summary.inputs_outside_box).sum(),
             values,
             theory: first.and_then(|(t, _)| t),
             forecast_model: first.map(|(_, m)| m),
@@ -210,17 +236,44 @@ where
         .enumerate()
         .flat_map(|(i, &k)| seeds.iter().map(move |&s| (i, k, s)))
         .collect();
-    let results: Vec<Result<(usize, u64, RunResult<N, M, P>), SimError>> = jobs
+    // A panic is a defect: it is caught per run, logged and counted in `Row::panics`
+    // (the other runs go on), never hidden in a stopped run.
+    type Job<const N: usize, const M: usize, const P: usize> =
+        Result<Result<(usize, u64, RunResult<N, M, P>), SimError>, (usize, u64, String)>;
+    let results: Vec<Job<N, M, P>> = jobs
         .par_iter()
         .map(|&(i, kind, seed)| {
-            prepared
-                .run(kind, Some(seed), Some(progress))
-                .map(|r| (i, seed, r))
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                prepared
+                    .run(kind, Some(seed), Some(progress))
+                    .map(|r| (i, seed, r))
+            }))
+            .map_err(|payload| {
+                let msg = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "(no message)".into());
+                (i, seed, msg)
+            })
         })
         .collect();
     let mut per_kind: Vec<Vec<RunValues>> = vec![Vec::new(); kinds.len()];
+    let mut panics = vec![0usize; kinds.len()];
     let mut firsts: Vec<Option<RunResult<N, M, P>>> = (0..kinds.len()).map(|_| None).collect();
     for r in results {
+        let r = match r {
+            Ok(r) => r,
+            Err((i, seed, msg)) => {
+                log::error!(
+                    "{} / {} (seed {seed}) panicked: {msg}",
+                    prepared.scenario.name,
+                    kinds[i].as_str()
+                );
+                panics[i] += 1;
+                continue;
+            }
+        };
         let (i, seed, result) = r?;
         per_kind[i].push(RunValues {
             seed,
@@ -235,8 +288,10 @@ where
         .iter()
         .zip(per_kind)
         .zip(&firsts)
-        .map(|((&k, values), first)| {
-            Row::of(
+        .zip(panics)
+        .map(|(((&k, values), first), panics)| Row {
+            panics,
+            ..Row::of(
                 &prepared.scenario.name,
                 prepared.scenario.cost.label(),
                 k,
@@ -310,6 +365,17 @@ pub fn markdown_table(rows: &[Row]) -> String {
         }
         if !r.inputs_in_box {
             name.push_str(" — input left U");
+        }
+        if r.degraded_runs > 0 && r.faults.domain > 0 {
+            let _ = write!(
+                name,
+                " — left the metric's domain in {}/{} runs (control kept)",
+                r.values
+                    .iter()
+                    .filter(|v| v.summary.faults.domain > 0)
+                    .count(),
+                r.runs
+            );
         }
         let _ = writeln!(
             s,
@@ -437,6 +503,50 @@ pub fn text_table(rows: &[Row]) -> String {
         s.push('\n');
     }
     s.push_str(&cost_legend(rows));
+    s
+}
+
+/// What every run survived, as a Markdown table: per scenario and controller the runs,
+/// panics, stopped runs, non-finite values, inputs outside `U`, and the degraded steps by
+/// fault (summed over the runs), with a last line of totals.
+pub fn robustness_table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| scenario | controller | runs | panics | stopped | non-finite values | steps with u outside U | runs with degraded steps | degraded steps by fault (all runs) |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    let mut total = (0, 0, 0, 0, 0, 0, FaultCounts::default());
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.scenario,
+            r.kind.as_str(),
+            r.runs + r.panics,
+            r.panics,
+            r.stopped,
+            r.nonfinite_values,
+            r.inputs_outside_box,
+            r.degraded_runs,
+            r.faults.describe()
+        );
+        total.0 += r.runs + r.panics;
+        total.1 += r.panics;
+        total.2 += r.stopped;
+        total.3 += r.nonfinite_values;
+        total.4 += r.inputs_outside_box;
+        total.5 += r.degraded_runs;
+        total.6.merge(&r.faults);
+    }
+    let _ = writeln!(
+        s,
+        "| **all** | | **{}** | **{}** | **{}** | **{}** | **{}** | **{}** | {} |",
+        total.0,
+        total.1,
+        total.2,
+        total.3,
+        total.4,
+        total.5,
+        total.6.describe()
+    );
     s
 }
 

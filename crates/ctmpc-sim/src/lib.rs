@@ -128,5 +128,5 @@ pub use inject::{ForecastFaults, Injection, MeasurementFaults};
 pub use results::{ResultsFile, ScenarioResults};
 pub use runner::{simulate, Outcome, PriceSeries, Run, RunSetup, StepRecord};
 pub use scenario::{ControllerKind, PlantRunner, Scenario};
-pub use summary::{quantile, Summary, TheoryCheck};
+pub use summary::{quantile, FaultCounts, Summary, TheoryCheck};
 pub use tracking::{Tracked, Tracking};

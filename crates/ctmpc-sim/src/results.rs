@@ -7,7 +7,7 @@ use ctmpc_metric::{Metric, RiemannianMetric};
 use ctmpc_model::Plant;
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{checks_table, findings, markdown_table, text_table, Row};
+use crate::compare::{checks_table, findings, markdown_table, robustness_table, text_table, Row};
 use crate::MetricOrigin;
 
 /// The whole `summary.json`.
@@ -155,10 +155,19 @@ impl ResultsFile {
         }
         md.push_str(&markdown_table(&rows));
         md.push_str(
-            "\nSums run over the steps that ran: a run that diverged or left the metric's \
-             domain stopped early, and its sums cover only the steps before (diverged runs, \
-             whose sums are infinite, are left out of the means).\n",
+            "\nSums run over the steps that ran: a run whose plant diverged (the open loop) \
+             stopped early, and its sums cover only the steps before (diverged runs, whose \
+             sums are infinite, are left out of the means). Every metric-based controller \
+             keeps control through faults (docs/design.md, \"Keeping control\"): a state \
+             outside the metric's domain gets the contracting feedback at its projection \
+             and the run goes on; such runs are counted below.\n",
         );
+        md.push_str(
+            "\nWhat every run survived (all seeds; a panic is caught and counted, never hidden; \
+             non-finite values are recorded inputs and states; degraded steps are steps with a \
+             fault, by kind, summed over the runs, see docs/design.md):\n\n",
+        );
+        md.push_str(&robustness_table(&rows));
         md.push_str("\nReading the table (generated from the numbers above):\n\n");
         md.push_str(&findings(&rows));
         md.push_str(

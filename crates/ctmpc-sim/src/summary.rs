@@ -58,6 +58,14 @@ pub struct Summary {
     /// The steps with each fault (a step may count under several).
     #[serde(default)]
     pub faults: FaultCounts,
+    /// Recorded values that are not finite: inputs of every step, and states of every step
+    /// and `x_T` (a diverged plant stops the run before a non-finite state is recorded,
+    /// so this is 0 unless a controller or the plant misbehaves).
+    #[serde(default)]
+    pub nonfinite_values: usize,
+    /// Steps whose applied input lies outside the input box `U`.
+    #[serde(default)]
+    pub inputs_outside_box: usize,
 }
 
 /// How many steps of a run had each [`Fault`].
@@ -94,20 +102,28 @@ impl FaultCounts {
         }
     }
 
+    fn slot(&mut self, fault: Fault) -> &mut usize {
+        match fault {
+            Fault::Measurement => &mut self.measurement,
+            Fault::Forecast => &mut self.forecast,
+            Fault::Domain => &mut self.domain,
+            Fault::Controller => &mut self.controller,
+            Fault::Disturbance => &mut self.disturbance,
+            Fault::Noise => &mut self.noise,
+            Fault::Mismatch => &mut self.mismatch,
+        }
+    }
+
     /// Count a step's faults.
     pub fn add(&mut self, faults: Faults) {
-        for f in faults.iter() {
-            let c = match f {
-                Fault::Measurement => &mut self.measurement,
-                Fault::Forecast => &mut self.forecast,
-                Fault::Domain => &mut self.domain,
-                Fault::Controller => &mut self.controller,
-                Fault::Disturbance => &mut self.disturbance,
-                Fault::Noise => &mut self.noise,
-                Fault::Mismatch => &mut self.mismatch,
-            };
-            *c += 1;
-        }
+        faults.iter().for_each(|f| *self.slot(f) += 1);
+    }
+
+    /// Add another count (e.g. of another run).
+    pub fn merge(&mut self, other: &FaultCounts) {
+        Fault::ALL
+            .into_iter()
+            .for_each(|f| *self.slot(f) += other.get(f));
     }
 
     /// `domain 10, controller 2` (the faults that occurred), `none` without any.
@@ -177,6 +193,18 @@ impl Summary {
                 .map(|r| r.contraction_residual)
                 .fold(f64::NAN, f64::max),
             degraded_steps: s.iter().filter(|r| !r.faults.is_empty()).count(),
+            nonfinite_values: s
+                .iter()
+                .map(|r| {
+                    r.input
+                        .iter()
+                        .chain(r.state.iter())
+                        .filter(|v| !v.is_finite())
+                        .count()
+                })
+                .sum::<usize>()
+                + run.final_state.iter().filter(|v| !v.is_finite()).count(),
+            inputs_outside_box: s.iter().filter(|r| !r.input_in_box).count(),
             faults: s.iter().fold(FaultCounts::default(), |mut c, r| {
                 c.add(r.faults);
                 c

@@ -764,3 +764,51 @@ fn diverged_runs_are_plotted() {
     }
     ctmpc_sim::plot::write_comparison(&[&open.run, &fb.run], &opts).unwrap();
 }
+
+/// A controller that misbehaves on purpose: inputs outside `U` at every third step, a NaN
+/// input at step 7 (the plant's step then fails and stops the run).
+struct Misbehaving;
+
+impl Controller<2, 1, 1> for Misbehaving {
+    fn name(&self) -> &str {
+        "misbehaving"
+    }
+    fn horizon(&self) -> usize {
+        1
+    }
+    fn reset(&mut self) {}
+    fn step(
+        &mut self,
+        input: &StepInput<'_, 2, 1, 1>,
+    ) -> Result<(SVector<f64, 1>, StepReport), MpcError> {
+        let u = match input.k {
+            7 => f64::NAN,
+            k if k % 3 == 0 => 5.0,
+            _ => 0.1,
+        };
+        Ok((
+            vector![u],
+            report(input.k, Status::NoProblem, Applied::Feedback),
+        ))
+    }
+}
+
+/// The robustness counts of item 8 see what a controller does wrong: steps with `u`
+/// outside `U` and non-finite recorded values.
+#[test]
+fn summaries_count_inputs_outside_u_and_non_finite_values() {
+    let small = small(20, 1, 0.0);
+    let run = simulate(
+        &small.setup(20, ForecastModel::Deterministic),
+        &mut Misbehaving,
+        &mut Euclidean,
+        None,
+    )
+    .unwrap();
+    assert!(!run.completed(), "the NaN input must stop the plant");
+    assert_eq!(run.steps.len(), 8, "steps 0..=7 recorded");
+    let s = Summary::of(&run);
+    assert_eq!(s.inputs_outside_box, 4, "k = 0, 3, 6 (outside) and 7 (NaN)");
+    assert_eq!(s.nonfinite_values, 1);
+    assert!(!s.inputs_in_box);
+}
