@@ -1,5 +1,6 @@
 //! Exogenous-input signals: a deterministic part plus seeded Gaussian noise, e.g. the
-//! paper's `nu_k = 0.1 sin(0.1 k) + 0.1 w_k` (Section V).
+//! paper's `nu_k = 0.1 sin(0.1 k) + 0.1 w_k` (Section V), or a sum of parts such as that
+//! sine plus a step ([`Signal::Sum`]).
 
 use nalgebra::SVector;
 use rand::SeedableRng;
@@ -57,13 +58,31 @@ pub enum Signal {
         /// The recorded values.
         values: Vec<f64>,
     },
+    /// The sum of its parts, `sum_i parts[i](k)`: e.g. the paper's sine plus a step. A
+    /// part may be any signal (a recorded series keeps its end: asking past the end of
+    /// any part is an error), a sum included, up to [`Signal::MAX_SUM_DEPTH`] sums deep
+    /// and [`Signal::MAX_SUM_PARTS`] parts in all; [`Signal::validate`] refuses an empty
+    /// or larger sum.
+    Sum {
+        /// The parts (at least one).
+        parts: Vec<Signal>,
+    },
 }
 
 impl Signal {
+    /// The deepest nesting of `sum` signals [`Signal::validate`] accepts: a sum of plain
+    /// signals is 1 deep, a sum with a sum among its parts 2 deep.
+    pub const MAX_SUM_DEPTH: usize = 4;
+
+    /// The most parts [`Signal::validate`] accepts in one signal, counted over every
+    /// sum in it (a sum of a sine and a sum of two steps holds 4 parts).
+    pub const MAX_SUM_PARTS: usize = 64;
+
     /// The signal at step `k`.
     ///
     /// # Errors
-    /// [`ModelError::TooShort`] when a recorded series ends before `k`.
+    /// [`ModelError::TooShort`] when a recorded series (also one inside a sum) ends
+    /// before `k`.
     pub fn value(&self, k: usize) -> Result<f64, ModelError> {
         let kf = k as f64;
         Ok(match self {
@@ -98,14 +117,98 @@ impl Signal {
                 needed: k + 1,
                 got: values.len(),
             })?,
+            Signal::Sum { parts } => parts
+                .iter()
+                .try_fold(0.0, |sum, part| Ok::<_, ModelError>(sum + part.value(k)?))?,
         })
     }
 
-    /// Check that every parameter is finite.
+    /// The number of steps `k = 0, 1, ...` at which the signal is defined: the length of
+    /// its shortest recorded series (also inside a sum), `None` when it is defined at
+    /// every step.
+    pub fn defined_steps(&self) -> Option<usize> {
+        match self {
+            Signal::Series { values } => Some(values.len()),
+            Signal::Sum { parts } => parts.iter().filter_map(Signal::defined_steps).min(),
+            _ => None,
+        }
+    }
+
+    /// Check that every parameter is finite and that every `sum` has at least one part,
+    /// is at most [`Signal::MAX_SUM_DEPTH`] sums deep and holds at most
+    /// [`Signal::MAX_SUM_PARTS`] parts in all. The parts are checked before they are
+    /// descended into, so that no input makes the check recurse deeper than the limit.
     ///
     /// # Errors
-    /// [`ModelError::InvalidParameter`] naming the parameter.
+    /// [`ModelError::InvalidParameter`] naming the parameter of a signal that is not a
+    /// sum; [`ModelError::InvalidSignal`] for a sum that breaks a limit or holds an
+    /// invalid part (naming the part, `parts[1].parts[0]`).
     pub fn validate(&self) -> Result<(), ModelError> {
+        let mut count = 0;
+        self.validate_within(1, &mut String::new(), &mut count)
+    }
+
+    /// [`Signal::validate`] of a signal at sum nesting `depth` (1 at the top) and at
+    /// `path` within the top signal; `count` counts the parts seen so far.
+    fn validate_within(
+        &self,
+        depth: usize,
+        path: &mut String,
+        count: &mut usize,
+    ) -> Result<(), ModelError> {
+        let Signal::Sum { parts } = self else {
+            return self.validate_plain().map_err(|e| {
+                if path.is_empty() {
+                    e
+                } else {
+                    ModelError::InvalidSignal {
+                        path: path.clone(),
+                        reason: e.to_string(),
+                    }
+                }
+            });
+        };
+        let refuse = |path: &String, reason: String| ModelError::InvalidSignal {
+            path: path.clone(),
+            reason,
+        };
+        if parts.is_empty() {
+            return Err(refuse(
+                path,
+                "a `sum` needs at least one signal in `parts`; add one or use `kind = \"zero\"`"
+                    .into(),
+            ));
+        }
+        if depth > Self::MAX_SUM_DEPTH {
+            return Err(refuse(
+                path,
+                format!(
+                    "`sum` signals are nested more than {} deep; move the parts of the inner sums into the outer `parts`",
+                    Self::MAX_SUM_DEPTH
+                ),
+            ));
+        }
+        *count += parts.len();
+        if *count > Self::MAX_SUM_PARTS {
+            return Err(refuse(
+                path,
+                format!(
+                    "holds more than {} parts in all; combine parts (a sum of steps is one step per jump) or record the signal as a `series`",
+                    Self::MAX_SUM_PARTS
+                ),
+            ));
+        }
+        for (i, part) in parts.iter().enumerate() {
+            let len = path.len();
+            path.push_str(&format!(".parts[{i}]"));
+            part.validate_within(depth + 1, path, count)?;
+            path.truncate(len);
+        }
+        Ok(())
+    }
+
+    /// The finiteness check of a signal that is not a sum.
+    fn validate_plain(&self) -> Result<(), ModelError> {
         let check = |name: &'static str, value: f64| {
             if value.is_finite() {
                 Ok(())
@@ -140,6 +243,8 @@ impl Signal {
                 check("slope", *slope)
             }
             Signal::Series { values } => values.iter().try_for_each(|v| check("values", *v)),
+            // Checked by `validate_within`, which does not call this for a sum.
+            Signal::Sum { .. } => Ok(()),
         }
     }
 }
@@ -189,7 +294,9 @@ impl Disturbance {
     /// # Errors
     /// [`ModelError::DimensionMismatch`] when the number of channels is not `P`,
     /// [`ModelError::InvalidParameter`] for a non-finite or negative noise level or signal
-    /// parameter, [`ModelError::TooShort`] for a recorded series shorter than `steps`.
+    /// parameter, [`ModelError::InvalidSignal`] for a `sum` that [`Signal::validate`]
+    /// refuses, [`ModelError::TooShort`] for a recorded series (also inside a sum) shorter
+    /// than `steps`.
     pub fn realise<const P: usize>(&self, steps: usize) -> Result<Realisation<P>, ModelError> {
         if self.channels.len() != P {
             return Err(ModelError::DimensionMismatch {

@@ -51,6 +51,15 @@ pub enum ModelError {
         /// What is required of it.
         reason: &'static str,
     },
+    /// A signal is malformed: a `sum` without parts, nested too deep or with too many
+    /// parts, or an invalid part of a sum.
+    #[error("signal{path}: {reason}")]
+    InvalidSignal {
+        /// Where in the signal, as `.parts[1].parts[0]` (empty: the signal itself).
+        path: String,
+        /// What is wrong and what to change.
+        reason: String,
+    },
     /// A box has a lower bound above its upper bound, or a non-finite bound.
     #[error("box `{what}`: component {index} has bounds [{lo}, {hi}]; need finite lo <= hi")]
     InvalidBox {
