@@ -52,6 +52,10 @@
 //! noise_std = 0.1
 //! signal = { kind = "sine", amplitude = 0.1, frequency = 0.1 }
 //! # csv = { path = "nu.csv", column = 0 }   # a recorded series instead of `signal`
+//! # signal = { kind = "sum", parts = [       # several parts added up (at most 4 sums
+//! #   { kind = "sine", amplitude = 0.1, frequency = 0.1 },   # deep, 64 parts in all;
+//! #   { kind = "step", at = 150, before = 0.0, after = 0.2 } ] }  # no `csv` part: give
+//! #                                          # a recorded part as kind = "series")
 //!
 //! [forecast]
 //! model = "deterministic"          # deterministic | perfect | hold_last
@@ -69,8 +73,8 @@ use std::path::{Path, PathBuf};
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
-    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
-    Signal, Trajectory,
+    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, ModelError, Plant, QuadrupleTank,
+    Realisation, Signal, Trajectory,
 };
 use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
 use nalgebra::SVector;
@@ -467,7 +471,7 @@ impl ChannelSection {
         match (&self.signal, &self.csv) {
             (Some(s), None) => s
                 .validate()
-                .map_err(|e| SimError::invalid(format!("{key}.signal"), e.to_string()))?,
+                .map_err(|e| signal_error(&format!("{key}.signal"), e))?,
             (None, Some(_)) => {}
             (Some(_), Some(_)) => {
                 return Err(SimError::invalid(
@@ -880,15 +884,14 @@ impl Scenario {
                 ));
             }
         }
-        for (i, s) in self
-            .reference
-            .input
-            .iter()
-            .chain(&self.reference.exogenous)
-            .enumerate()
-        {
-            s.validate()
-                .map_err(|e| SimError::invalid(format!("reference signal {i}"), e.to_string()))?;
+        for (table, list) in [
+            ("reference.input", &self.reference.input),
+            ("reference.exogenous", &self.reference.exogenous),
+        ] {
+            for (i, s) in list.iter().enumerate() {
+                s.validate()
+                    .map_err(|e| signal_error(&format!("{table}[{i}]"), e))?;
+            }
         }
         if !(self.metric.beta >= ctmpc_mpc::MIN_BETA && self.metric.beta <= 1.0) {
             return Err(SimError::invalid(
@@ -1032,15 +1035,9 @@ impl Scenario {
             return Ok(None);
         };
         let channel = ch.channel("cost.price", &self.base_dir)?;
-        if let Signal::Series { values } = &channel.signal {
-            if values.len() < len {
-                return Err(SimError::TooShort {
-                    what: "recorded price series of cost.price".into(),
-                    needed: len,
-                    got: values.len(),
-                });
-            }
-        }
+        covers(&channel.signal, len, || {
+            "recorded price series of cost.price".into()
+        })?;
         let d = Disturbance {
             channels: vec![channel],
             seed: seed.unwrap_or(self.disturbance.seed) ^ PRICE_SEED_SALT,
@@ -1140,15 +1137,7 @@ impl Scenario {
         let exo = signals(&self.reference.exogenous, P);
         for (key, list) in [("reference.input", &input), ("reference.exogenous", &exo)] {
             for s in list {
-                if let Signal::Series { values } = s {
-                    if values.len() < len {
-                        return Err(SimError::TooShort {
-                            what: format!("recorded series `{key}`"),
-                            needed: len,
-                            got: values.len(),
-                        });
-                    }
-                }
+                covers(s, len, || format!("recorded series `{key}`"))?;
             }
         }
         // Signals are validated and series are long enough: `value` cannot fail here (a
@@ -1184,8 +1173,8 @@ impl Scenario {
     /// last forecast is covered), with the seed replaced by `seed` when given.
     ///
     /// # Errors
-    /// [`SimError::TooShort`] when a recorded series is shorter than `len`, and the
-    /// errors of [`Scenario::disturbance`].
+    /// [`SimError::TooShort`] when a recorded series (also a part of a `sum`) is shorter
+    /// than `len`, and the errors of [`Scenario::disturbance`].
     pub fn realise<const P: usize>(
         &self,
         len: usize,
@@ -1196,17 +1185,35 @@ impl Scenario {
             d.seed = seed;
         }
         for (i, ch) in d.channels.iter().enumerate() {
-            if let Signal::Series { values } = &ch.signal {
-                if values.len() < len {
-                    return Err(SimError::TooShort {
-                        what: format!("recorded series of disturbance.channels[{i}]"),
-                        needed: len,
-                        got: values.len(),
-                    });
-                }
-            }
+            covers(&ch.signal, len, || {
+                format!("recorded series of disturbance.channels[{i}]")
+            })?;
         }
         Ok(d.realise::<P>(len)?)
+    }
+}
+
+/// A signal's error under the dotted `key` of the signal: an invalid part of a `sum` is
+/// named by its path (`disturbance.channels[0].signal.parts[1]`).
+fn signal_error(key: &str, e: ModelError) -> SimError {
+    match e {
+        ModelError::InvalidSignal { path, reason } => {
+            SimError::invalid(format!("{key}{path}"), reason)
+        }
+        other => SimError::invalid(key, other.to_string()),
+    }
+}
+
+/// Require `signal` to be defined for `len` steps: each recorded series in it, also
+/// inside a `sum`, must hold `len` values ([`SimError::TooShort`] naming `what`).
+fn covers(signal: &Signal, len: usize, what: impl FnOnce() -> String) -> Result<(), SimError> {
+    match signal.defined_steps() {
+        Some(got) if got < len => Err(SimError::TooShort {
+            what: what(),
+            needed: len,
+            got,
+        }),
+        _ => Ok(()),
     }
 }
 
