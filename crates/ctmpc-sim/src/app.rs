@@ -308,6 +308,9 @@ impl PlantRunner for ScenarioRun<'_> {
         // minute): the initial state and the reference over the whole run.
         let mut prepared = Prepared::new(scenario.clone(), plant.clone(), None)?;
         check_writable(&scenario.output.dir)?;
+        if let Some(m) = &prepared.plant_mismatch {
+            report.push_str(&m.report());
+        }
         // The metric is needed by the metric-based controllers, and by every run for the
         // Riemannian distance in the record; a metric-free controller runs on without it.
         let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {
@@ -383,6 +386,7 @@ impl PlantRunner for ScenarioRun<'_> {
             results: ScenarioResults {
                 scenario: scenario.name.clone(),
                 plant: plant_info,
+                plant_mismatch: prepared.plant_mismatch.clone(),
                 metric: metric_info,
                 rows,
             },

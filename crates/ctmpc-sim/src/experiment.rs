@@ -14,6 +14,7 @@ use ctmpc_mpc::{
     GeodesicOracle, MpcSettings, OpenLoop, Stage, StageCost,
 };
 
+use crate::faults::PlantMismatch;
 use crate::runner::PriceSeries;
 use crate::scenario::ControllerKind;
 use crate::{
@@ -201,8 +202,14 @@ where
 pub struct Prepared<Pl, const N: usize, const M: usize, const P: usize> {
     /// The scenario.
     pub scenario: Scenario,
-    /// Its plant.
+    /// Its plant as the controllers model it: the controllers, their feedforward, the
+    /// reference, the metric and the realised cost use it.
     pub plant: Pl,
+    /// The simulated (true) plant of the closed loop ([`RunSetup::plant`]): `plant`
+    /// unless `[faults.plant]` gives a plant-model mismatch.
+    pub true_plant: Pl,
+    /// How `true_plant` differs from `plant` (`None`: they are the same).
+    pub plant_mismatch: Option<PlantMismatch>,
     /// `x_0`.
     pub x0: SVector<f64, N>,
     /// The reference over `T + N + 1` states.
@@ -217,14 +224,17 @@ impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
 where
     Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
 {
-    /// Prepare a scenario for its plant: the initial state (in the plant's state box) and
-    /// the reference over `T + N` steps (in the plant's boxes), and take the given metric.
-    /// Cheap: commands call it before they synthesise a metric.
+    /// Prepare a scenario for its plant (the controllers' model): the initial state (in
+    /// the plant's state box), the reference over `T + N` steps (in the plant's boxes),
+    /// the simulated plant (`plant` with the overlay of `[faults.plant]`,
+    /// [`crate::faults::true_plant`]), and take the given metric. Cheap: commands call it
+    /// before they synthesise a metric.
     ///
     /// # Errors
     /// The errors of [`Scenario::initial_state`]; [`SimError::Invalid`] for an initial
     /// state outside the box (`initial.state`) or a reference that leaves it (`reference`,
-    /// naming the step); the other errors of [`Scenario::reference`].
+    /// naming the step); the other errors of [`Scenario::reference`] and those of
+    /// [`crate::faults::true_plant`].
     pub fn new(
         scenario: Scenario,
         plant: Pl,
@@ -248,9 +258,12 @@ where
             other => other,
         })?;
         let cost = scenario.cost::<N, M>()?;
+        let (true_plant, plant_mismatch) = crate::faults::true_plant(&scenario, &plant)?;
         Ok(Self {
             scenario,
             plant,
+            true_plant,
+            plant_mismatch,
             x0,
             reference,
             metric,
@@ -415,7 +428,8 @@ where
         )
     }
 
-    /// Run one controller kind on one noise realisation.
+    /// Run one controller kind on one noise realisation: the controller (built on the
+    /// model `plant`) in closed loop with the simulated `true_plant`.
     ///
     /// # Errors
     /// The errors of [`Prepared::controller`], [`Prepared::realise`] and [`simulate`].
@@ -430,7 +444,7 @@ where
         let mut controller = self.controller(kind)?;
         let setup = RunSetup {
             scenario: &self.scenario.name,
-            plant: &self.plant,
+            plant: &self.true_plant,
             x0: self.x0,
             steps: self.scenario.steps,
             reference: &self.reference,

@@ -63,6 +63,7 @@ pub mod compare;
 mod distance;
 mod error;
 pub mod experiment;
+pub mod faults;
 mod keys;
 pub mod output;
 pub mod plot;

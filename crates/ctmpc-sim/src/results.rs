@@ -8,6 +8,7 @@ use ctmpc_model::Plant;
 use serde::{Deserialize, Serialize};
 
 use crate::compare::{checks_table, findings, markdown_table, text_table, Row};
+use crate::faults::PlantMismatch;
 use crate::MetricOrigin;
 
 /// The whole `summary.json`.
@@ -30,6 +31,10 @@ pub struct ScenarioResults {
     pub scenario: String,
     /// The plant and its dimensions.
     pub plant: PlantInfo,
+    /// How the simulated plant differs from the controllers' model (`[faults.plant]`;
+    /// absent: they are the same, as the theory assumes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant_mismatch: Option<PlantMismatch>,
     /// The metric (absent when only metric-free controllers ran).
     pub metric: Option<MetricInfo>,
     /// One row per controller: means and standard deviations over the seeds, every run's
@@ -172,6 +177,21 @@ impl ResultsFile {
              forecasts were exact.\n\n",
         );
         md.push_str(&checks_table(&rows));
+        let mismatched: Vec<_> = self
+            .scenarios
+            .iter()
+            .filter_map(|s| s.plant_mismatch.as_ref().map(|m| (&s.scenario, m)))
+            .collect();
+        if !mismatched.is_empty() {
+            md.push_str(
+                "\nPlant-model mismatch: in these scenarios the simulated plant differs from \
+                 the controllers' model, so the theory's bounds, which assume the model is the \
+                 plant, are not guaranteed:\n\n",
+            );
+            for (name, m) in mismatched {
+                let _ = writeln!(md, "- `{name}` (`{}`): {}", m.table, m.describe());
+            }
+        }
         md.push_str("\nMetrics:\n\n");
         for s in &self.scenarios {
             if let Some(m) = &s.metric {

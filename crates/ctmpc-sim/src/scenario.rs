@@ -62,6 +62,9 @@
 //!
 //! [output]
 //! dir = "out"
+//!
+//! # [faults.plant.lotka_volterra]  # plant-model mismatch: the simulated plant's
+//! # alpha = 1.05                   # parameters that differ from [plant.<kind>]
 //! ```
 //!
 //! Every table denies unknown keys. Errors carry the file, line and column of the
@@ -80,6 +83,7 @@ use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, Sq
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use crate::faults::PlantFaults;
 use crate::series::CsvSource;
 use crate::SimError;
 
@@ -116,6 +120,9 @@ pub struct Scenario {
     /// What is written where.
     #[serde(default)]
     pub output: OutputSection,
+    /// Faults put into the closed loop (`[faults]`; default none).
+    #[serde(default)]
+    pub faults: FaultsSection,
     /// The folder of the scenario file (relative paths in it are resolved from here).
     /// Not read from the file.
     #[serde(skip)]
@@ -657,6 +664,17 @@ pub struct ForecastSection {
     pub model: ForecastModel,
 }
 
+/// `[faults]`: faults a scenario puts into the closed loop, each in its own sub-table
+/// (default: none, the paper's setting).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// `[faults.plant.<kind>]`: plant-model mismatch, the simulated plant's parameters
+    /// that differ from the controllers' model ([`crate::faults`]).
+    #[serde(default)]
+    pub plant: PlantFaults,
+}
+
 /// `[output]`: what is written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -808,7 +826,8 @@ impl Scenario {
 
     /// Check every value that parsed but may not work: positive `steps` and `horizon`,
     /// `beta` in `(0, 1]`, dimensions of the states and of the signal lists, plant
-    /// parameters, exactly one of `signal`/`csv` per channel, finite noise levels.
+    /// parameters, the true plant of `[faults.plant]` ([`crate::faults::true_plant`]),
+    /// exactly one of `signal`/`csv` per channel, finite noise levels.
     /// Recorded series are read and checked for length in [`Scenario::realise`].
     ///
     /// # Errors
@@ -865,6 +884,8 @@ impl Scenario {
         }
         // The plant's parameters are checked here, and its dimensions come from its type.
         let (n, m, p) = self.dispatch(Dimensions)?;
+        // So is the true plant of a plant-model mismatch.
+        self.dispatch(crate::faults::CheckTruePlant)?;
         dim("initial.state", n, self.initial.state.len())?;
         dim("reference.start", n, self.reference.start.len())?;
         if !self.reference.input.is_empty() {
@@ -1093,7 +1114,8 @@ impl Scenario {
     }
 
     /// Run `runner` with the scenario's plant: the one place that maps a plant kind to a
-    /// plant type (and so to its dimensions `N, M, P`). A new plant kind is one arm here.
+    /// plant type (and so to its dimensions `N, M, P`). A new plant kind is one arm here
+    /// (and one in [`crate::faults::true_plant`], for its plant-model mismatch).
     ///
     /// # Errors
     /// The plant's parameter errors, and the runner's.

@@ -131,6 +131,9 @@ impl PlantRunner for SweepRun<'_> {
         check_writable(&scenario.output.dir)?;
         let (metric, origin) = obtain_metric(scenario, &plant)?;
         let mut report = metric_report(&metric, &origin);
+        if let Some(m) = &prepared.plant_mismatch {
+            report.push_str(&m.report());
+        }
         prepared.metric = Some(metric);
         let seed_list = seeds(scenario.disturbance.seed, self.seeds);
         let mut points = Vec::with_capacity(self.bands.len());

@@ -1,0 +1,344 @@
+//! Faults a scenario puts into the simulated plant (issue 14, item 4): plant-model
+//! mismatch.
+//!
+//! ```toml
+//! [faults.plant.lotka_volterra]    # the table of the scenario's plant kind only
+//! alpha = 1.05                     # the true plant; every other parameter as in
+//!                                  # [plant.lotka_volterra]
+//! ```
+//!
+//! The controllers, their feedforward, the reference and the metric keep the model of
+//! `[plant]`; only the simulated plant of the closed loop (`x_{k+1} = f(x_k) + B_u u_k +
+//! B_nu nu_k`, eq. sys_dist_nom, [`crate::RunSetup::plant`]) has the overlaid
+//! parameters. The paper's guarantees (Cor. cccontroller, eq. shrinking_Rdist, Prop.
+//! dd_cc) assume that the model is the plant, so a run with a mismatch is reported as
+//! such ([`PlantMismatch::report`]). The true plant must pass the plant's own parameter
+//! validation and keep the model's state, input and exogenous boxes: the controllers'
+//! constraints, the metric's domain and the theory's sets are the model's.
+//!
+//! The overlay is a TOML table merged key by key into the model's parameters (as the
+//! plant type writes them), so every parameter of a plant type can be overlaid without a
+//! list kept here; unknown keys and wrong types are refused with the dotted key
+//! (`faults.plant.lotka_volterra.gamma`).
+
+use std::any::Any;
+
+use ctmpc_model::{Cstr, LotkaVolterra, ModelError, Plant, QuadrupleTank};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::{PlantKind, PlantRunner};
+use crate::{Scenario, SimError};
+
+/// `[faults.plant]`: the true plant's parameters that differ from the model's, in a
+/// sub-table named after the plant kind (only the scenario's kind may be given). Each
+/// table is an overlay on `[plant.<kind>]`: a key given here replaces the model's value
+/// in the simulated plant.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantFaults {
+    /// The true Lotka-Volterra plant's parameters that differ (keys of
+    /// [`LotkaVolterra`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lotka_volterra: Option<toml::Table>,
+    /// The true CSTR's parameters that differ (keys of [`Cstr`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cstr: Option<toml::Table>,
+    /// The true quadruple-tank process's parameters that differ (keys of
+    /// [`QuadrupleTank`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quadruple_tank: Option<toml::Table>,
+}
+
+impl PlantFaults {
+    /// The overlay table of a plant kind, if given.
+    pub fn table(&self, kind: PlantKind) -> Option<&toml::Table> {
+        match kind {
+            PlantKind::LotkaVolterra => self.lotka_volterra.as_ref(),
+            PlantKind::Cstr => self.cstr.as_ref(),
+            PlantKind::QuadrupleTank => self.quadruple_tank.as_ref(),
+        }
+    }
+}
+
+/// One parameter in which the simulated plant differs from the controllers' model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParameterChange {
+    /// The parameter's key (`alpha`).
+    pub name: String,
+    /// The model's value (that of `[plant]`).
+    pub model: serde_json::Value,
+    /// The simulated plant's value (that of `[faults.plant]`).
+    pub truth: serde_json::Value,
+}
+
+/// How the simulated (true) plant differs from the controllers' model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantMismatch {
+    /// The scenario table that gave it (`faults.plant.lotka_volterra`).
+    pub table: String,
+    /// The parameters that differ (at least one), by name.
+    pub changes: Vec<ParameterChange>,
+}
+
+impl PlantMismatch {
+    /// `alpha 1 -> 1.05 (+5%), tau 0.1 -> 0.11 (+10%)`: each changed parameter, model
+    /// value -> true value, with the relative change of a number.
+    pub fn describe(&self) -> String {
+        self.changes
+            .iter()
+            .map(|c| {
+                let relative = match (c.model.as_f64(), c.truth.as_f64()) {
+                    (Some(m), Some(t)) if m != 0.0 && m.is_finite() && t.is_finite() => {
+                        format!(" ({:+.3}%)", 100.0 * (t - m) / m.abs())
+                    }
+                    _ => String::new(),
+                };
+                format!("{} {} -> {}{relative}", c.name, c.model, c.truth)
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// The report line of a run with this mismatch: what differs, and that the theory's
+    /// bounds assume the model is the plant.
+    pub fn report(&self) -> String {
+        format!(
+            "PLANT-MODEL MISMATCH ({}): the simulated plant differs from the controllers' model: {}; the theory's bounds (Cor. cccontroller, eq. shrinking_Rdist, Prop. dd_cc) assume the model is the plant and are not guaranteed here\n",
+            self.table,
+            self.describe()
+        )
+    }
+}
+
+/// The simulated plant of `scenario` for the controllers' `model`: `model` itself without
+/// `[faults.plant]`, else `model` with the overlay's parameters, checked, and what
+/// differs (`None` when nothing does). `Pl` must be the plant type of the scenario's kind
+/// (the type [`Scenario::dispatch`] passes).
+///
+/// # Errors
+/// [`SimError::Invalid`] naming the dotted key: a table for another plant kind, an
+/// unknown parameter or a value of the wrong type, parameters the plant's validation
+/// refuses, a change of the plant's boxes, or a `model` whose type is not the scenario's
+/// plant kind.
+pub fn true_plant<Pl, const N: usize, const M: usize, const P: usize>(
+    scenario: &Scenario,
+    model: &Pl,
+) -> Result<(Pl, Option<PlantMismatch>), SimError>
+where
+    Pl: Plant<N, M, P> + Clone + 'static,
+{
+    let faults = &scenario.faults.plant;
+    let kind = scenario.plant.kind;
+    for other in [
+        PlantKind::LotkaVolterra,
+        PlantKind::Cstr,
+        PlantKind::QuadrupleTank,
+    ] {
+        if other != kind && faults.table(other).is_some() {
+            return Err(SimError::invalid(
+                format!("faults.plant.{}", other.as_str()),
+                format!(
+                    "is given but `plant.kind = \"{}\"`; the true plant overlays the model's parameters, so give `[faults.plant.{}]` or remove the table",
+                    kind.as_str(),
+                    kind.as_str()
+                ),
+            ));
+        }
+    }
+    let Some(table) = faults.table(kind) else {
+        return Ok((model.clone(), None));
+    };
+    let key = format!("faults.plant.{}", kind.as_str());
+    // The runners of `Scenario::dispatch` (and `Prepared`) are generic over the plant
+    // type, the overlay is per plant type: `Any` goes from one to the other without a
+    // bound that every `PlantRunner` would have to repeat. A new plant kind is one arm.
+    let any: &dyn Any = model;
+    let not_the_kind = || {
+        SimError::invalid(
+            &key,
+            format!(
+                "overlays the `{}` plant, but the controllers' model is the plant `{}`; give the model of the scenario's plant kind",
+                kind.as_str(),
+                model.name()
+            ),
+        )
+    };
+    let (truth, changes): (Box<dyn Any>, Vec<ParameterChange>) = match kind {
+        PlantKind::LotkaVolterra => {
+            let m = any
+                .downcast_ref::<LotkaVolterra>()
+                .ok_or_else(not_the_kind)?;
+            let (t, c) = overlay(m, table, &key, LotkaVolterra::validate)?;
+            (Box::new(t), c)
+        }
+        PlantKind::Cstr => {
+            let m = any.downcast_ref::<Cstr>().ok_or_else(not_the_kind)?;
+            let (t, c) = overlay(m, table, &key, Cstr::validate)?;
+            (Box::new(t), c)
+        }
+        PlantKind::QuadrupleTank => {
+            let m = any
+                .downcast_ref::<QuadrupleTank>()
+                .ok_or_else(not_the_kind)?;
+            let (t, c) = overlay(m, table, &key, QuadrupleTank::validate)?;
+            (Box::new(t), c)
+        }
+    };
+    // The overlay was applied to a value of type `Pl`: this is that type.
+    let truth: Pl = *truth.downcast::<Pl>().map_err(|_| not_the_kind())?;
+    let mismatch = (!changes.is_empty()).then_some(PlantMismatch {
+        table: key,
+        changes,
+    });
+    Ok((truth, mismatch))
+}
+
+/// The parameters `base` with the keys of `table` replaced, as a `T`, if that
+/// deserialises.
+fn merge<T: DeserializeOwned>(base: &toml::Table, table: &toml::Table) -> Option<T> {
+    let mut merged = base.clone();
+    for (k, v) in table {
+        merged.insert(k.clone(), v.clone());
+    }
+    toml::Value::Table(merged).try_into().ok()
+}
+
+/// A plant's parameters as a TOML table (the keys of its `[plant.<kind>]`).
+fn parameters<T: Serialize>(plant: &T) -> Option<toml::Table> {
+    match toml::Value::try_from(plant).ok()? {
+        toml::Value::Table(t) => Some(t),
+        _ => None,
+    }
+}
+
+/// Which of the boxes of `truth` differs from the model's (`None`: all equal).
+fn changed_box<Pl, const N: usize, const M: usize, const P: usize>(
+    model: &Pl,
+    truth: &Pl,
+) -> Option<String>
+where
+    Pl: Plant<N, M, P>,
+{
+    let text = |lo: &[f64], hi: &[f64]| {
+        lo.iter()
+            .zip(hi)
+            .map(|(a, b)| format!("[{a}, {b}]"))
+            .collect::<Vec<_>>()
+            .join(" x ")
+    };
+    macro_rules! compare {
+        ($name:literal, $get:ident) => {
+            let (a, b) = (model.$get(), truth.$get());
+            if a != b {
+                return Some(format!(
+                    "{} {} -> {}",
+                    $name,
+                    text(a.lo().as_slice(), a.hi().as_slice()),
+                    text(b.lo().as_slice(), b.hi().as_slice())
+                ));
+            }
+        };
+    }
+    compare!("state box X", state_box);
+    compare!("input box U", input_box);
+    compare!("exogenous range V", exogenous_box);
+    None
+}
+
+/// `model` with the parameters of `table` (the overlay at `key`) replaced, checked by
+/// `validate`, and the parameters that changed.
+fn overlay<T, const N: usize, const M: usize, const P: usize>(
+    model: &T,
+    table: &toml::Table,
+    key: &str,
+    validate: fn(&T) -> Result<(), ModelError>,
+) -> Result<(T, Vec<ParameterChange>), SimError>
+where
+    T: Plant<N, M, P> + Serialize + DeserializeOwned,
+{
+    let base = parameters(model).ok_or_else(|| {
+        SimError::invalid(key, "the model's parameters cannot be written as a table")
+    })?;
+    let mut merged = base.clone();
+    for (name, value) in table {
+        if !base.contains_key(name) {
+            let known = base.keys().cloned().collect::<Vec<_>>().join(", ");
+            return Err(SimError::invalid(
+                format!("{key}.{name}"),
+                format!("is not a parameter of this plant; remove it or use one of: {known}"),
+            ));
+        }
+        merged.insert(name.clone(), value.clone());
+    }
+    let truth: T = serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| {
+        let at = e.path().to_string();
+        let message = e.inner().message().trim().replace('\n', "; ");
+        SimError::invalid(format!("{key}.{at}"), crate::keys::phrase("", &message))
+    })?;
+    validate(&truth).map_err(|e| {
+        let at = match &e {
+            // `gamma[0]` names an element of the parameter `gamma`.
+            ModelError::InvalidParameter { name, .. }
+                if base.contains_key(name.split('[').next().unwrap_or(name)) =>
+            {
+                format!("{key}.{name}")
+            }
+            _ => key.to_string(),
+        };
+        SimError::invalid(at, format!("makes an invalid true plant: {e}"))
+    })?;
+    if let Some(which) = changed_box(model, &truth) {
+        // Name the parameter that moves the box when one does so on its own.
+        let culprit = table.iter().find(|(name, value)| {
+            let single = toml::Table::from_iter([((*name).clone(), (*value).clone())]);
+            merge::<T>(&base, &single).is_some_and(|t| changed_box(model, &t).is_some())
+        });
+        let at = culprit.map_or(key.to_string(), |(name, _)| format!("{key}.{name}"));
+        return Err(SimError::invalid(
+            at,
+            format!(
+                "changes the plant's boxes ({which}); only model parameters may differ: the controllers' constraints, the metric and the theory's sets are the model's"
+            ),
+        ));
+    }
+    let after = parameters(&truth).ok_or_else(|| {
+        SimError::invalid(
+            key,
+            "the true plant's parameters cannot be written as a table",
+        )
+    })?;
+    let json = |v: &toml::Value| serde_json::to_value(v).unwrap_or(serde_json::Value::Null);
+    let changes = base
+        .iter()
+        .filter_map(|(name, m)| {
+            let t = after.get(name)?;
+            (t != m).then(|| ParameterChange {
+                name: name.clone(),
+                model: json(m),
+                truth: json(t),
+            })
+        })
+        .collect();
+    Ok((truth, changes))
+}
+
+/// The check of [`Scenario::validate`]: the scenario's true plant can be built from its
+/// model ([`true_plant`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CheckTruePlant;
+
+impl PlantRunner for CheckTruePlant {
+    type Output = ();
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<(), SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        true_plant(scenario, &plant).map(|_| ())
+    }
+}
