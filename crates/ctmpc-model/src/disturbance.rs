@@ -82,7 +82,8 @@ impl Signal {
     ///
     /// # Errors
     /// [`ModelError::TooShort`] when a recorded series (also one inside a sum) ends
-    /// before `k`.
+    /// before `k`; [`ModelError::InvalidSignal`] when the parts of a sum add up beyond
+    /// the range of `f64` (finite parts of `1e308` each).
     pub fn value(&self, k: usize) -> Result<f64, ModelError> {
         let kf = k as f64;
         Ok(match self {
@@ -117,9 +118,20 @@ impl Signal {
                 needed: k + 1,
                 got: values.len(),
             })?,
-            Signal::Sum { parts } => parts
-                .iter()
-                .try_fold(0.0, |sum, part| Ok::<_, ModelError>(sum + part.value(k)?))?,
+            Signal::Sum { parts } => {
+                let sum = parts
+                    .iter()
+                    .try_fold(0.0, |sum, part| Ok::<_, ModelError>(sum + part.value(k)?))?;
+                if !sum.is_finite() {
+                    return Err(ModelError::InvalidSignal {
+                        path: String::new(),
+                        reason: format!(
+                            "its parts add up to {sum} at step {k}, beyond the range of a number; use smaller parts"
+                        ),
+                    });
+                }
+                sum
+            }
         })
     }
 

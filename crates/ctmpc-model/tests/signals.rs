@@ -161,6 +161,27 @@ fn an_empty_sum_is_refused_naming_the_part() {
 }
 
 #[test]
+fn parts_that_add_up_beyond_f64_are_an_error_not_an_infinity() {
+    let huge = Signal::Sum {
+        parts: vec![Signal::Constant { value: 1e308 }; 2],
+    };
+    huge.validate().unwrap();
+    let e = huge.value(0).unwrap_err();
+    assert!(e.to_string().contains("add up to inf at step 0"), "{e}");
+    let d = Disturbance {
+        channels: vec![Channel {
+            signal: huge,
+            noise_std: 0.0,
+        }],
+        seed: 0,
+    };
+    assert!(matches!(
+        d.realise::<1>(1),
+        Err(ModelError::InvalidSignal { .. })
+    ));
+}
+
+#[test]
 fn sums_nested_too_deep_or_too_large_are_refused() {
     nested(Signal::MAX_SUM_DEPTH).validate().unwrap();
     let e = nested(Signal::MAX_SUM_DEPTH + 1).validate().unwrap_err();
