@@ -48,19 +48,30 @@ fn scenarios_dir() -> PathBuf {
     repo().join("examples/scenarios")
 }
 
-/// The shipped scenario files, by name.
+/// The shipped scenario files, also those in subfolders (`faults/`), by path relative to
+/// the scenarios folder.
 fn shipped() -> Vec<(String, String)> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(scenarios_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
+    let mut files = Vec::new();
+    let mut folders = vec![scenarios_dir()];
+    while let Some(dir) = folders.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                folders.push(p);
+            } else if p.extension().is_some_and(|e| e == "toml") {
+                files.push(p);
+            }
+        }
+    }
     files.sort();
     files
         .into_iter()
         .map(|p| {
             (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
+                p.strip_prefix(scenarios_dir())
+                    .unwrap()
+                    .to_string_lossy()
+                    .into_owned(),
                 std::fs::read_to_string(&p).unwrap(),
             )
         })
@@ -226,6 +237,11 @@ const SIGNALS: &[&str] = &[
     "{ kind = \"series\", values = [0.1, nan] }",
     "{ kind = \"sine\", amplitude = inf, frequency = 0.1 }",
     "{ kind = \"sine\", amplitude = 0.1, frequency = 0.1, phase = 1e308, offset = -1e308 }",
+    "{ kind = \"sum\", parts = [] }",
+    "{ kind = \"sum\", parts = [ { kind = \"sine\", amplitude = 0.1, frequency = 0.1 }, { kind = \"step\", at = 2, before = 0.0, after = 0.2 } ] }",
+    "{ kind = \"sum\", parts = [ { kind = \"zero\" }, { kind = \"series\", values = [0.1, 0.2] } ] }",
+    "{ kind = \"sum\", parts = [ { kind = \"sum\", parts = [ { kind = \"sum\", parts = [ { kind = \"sum\", parts = [ { kind = \"sum\", parts = [ { kind = \"zero\" } ] } ] } ] } ] } ] }",
+    "{ kind = \"sum\", parts = [ { kind = \"sum\", parts = [ { kind = \"constant\", value = 1e308 }, { kind = \"constant\", value = 1e308 } ] } ] }",
 ];
 
 /// The spans of number-like tokens in a line (outside comments and strings).
