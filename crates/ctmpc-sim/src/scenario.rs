@@ -54,6 +54,10 @@
 //! noise_std = 0.1
 //! signal = { kind = "sine", amplitude = 0.1, frequency = 0.1 }
 //! # csv = { path = "nu.csv", column = 0 }   # a recorded series instead of `signal`
+//! # signal = { kind = "sum", parts = [       # several parts added up (at most 4 sums
+//! #   { kind = "sine", amplitude = 0.1, frequency = 0.1 },   # deep, 64 parts in all;
+//! #   { kind = "step", at = 150, before = 0.0, after = 0.2 } ] }  # no `csv` part: give
+//! #                                          # a recorded part as kind = "series")
 //!
 //! [forecast]
 //! model = "deterministic"          # deterministic | perfect | hold_last
@@ -70,6 +74,8 @@
 //! # scale = 1.5                    # nu_hat_i <- scale nu_hat_i + bias  (i >= 1)
 //! # bias = [0.05]
 //! # dropout = 0.1                  # probability the forecast is lost (measurement held)
+//! # [faults.plant.lotka_volterra]  # plant-model mismatch: the simulated plant's
+//! # alpha = 1.05                   # parameters that differ from [plant.<kind>]
 //! ```
 //!
 //! Every table denies unknown keys. Errors carry the file, line and column of the
@@ -81,13 +87,14 @@ use std::path::{Path, PathBuf};
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
-    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
-    Signal, Trajectory,
+    Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, ModelError, Plant, QuadrupleTank,
+    Realisation, Signal, Trajectory,
 };
 use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use crate::faults::PlantFaults;
 use crate::inject::{ForecastFaults, MeasurementFaults};
 use crate::series::CsvSource;
 use crate::SimError;
@@ -461,6 +468,10 @@ impl ControllerSection {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultsSection {
+    /// `[faults.plant.<kind>]`: plant-model mismatch, the simulated plant's parameters
+    /// that differ from the controllers' model ([`crate::faults`]).
+    #[serde(default)]
+    pub plant: PlantFaults,
     /// `[faults.measurement]`: measurement noise on the state and lost measurements.
     #[serde(default)]
     pub measurement: Option<MeasurementFaults>,
@@ -507,7 +518,7 @@ impl ChannelSection {
         match (&self.signal, &self.csv) {
             (Some(s), None) => s
                 .validate()
-                .map_err(|e| SimError::invalid(format!("{key}.signal"), e.to_string()))?,
+                .map_err(|e| signal_error(&format!("{key}.signal"), e))?,
             (None, Some(_)) => {}
             (Some(_), Some(_)) => {
                 return Err(SimError::invalid(
@@ -844,7 +855,8 @@ impl Scenario {
 
     /// Check every value that parsed but may not work: positive `steps` and `horizon`,
     /// `beta` in `(0, 1]`, dimensions of the states and of the signal lists, plant
-    /// parameters, exactly one of `signal`/`csv` per channel, finite noise levels.
+    /// parameters, the true plant of `[faults.plant]` ([`crate::faults::true_plant`]),
+    /// exactly one of `signal`/`csv` per channel, finite noise levels.
     /// Recorded series are read and checked for length in [`Scenario::realise`].
     ///
     /// # Errors
@@ -901,6 +913,8 @@ impl Scenario {
         }
         // The plant's parameters are checked here, and its dimensions come from its type.
         let (n, m, p) = self.dispatch(Dimensions)?;
+        // So is the true plant of a plant-model mismatch.
+        self.dispatch(crate::faults::CheckTruePlant)?;
         dim("initial.state", n, self.initial.state.len())?;
         dim("reference.start", n, self.reference.start.len())?;
         if !self.reference.input.is_empty() {
@@ -920,15 +934,14 @@ impl Scenario {
                 ));
             }
         }
-        for (i, s) in self
-            .reference
-            .input
-            .iter()
-            .chain(&self.reference.exogenous)
-            .enumerate()
-        {
-            s.validate()
-                .map_err(|e| SimError::invalid(format!("reference signal {i}"), e.to_string()))?;
+        for (table, list) in [
+            ("reference.input", &self.reference.input),
+            ("reference.exogenous", &self.reference.exogenous),
+        ] {
+            for (i, s) in list.iter().enumerate() {
+                s.validate()
+                    .map_err(|e| signal_error(&format!("{table}[{i}]"), e))?;
+            }
         }
         if !(self.metric.beta >= ctmpc_mpc::MIN_BETA && self.metric.beta <= 1.0) {
             return Err(SimError::invalid(
@@ -1072,15 +1085,9 @@ impl Scenario {
             return Ok(None);
         };
         let channel = ch.channel("cost.price", &self.base_dir)?;
-        if let Signal::Series { values } = &channel.signal {
-            if values.len() < len {
-                return Err(SimError::TooShort {
-                    what: "recorded price series of cost.price".into(),
-                    needed: len,
-                    got: values.len(),
-                });
-            }
-        }
+        covers(&channel.signal, len, || {
+            "recorded price series of cost.price".into()
+        })?;
         let d = Disturbance {
             channels: vec![channel],
             seed: seed.unwrap_or(self.disturbance.seed) ^ PRICE_SEED_SALT,
@@ -1136,7 +1143,8 @@ impl Scenario {
     }
 
     /// Run `runner` with the scenario's plant: the one place that maps a plant kind to a
-    /// plant type (and so to its dimensions `N, M, P`). A new plant kind is one arm here.
+    /// plant type (and so to its dimensions `N, M, P`). A new plant kind is one arm here
+    /// (and one in [`crate::faults::true_plant`], for its plant-model mismatch).
     ///
     /// # Errors
     /// The plant's parameter errors, and the runner's.
@@ -1180,15 +1188,7 @@ impl Scenario {
         let exo = signals(&self.reference.exogenous, P);
         for (key, list) in [("reference.input", &input), ("reference.exogenous", &exo)] {
             for s in list {
-                if let Signal::Series { values } = s {
-                    if values.len() < len {
-                        return Err(SimError::TooShort {
-                            what: format!("recorded series `{key}`"),
-                            needed: len,
-                            got: values.len(),
-                        });
-                    }
-                }
+                covers(s, len, || format!("recorded series `{key}`"))?;
             }
         }
         // Signals are validated and series are long enough: `value` cannot fail here (a
@@ -1224,8 +1224,8 @@ impl Scenario {
     /// last forecast is covered), with the seed replaced by `seed` when given.
     ///
     /// # Errors
-    /// [`SimError::TooShort`] when a recorded series is shorter than `len`, and the
-    /// errors of [`Scenario::disturbance`].
+    /// [`SimError::TooShort`] when a recorded series (also a part of a `sum`) is shorter
+    /// than `len`, and the errors of [`Scenario::disturbance`].
     pub fn realise<const P: usize>(
         &self,
         len: usize,
@@ -1236,17 +1236,35 @@ impl Scenario {
             d.seed = seed;
         }
         for (i, ch) in d.channels.iter().enumerate() {
-            if let Signal::Series { values } = &ch.signal {
-                if values.len() < len {
-                    return Err(SimError::TooShort {
-                        what: format!("recorded series of disturbance.channels[{i}]"),
-                        needed: len,
-                        got: values.len(),
-                    });
-                }
-            }
+            covers(&ch.signal, len, || {
+                format!("recorded series of disturbance.channels[{i}]")
+            })?;
         }
         Ok(d.realise::<P>(len)?)
+    }
+}
+
+/// A signal's error under the dotted `key` of the signal: an invalid part of a `sum` is
+/// named by its path (`disturbance.channels[0].signal.parts[1]`).
+fn signal_error(key: &str, e: ModelError) -> SimError {
+    match e {
+        ModelError::InvalidSignal { path, reason } => {
+            SimError::invalid(format!("{key}{path}"), reason)
+        }
+        other => SimError::invalid(key, other.to_string()),
+    }
+}
+
+/// Require `signal` to be defined for `len` steps: each recorded series in it, also
+/// inside a `sum`, must hold `len` values ([`SimError::TooShort`] naming `what`).
+fn covers(signal: &Signal, len: usize, what: impl FnOnce() -> String) -> Result<(), SimError> {
+    match signal.defined_steps() {
+        Some(got) if got < len => Err(SimError::TooShort {
+            what: what(),
+            needed: len,
+            got,
+        }),
+        _ => Ok(()),
     }
 }
 

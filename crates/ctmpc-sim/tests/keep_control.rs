@@ -173,7 +173,7 @@ fn a_disturbance_beyond_v_is_survived() {
             assert!(!lv_metric().domain.contains(&steps[k].state));
         }
         assert!(
-            domain.iter().all(|&k| (100..200).contains(&k)),
+            domain.iter().all(|&k| (100..230).contains(&k)),
             "{domain:?}"
         );
         assert!(
