@@ -122,12 +122,26 @@ fn label_style() -> TextStyle<'static> {
     (FONT, 15).into_font().into()
 }
 
-/// A chart over the step axis `0..t` with a linear `y` range `lo..hi`, its mesh drawn in
+/// The time axis of a run: from its first recorded step `k` to its last one plus one (the
+/// step of `final_state`), taken from the records' [`crate::StepRecord::k`] and never from
+/// their positions. A run without steps spans `(0, 0)`.
+fn time_span<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> (f64, f64) {
+    let first = run.steps.first().map_or(0, |r| r.k);
+    let end = run.steps.last().map_or(first, |r| r.k + 1);
+    (first as f64, end as f64)
+}
+
+/// The `x` range of a chart over steps `x0..x1` (at least one step wide).
+fn step_range((x0, x1): (f64, f64)) -> std::ops::Range<f64> {
+    x0..x1.max(x0 + 1.0)
+}
+
+/// A chart over the steps `x0..x1` with a linear `y` range `lo..hi`, its mesh drawn in
 /// the style every time plot uses.
 fn time_chart<'a, DB: DrawingBackend + 'a>(
     area: &'a DrawingArea<DB, Shift>,
     caption: impl AsRef<str>,
-    t: f64,
+    span: (f64, f64),
     (lo, hi): (f64, f64),
     y_desc: impl Into<String>,
     y_labels: usize,
@@ -137,7 +151,7 @@ fn time_chart<'a, DB: DrawingBackend + 'a>(
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+        .build_cartesian_2d(step_range(span), lo..hi)
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -177,7 +191,7 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
     run: &Run<N, M, P>,
 ) -> PlotResult {
     let panels = area.split_evenly((N, 1));
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     for (i, panel) in panels.iter().enumerate() {
         let label = run
             .state_labels
@@ -188,13 +202,13 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .steps
             .iter()
             .map(|r| (r.k as f64, r.state[i]))
-            .chain(std::iter::once((t, run.final_state[i])))
+            .chain(std::iter::once((span.1, run.final_state[i])))
             .collect();
         let rs: Vec<(f64, f64)> = run
             .steps
             .iter()
             .map(|r| (r.k as f64, r.reference[i]))
-            .chain(std::iter::once((t, run.final_reference[i])))
+            .chain(std::iter::once((span.1, run.final_reference[i])))
             .collect();
         let (lo, hi) = range_with_headroom(xs.iter().chain(&rs).map(|p| p.1), 0.8);
         let caption = if i == 0 {
@@ -205,7 +219,7 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
         } else {
             String::new()
         };
-        let mut chart = time_chart(panel, caption, t, (lo, hi), label.clone(), 6)?;
+        let mut chart = time_chart(panel, caption, span, (lo, hi), label.clone(), 6)?;
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(xs, c.stroke_width(2)))
@@ -229,11 +243,11 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     area: &DrawingArea<DB, Shift>,
     run: &Run<N, M, P>,
 ) -> PlotResult {
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     let (lo, hi) = range_with_headroom(
         run.steps
             .iter()
-            .flat_map(|r| r.input.iter().copied().collect::<Vec<_>>())
+            .flat_map(|r| r.input.iter().copied())
             .chain(box_sides(run.input_lo.iter()))
             .chain(box_sides(run.input_hi.iter())),
         0.2,
@@ -241,7 +255,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     let mut chart = time_chart(
         area,
         format!("input u_k ({})", run.controller),
-        t,
+        span,
         (lo, hi),
         "u",
         8,
@@ -280,7 +294,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         for (v, first) in [(*l, true), (*h, false)] {
             let s = chart
                 .draw_series(DashedLineSeries::new(
-                    [(0.0, v), (t, v)],
+                    [(span.0, v), (span.1, v)],
                     8,
                     4,
                     bound.stroke_width(1),
@@ -302,7 +316,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
     area: &DrawingArea<DB, Shift>,
     run: &Run<N, M, P>,
 ) -> PlotResult {
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     let (lo, hi) = range_with_headroom(
         run.steps.iter().flat_map(|r| {
             (0..P).flat_map(move |j| [r.disturbance[j], r.predicted[j], r.deterministic[j]])
@@ -310,7 +324,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
         0.3,
     );
     let caption = format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase();
-    let mut chart = time_chart(area, caption, t, (lo, hi), "nu", 8)?;
+    let mut chart = time_chart(area, caption, span, (lo, hi), "nu", 8)?;
     for j in 0..P {
         let sfx = if P == 1 {
             String::new()
@@ -350,25 +364,35 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     run: &Run<N, M, P>,
     beta: Option<f64>,
 ) -> PlotResult {
-    let d = run.distances();
-    let t = d.len().saturating_sub(1) as f64;
-    let d0 = d.first().copied().unwrap_or(0.0);
-    let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
-    if run.completed() {
-        errors.push((run.final_state - run.final_reference).norm());
-    }
-    let bound: Vec<(f64, f64)> = match beta {
-        // No bound for a start on the reference (d_0 at round-off): it would be noise.
-        Some(b) if d0 > ON_REFERENCE => (0..d.len())
-            .map(|k| (k as f64, (1.0 - b).sqrt().powi(k as i32) * d0))
-            .collect(),
-        _ => Vec::new(),
+    let (first, end) = time_span(run);
+    // The final distance (after the last step, at `end`) exists only for a completed run.
+    let last = if run.completed() { Some(end) } else { None };
+    let x_hi = last.unwrap_or_else(|| run.steps.last().map_or(first, |r| r.k as f64));
+    let final_error = (run.final_state - run.final_reference).norm();
+    let distances = || {
+        run.steps
+            .iter()
+            .map(|r| (r.k as f64, r.distance))
+            .chain(last.map(|x| (x, run.final_distance)))
     };
-    let positive = d
-        .iter()
-        .chain(errors.iter())
-        .copied()
-        .chain(bound.iter().map(|p| p.1))
+    let errors = || {
+        run.steps
+            .iter()
+            .map(|r| (r.k as f64, r.error_norm))
+            .chain(last.map(|x| (x, final_error)))
+    };
+    let d0 = run.steps.first().map_or(0.0, |r| r.distance);
+    // No bound for a start on the reference (d_0 at round-off): it would be noise.
+    let rate = beta.filter(|_| d0 > ON_REFERENCE).map(|b| (1.0 - b).sqrt());
+    // `(1-beta)^{(k - k_0)/2} d_0` at every step of the distance series.
+    let bound = move || {
+        rate.into_iter()
+            .flat_map(move |q| distances().map(move |(x, _)| (x, q.powi((x - first) as i32) * d0)))
+    };
+    let positive = distances()
+        .chain(errors())
+        .chain(bound())
+        .map(|p| p.1)
         .filter(|v| v.is_finite() && *v > 0.0);
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for v in positive {
@@ -397,7 +421,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .build_cartesian_2d(step_range((first, x_hi)), (lo..hi).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -415,10 +439,9 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let dc = colour(0);
     chart
         .draw_series(LineSeries::new(
-            d.iter()
-                .enumerate()
+            distances()
                 .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k as f64, clamp(*v))),
+                .map(|(k, v)| (k, clamp(v))),
             dc.stroke_width(2),
         ))
         .map_err(err)?
@@ -430,21 +453,19 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let ec = colour(2);
     chart
         .draw_series(LineSeries::new(
-            errors
-                .iter()
-                .enumerate()
+            errors()
                 .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k as f64, clamp(*v))),
+                .map(|(k, v)| (k, clamp(v))),
             ec.stroke_width(1),
         ))
         .map_err(err)?
         .label("Euclidean |x_k - x*_k|")
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], ec.stroke_width(1)));
-    if !bound.is_empty() {
+    if rate.is_some() {
         let b = beta.unwrap_or(0.0);
         chart
             .draw_series(DashedLineSeries::new(
-                bound.into_iter().map(|(k, v)| (k, clamp(v))),
+                bound().map(|(k, v)| (k, clamp(v))),
                 8,
                 4,
                 BLACK.stroke_width(1),
@@ -584,7 +605,12 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
 ) -> PlotResult {
     let runs: Vec<&&Run<N, M, P>> = runs.iter().filter(|r| r.completed()).collect();
     let panels = area.split_evenly((2, 1));
-    let t = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1) as f64;
+    // One time axis for all runs: from the earliest first step to the latest final state.
+    let span = runs
+        .iter()
+        .map(|r| time_span(r))
+        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+        .unwrap_or((0.0, 1.0));
     let scenario = runs.first().map_or("", |r| r.scenario.as_str());
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for r in &runs {
@@ -608,7 +634,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .build_cartesian_2d(step_range(span), (lo..hi).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -650,7 +676,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), ulo..uhi)
+        .build_cartesian_2d(step_range(span), ulo..uhi)
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -874,7 +900,107 @@ fn sweep_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
-    use super::{box_sides, range_with_headroom};
+    use super::*;
+    use crate::{Outcome, StepRecord};
+    use ctmpc_model::ForecastModel;
+    use ctmpc_mpc::{Applied, Status};
+    use nalgebra::SVector;
+
+    /// A completed run with one record per step index of `ks` (a slow oscillation around
+    /// a constant reference, distances that decay).
+    fn run_at(ks: impl IntoIterator<Item = usize>) -> Run<2, 1, 1> {
+        let record = |k: usize| {
+            let s = (0.05 * k as f64).sin();
+            StepRecord {
+                k,
+                state: SVector::from([1.0 + 0.1 * s, 1.0 - 0.1 * s]),
+                reference: SVector::from([1.0, 1.0]),
+                input: SVector::from([0.5 * s]),
+                reference_input: SVector::zeros(),
+                disturbance: SVector::from([0.1 * s]),
+                deterministic: SVector::from([0.1 * s]),
+                price: f64::NAN,
+                predicted: SVector::from([0.1 * s]),
+                distance: 0.1 * (-0.01 * k as f64).exp() + 1e-6,
+                error_norm: 0.1 * s.abs() + 1e-6,
+                state_in_box: true,
+                input_in_box: true,
+                status: Status::Solved,
+                applied: Applied::Optimal,
+                fallback: k.is_multiple_of(97),
+                iterations: 3,
+                kkt_residual: 1e-9,
+                contraction_residual: -1e-3,
+                step_time: 1e-4,
+                note: None,
+            }
+        };
+        let steps: Vec<_> = ks.into_iter().map(record).collect();
+        Run {
+            scenario: "test".into(),
+            controller: "ccmpc".into(),
+            plant: "plant".into(),
+            distance_measure: "riemannian".into(),
+            forecast_model: ForecastModel::Deterministic,
+            horizon: 1,
+            input_lo: SVector::from([-1.0]),
+            input_hi: SVector::from([1.0]),
+            state_labels: vec!["x1".into(), "x2".into()],
+            forecasts: steps.iter().map(|r| r.disturbance).collect(),
+            final_state: SVector::from([1.0, 1.0]),
+            final_state_in_box: true,
+            final_reference: SVector::from([1.0, 1.0]),
+            final_distance: 1e-6,
+            outcome: Outcome::Completed,
+            steps,
+        }
+    }
+
+    /// Every plot of `run` (the four, the overview and the comparison with itself) as SVG
+    /// text.
+    fn svgs(run: &Run<2, 1, 1>) -> Vec<String> {
+        register_fonts();
+        let mut out = Vec::new();
+        for which in [
+            Which::States,
+            Which::Input,
+            Which::Disturbance,
+            Which::Distance,
+            Which::Overview,
+        ] {
+            let mut text = String::new();
+            draw_on(
+                SVGBackend::with_string(&mut text, (900, 420)).into_drawing_area(),
+                which,
+                run,
+                Some(0.1),
+            )
+            .unwrap();
+            out.push(text);
+        }
+        let mut text = String::new();
+        comparison_on(
+            SVGBackend::with_string(&mut text, (900, 840)).into_drawing_area(),
+            &[run, run],
+        )
+        .unwrap();
+        out.push(text);
+        out
+    }
+
+    #[test]
+    fn the_time_axis_comes_from_the_step_indices() {
+        // Steps 5000..5300: positions 0..300 in `run.steps`.
+        let run = run_at(5000..5300);
+        assert_eq!(time_span(&run), (5000.0, 5300.0));
+        assert_eq!(time_span(&run_at(0..0)), (0.0, 0.0));
+        for (i, svg) in svgs(&run).iter().enumerate() {
+            // A tick label at k = 5000 and none at k = 0 or 100 (positions).
+            let labels: Vec<&str> = svg.lines().map(str::trim).collect();
+            assert!(labels.contains(&"5000"), "plot {i}: no tick at k = 5000");
+            assert!(!labels.contains(&"100"), "plot {i}: ticks at positions");
+        }
+    }
 
     #[test]
     fn axis_ranges_ignore_unbounded_box_sides() {
