@@ -8,6 +8,11 @@
 //!   (eq. shrinking_Rdist) and the Euclidean error;
 //! - `overview`: the four in one figure.
 //!
+//! The `x` axis is the step index `k` of the records. A series of a long run is decimated
+//! before it reaches plotters (per bucket of consecutive steps its least and its largest
+//! value, in order; about 4000 points per series), so that the memory and the size of the
+//! files do not grow with the number of steps; runs of up to 3999 steps are drawn exactly.
+//!
 //! PNG text is rendered with DejaVu Sans (Bitstream Vera licence, shipped in `assets/`),
 //! registered with plotters' `ab_glyph` backend, so no system font library is needed.
 
@@ -136,6 +141,96 @@ fn step_range((x0, x1): (f64, f64)) -> std::ops::Range<f64> {
     x0..x1.max(x0 + 1.0)
 }
 
+/// The buckets a plotted series is decimated into ([`decimate`]): a plot is at most 1800
+/// pixels wide, so this is more than one bucket per pixel column. Series of up to
+/// `2 * PLOT_BUCKETS` points (runs of up to 3999 steps) are drawn exactly.
+const PLOT_BUCKETS: usize = 2000;
+
+/// Decimate a series for drawing, keeping its extremes: a plot of a 1e5-step run then
+/// holds a few thousand points per series instead of 1e5 (plotters keeps every point it
+/// is given, and the SVG text holds them all).
+///
+/// `points` are in `x` order; `len` is how many it yields (an upper bound will do, e.g.
+/// before a filter).
+///
+/// - `len <= 2 * buckets`: every point, unchanged (a short run is drawn exactly).
+/// - Otherwise the points are split by position into `buckets` runs of consecutive
+///   points of nearly equal length, and each keeps its point of least `y` (the first of
+///   equals) and its point of largest `y` (the last of equals), in their order: a spike
+///   stays, a flat stretch keeps both ends, and the `x` order is kept.
+/// - `y = NaN` is never a bucket's least or largest value; the first NaN point of a
+///   bucket is kept in its place, so that it reaches plotters as it does undecimated
+///   (the plots that leave NaN out filter it before).
+///
+/// At most `2 * buckets` points come out (`3 * buckets` with NaN); points beyond `len`
+/// go into the last bucket, so the bound holds even when `len` is too small.
+fn decimate<I>(points: I, len: usize, buckets: usize) -> Vec<(f64, f64)>
+where
+    I: IntoIterator<Item = (f64, f64)>,
+{
+    /// A kept point and its position in the series.
+    type Kept = Option<(usize, (f64, f64))>;
+    /// Append a bucket's kept points in series order, each once.
+    fn flush(out: &mut Vec<(f64, f64)>, mut kept: [Kept; 3]) {
+        kept.sort_by_key(|p| p.map(|(i, _)| i));
+        let mut last = None;
+        for (i, p) in kept.into_iter().flatten() {
+            if last != Some(i) {
+                out.push(p);
+                last = Some(i);
+            }
+        }
+    }
+    let buckets = buckets.max(1);
+    if len <= 2 * buckets {
+        let all: Vec<(f64, f64)> = points.into_iter().collect();
+        let n = all.len();
+        return if n <= 2 * buckets {
+            all
+        } else {
+            decimate(all, n, buckets)
+        };
+    }
+    let mut out = Vec::with_capacity(2 * buckets);
+    // The current bucket's [least, largest, first NaN].
+    let mut kept: [Kept; 3] = [None; 3];
+    let mut current = 0;
+    for (i, p) in points.into_iter().enumerate() {
+        let bucket = (i.saturating_mul(buckets) / len).min(buckets - 1);
+        if bucket != current {
+            flush(&mut out, kept);
+            kept = [None; 3];
+            current = bucket;
+        }
+        let y = p.1;
+        if y.is_nan() {
+            kept[2] = kept[2].or(Some((i, p)));
+            continue;
+        }
+        if kept[0].is_none_or(|(_, q)| y < q.1) {
+            kept[0] = Some((i, p));
+        }
+        if kept[1].is_none_or(|(_, q)| y >= q.1) {
+            kept[1] = Some((i, p));
+        }
+    }
+    flush(&mut out, kept);
+    out
+}
+
+/// The stroke width of a series of `len` points that is drawn `2` pixels wide: `1` once
+/// it is decimated ([`decimate`]). A decimated series is a zigzag a fraction of a pixel
+/// apart, and plotters' bitmap backend fills a polyline wider than one pixel as a single
+/// even-odd polygon with unbounded inner miter joins: the zigzag would come out with
+/// holes and with spikes beyond the data (one pixel lines are drawn segment by segment).
+fn wide_line(len: usize) -> u32 {
+    if len > 2 * PLOT_BUCKETS {
+        1
+    } else {
+        2
+    }
+}
+
 /// A chart over the steps `x0..x1` with a linear `y` range `lo..hi`, its mesh drawn in
 /// the style every time plot uses.
 fn time_chart<'a, DB: DrawingBackend + 'a>(
@@ -198,19 +293,22 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
             .get(i)
             .cloned()
             .unwrap_or_else(|| format!("x{}", i + 1));
-        let xs: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.state[i]))
-            .chain(std::iter::once((span.1, run.final_state[i])))
-            .collect();
-        let rs: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.reference[i]))
-            .chain(std::iter::once((span.1, run.final_reference[i])))
-            .collect();
-        let (lo, hi) = range_with_headroom(xs.iter().chain(&rs).map(|p| p.1), 0.8);
+        let n = run.steps.len() + 1;
+        let states = || {
+            run.steps
+                .iter()
+                .map(|r| (r.k as f64, r.state[i]))
+                .chain(std::iter::once((span.1, run.final_state[i])))
+        };
+        let references = || {
+            run.steps
+                .iter()
+                .map(|r| (r.k as f64, r.reference[i]))
+                .chain(std::iter::once((span.1, run.final_reference[i])))
+        };
+        let (lo, hi) = range_with_headroom(states().chain(references()).map(|p| p.1), 0.8);
+        let xs = decimate(states(), n, PLOT_BUCKETS);
+        let rs = decimate(references(), n, PLOT_BUCKETS);
         let caption = if i == 0 {
             format!(
                 "{}: states and references ({})",
@@ -222,7 +320,7 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
         let mut chart = time_chart(panel, caption, span, (lo, hi), label.clone(), 6)?;
         let c = colour(i);
         chart
-            .draw_series(LineSeries::new(xs, c.stroke_width(2)))
+            .draw_series(LineSeries::new(xs, c.stroke_width(wide_line(n))))
             .map_err(err)?
             .label(format!("{label}: plant x_k"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
@@ -262,9 +360,16 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     )?;
     for j in 0..M {
         let c = colour(j);
-        let pts: Vec<(f64, f64)> = run.steps.iter().map(|r| (r.k as f64, r.input[j])).collect();
+        let pts = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.input[j])),
+            run.steps.len(),
+            PLOT_BUCKETS,
+        );
         chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                pts,
+                c.stroke_width(wide_line(run.steps.len())),
+            ))
             .map_err(err)?
             .label(if M == 1 {
                 "u_k".to_string()
@@ -272,12 +377,13 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
                 format!("u_k[{j}]")
             })
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
-        let fb: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .filter(|r| r.fallback)
-            .map(|r| (r.k as f64, r.input[j]))
-            .collect();
+        let fallbacks = || {
+            run.steps
+                .iter()
+                .filter(|r| r.fallback)
+                .map(|r| (r.k as f64, r.input[j]))
+        };
+        let fb = decimate(fallbacks(), fallbacks().count(), PLOT_BUCKETS);
         if !fb.is_empty() {
             chart
                 .draw_series(
@@ -331,16 +437,17 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
         } else {
             format!("[{j}]")
         };
-        let actual: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.disturbance[j]))
-            .collect();
-        let pred: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.predicted[j]))
-            .collect();
+        let n = run.steps.len();
+        let actual = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.disturbance[j])),
+            n,
+            PLOT_BUCKETS,
+        );
+        let pred = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.predicted[j])),
+            n,
+            PLOT_BUCKETS,
+        );
         let c = colour(j);
         chart
             .draw_series(LineSeries::new(actual, c.stroke_width(1)))
@@ -349,7 +456,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
         let fc = colour(j + 1);
         chart
-            .draw_series(LineSeries::new(pred, fc.stroke_width(2)))
+            .draw_series(LineSeries::new(pred, fc.stroke_width(wide_line(n))))
             .map_err(err)?
             .label(format!("forecast nu_hat_k{sfx} (made at k-1)"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], fc.stroke_width(2)));
@@ -381,6 +488,8 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
             .map(|r| (r.k as f64, r.error_norm))
             .chain(last.map(|x| (x, final_error)))
     };
+    // The length of each distance series (before NaN is left out).
+    let n = run.steps.len() + usize::from(last.is_some());
     let d0 = run.steps.first().map_or(0.0, |r| r.distance);
     // No bound for a start on the reference (d_0 at round-off): it would be noise.
     let rate = beta.filter(|_| d0 > ON_REFERENCE).map(|b| (1.0 - b).sqrt());
@@ -439,10 +548,14 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let dc = colour(0);
     chart
         .draw_series(LineSeries::new(
-            distances()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k, clamp(v))),
-            dc.stroke_width(2),
+            decimate(
+                distances()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(k, v)| (k, clamp(v))),
+                n,
+                PLOT_BUCKETS,
+            ),
+            dc.stroke_width(wide_line(n)),
         ))
         .map_err(err)?
         .label(format!(
@@ -453,9 +566,13 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let ec = colour(2);
     chart
         .draw_series(LineSeries::new(
-            errors()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k, clamp(v))),
+            decimate(
+                errors()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(k, v)| (k, clamp(v))),
+                n,
+                PLOT_BUCKETS,
+            ),
             ec.stroke_width(1),
         ))
         .map_err(err)?
@@ -465,7 +582,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         let b = beta.unwrap_or(0.0);
         chart
             .draw_series(DashedLineSeries::new(
-                bound().map(|(k, v)| (k, clamp(v))),
+                decimate(bound().map(|(k, v)| (k, clamp(v))), n, PLOT_BUCKETS),
                 8,
                 4,
                 BLACK.stroke_width(1),
@@ -651,11 +768,15 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(
-                r.steps
-                    .iter()
-                    .filter(|s| s.error_norm.is_finite())
-                    .map(|s| (s.k as f64, s.error_norm.max(lo))),
-                c.stroke_width(2),
+                decimate(
+                    r.steps
+                        .iter()
+                        .filter(|s| s.error_norm.is_finite())
+                        .map(|s| (s.k as f64, s.error_norm.max(lo))),
+                    r.steps.len(),
+                    PLOT_BUCKETS,
+                ),
+                c.stroke_width(wide_line(r.steps.len())),
             ))
             .map_err(err)?
             .label(r.controller.clone())
@@ -693,7 +814,11 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(
-                r.steps.iter().map(|s| (s.k as f64, s.input[0])),
+                decimate(
+                    r.steps.iter().map(|s| (s.k as f64, s.input[0])),
+                    r.steps.len(),
+                    PLOT_BUCKETS,
+                ),
                 c.stroke_width(1),
             ))
             .map_err(err)?
@@ -986,6 +1111,117 @@ mod tests {
         .unwrap();
         out.push(text);
         out
+    }
+
+    /// The number of points of each polyline in an SVG.
+    fn polyline_lengths(svg: &str) -> Vec<usize> {
+        svg.split("<polyline")
+            .skip(1)
+            .filter_map(|p| p.split("points=\"").nth(1))
+            .filter_map(|p| p.split('"').next())
+            .map(|p| p.split_whitespace().count())
+            .collect()
+    }
+
+    /// A noisy series of `n` points (`y` in `[-1, 1]`) at `x = 0, 1, ...`.
+    fn noise(n: usize) -> Vec<(f64, f64)> {
+        (0..n)
+            .map(|i| (i as f64, ((i * 7919) % 1000) as f64 / 500.0 - 1.0))
+            .collect()
+    }
+
+    #[test]
+    fn short_series_pass_unchanged() {
+        let mut series = noise(2 * PLOT_BUCKETS);
+        series[10].1 = f64::NAN;
+        series[11].1 = f64::NAN;
+        series[20].1 = series[21].1;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        assert_eq!(out.len(), series.len());
+        for (a, b) in out.iter().zip(&series) {
+            assert_eq!(a.0, b.0);
+            assert!(a.1 == b.1 || (a.1.is_nan() && b.1.is_nan()));
+        }
+        assert!(decimate(std::iter::empty(), 0, PLOT_BUCKETS).is_empty());
+        assert_eq!(decimate([(0.0, 1.0)], 1, PLOT_BUCKETS), vec![(0.0, 1.0)]);
+    }
+
+    #[test]
+    fn spikes_survive_decimation_and_the_output_is_bounded_and_ordered() {
+        let mut series = noise(100_000);
+        series[54_321].1 = 100.0;
+        series[77_777].1 = -50.0;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.len() > PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.contains(&(54_321.0, 100.0)));
+        assert!(out.contains(&(77_777.0, -50.0)));
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0), "x order");
+        // Every point is one of the series, and each stretch of 50 keeps its extremes.
+        assert!(out.iter().all(|p| series[p.0 as usize] == *p));
+        for bucket in series.chunks(50) {
+            let lo = bucket.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            let hi = bucket.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+            let (x0, x1) = (bucket[0].0, bucket[bucket.len() - 1].0);
+            let kept: Vec<f64> = out
+                .iter()
+                .filter(|p| (x0..=x1).contains(&p.0))
+                .map(|p| p.1)
+                .collect();
+            assert!(kept.contains(&lo) && kept.contains(&hi), "bucket at {x0}");
+        }
+        // A `len` that is too small (or too large) still gives a bounded output.
+        let out = decimate(series.iter().copied(), 5_000, PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        let out = decimate(series.iter().copied(), 10, PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.contains(&(54_321.0, 100.0)));
+        let out = decimate(series.iter().copied().take(3_000), 100_000, PLOT_BUCKETS);
+        assert!(out.len() <= 3_000 && out.contains(&(0.0, series[0].1)));
+    }
+
+    #[test]
+    fn flat_stretches_keep_both_ends_and_nan_stays_in_place() {
+        // Constant: each bucket keeps its first and its last point.
+        let flat: Vec<(f64, f64)> = (0..100_000).map(|i| (i as f64, 0.5)).collect();
+        let out = decimate(flat.iter().copied(), flat.len(), PLOT_BUCKETS);
+        assert_eq!(out.len(), 2 * PLOT_BUCKETS);
+        assert_eq!(out.first(), Some(&(0.0, 0.5)));
+        assert_eq!(out.last(), Some(&(99_999.0, 0.5)));
+        // NaN is never an extreme; a bucket's first NaN is kept in order.
+        let mut series = noise(100_000);
+        for p in series.iter_mut().skip(40_000).take(3) {
+            p.1 = f64::NAN;
+        }
+        series[40_010].1 = 10.0;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        let nan: Vec<f64> = out.iter().filter(|p| p.1.is_nan()).map(|p| p.0).collect();
+        assert_eq!(nan, vec![40_000.0]);
+        assert!(out.contains(&(40_010.0, 10.0)));
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0), "x order");
+        // All NaN: one point per bucket, the bound holds.
+        let out = decimate(
+            (0..100_000).map(|i| (i as f64, f64::NAN)),
+            100_000,
+            PLOT_BUCKETS,
+        );
+        assert_eq!(out.len(), PLOT_BUCKETS);
+    }
+
+    #[test]
+    fn plots_of_long_runs_hold_a_bounded_number_of_points() {
+        // 300 steps: drawn exactly (301 points with the final state).
+        let short = svgs(&run_at(0..300));
+        assert!(polyline_lengths(&short[0]).contains(&301));
+        let long = run_at(0..100_000);
+        for (i, svg) in svgs(&long).iter().enumerate() {
+            let most = polyline_lengths(svg).into_iter().max().unwrap_or(0);
+            assert!(
+                (PLOT_BUCKETS..=2 * PLOT_BUCKETS).contains(&most),
+                "plot {i}: {most} points"
+            );
+            assert!(svg.len() < 2_000_000, "plot {i}: {} bytes", svg.len());
+        }
     }
 
     #[test]
