@@ -357,6 +357,10 @@ impl PlantRunner for ScenarioRun<'_> {
         );
         let (rows, firsts) = compare(&prepared, &kinds, n, &bar)?;
         bar.finish_and_clear();
+        // The reference (`T + N + 1` states, inputs and exogenous inputs) is not needed for
+        // the files: free it before the plots' bitmaps are allocated (a 1e5-step run's
+        // peak memory is reached while they are drawn).
+        drop(prepared);
         let mut files = 0;
         for f in &firsts {
             report.push_str(&run_report(f));

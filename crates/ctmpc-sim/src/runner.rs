@@ -195,10 +195,10 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
 
     /// The distances `d_0, ..., d_T` (the last one after the final step).
     pub fn distances(&self) -> Vec<f64> {
-        let mut d: Vec<f64> = self.steps.iter().map(|s| s.distance).collect();
-        if self.outcome == Outcome::Completed {
-            d.push(self.final_distance);
-        }
+        let last = (self.outcome == Outcome::Completed).then_some(self.final_distance);
+        // Allocated once at its length (a push after a `collect` would double it).
+        let mut d = Vec::with_capacity(self.steps.len() + usize::from(last.is_some()));
+        d.extend(self.steps.iter().map(|s| s.distance).chain(last));
         d
     }
 

@@ -206,33 +206,43 @@ impl TheoryCheck {
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
         let e0 = run.steps.first().map_or(f64::NAN, |r| r.error_norm);
-        let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
-        if run.completed() {
-            errors.push((run.final_state - run.final_reference).norm());
-        }
+        // `|x_k - x*_k|` and `d_k` for k = 0..=T (T - 1 for a run that stopped), streamed
+        // from the record: no copies of length T.
+        let last = run.completed().then_some(run);
+        let errors = || {
+            run.steps
+                .iter()
+                .map(|r| r.error_norm)
+                .chain(last.map(|r| (r.final_state - r.final_reference).norm()))
+        };
+        let distances = || {
+            run.steps
+                .iter()
+                .map(|r| r.distance)
+                .chain(last.map(|r| r.final_distance))
+        };
         let (mut e_ratio, mut e_viol) = (f64::NAN, 0);
         if e0 > 0.0 || (band > 0.0 && !e0.is_nan()) {
-            for (k, e) in errors.iter().enumerate().skip(1) {
+            for (k, e) in errors().enumerate().skip(1) {
                 let bound = (rate.powi(k as i32) * overshoot * e0).max(e_band);
-                if bound > 0.0 && *e > abs_tol {
+                if bound > 0.0 && e > abs_tol {
                     // f64::max ignores the initial NaN.
                     e_ratio = f64::max(e_ratio, e / bound);
                 }
-                if *e > bound * (1.0 + 1e-9) + abs_tol {
+                if e > bound * (1.0 + 1e-9) + abs_tol {
                     e_viol += 1;
                 }
             }
         }
-        let d = run.distances();
-        let d0 = d.first().copied().unwrap_or(f64::NAN);
+        let d0 = distances().next().unwrap_or(f64::NAN);
         let (mut d_ratio, mut d_viol) = (f64::NAN, 0);
         if d0 > 0.0 || (band > 0.0 && !d0.is_nan()) {
-            for (k, dk) in d.iter().enumerate().skip(1) {
+            for (k, dk) in distances().enumerate().skip(1) {
                 let bound = (rate.powi(k as i32) * d0).max(band);
-                if bound > 0.0 && *dk > abs_tol {
+                if bound > 0.0 && dk > abs_tol {
                     d_ratio = f64::max(d_ratio, dk / bound);
                 }
-                if *dk > bound * (1.0 + 1e-6) + abs_tol {
+                if dk > bound * (1.0 + 1e-6) + abs_tol {
                     d_viol += 1;
                 }
             }
@@ -255,7 +265,7 @@ impl TheoryCheck {
             forecast_error_sum: fe,
             l2_ratio: if fe > 0.0 { tracking / fe } else { f64::NAN },
             alpha,
-            checked_steps: errors.len().saturating_sub(1),
+            checked_steps: (run.steps.len() + usize::from(last.is_some())).saturating_sub(1),
             e0,
             d0,
             band,
