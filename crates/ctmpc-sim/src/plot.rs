@@ -8,6 +8,11 @@
 //!   (eq. shrinking_Rdist) and the Euclidean error;
 //! - `overview`: the four in one figure.
 //!
+//! The `x` axis is the step index `k` of the records. A series of a long run is decimated
+//! before it reaches plotters (per bucket of consecutive steps its least and its largest
+//! value, in order; about 4000 points per series), so that the memory and the size of the
+//! files do not grow with the number of steps; runs of up to 3999 steps are drawn exactly.
+//!
 //! PNG text is rendered with DejaVu Sans (Bitstream Vera licence, shipped in `assets/`),
 //! registered with plotters' `ab_glyph` backend, so no system font library is needed.
 
@@ -122,12 +127,116 @@ fn label_style() -> TextStyle<'static> {
     (FONT, 15).into_font().into()
 }
 
-/// A chart over the step axis `0..t` with a linear `y` range `lo..hi`, its mesh drawn in
+/// The time axis of a run: from its first recorded step `k` to its last one plus one (the
+/// step of `final_state`), taken from the records' [`crate::StepRecord::k`] and never from
+/// their positions. A run without steps spans `(0, 0)`.
+fn time_span<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> (f64, f64) {
+    let first = run.steps.first().map_or(0, |r| r.k);
+    let end = run.steps.last().map_or(first, |r| r.k + 1);
+    (first as f64, end as f64)
+}
+
+/// The `x` range of a chart over steps `x0..x1` (at least one step wide).
+fn step_range((x0, x1): (f64, f64)) -> std::ops::Range<f64> {
+    x0..x1.max(x0 + 1.0)
+}
+
+/// The buckets a plotted series is decimated into ([`decimate`]): a plot is at most 1800
+/// pixels wide, so this is more than one bucket per pixel column. Series of up to
+/// `2 * PLOT_BUCKETS` points (runs of up to 3999 steps) are drawn exactly.
+const PLOT_BUCKETS: usize = 2000;
+
+/// Decimate a series for drawing, keeping its extremes: a plot of a 1e5-step run then
+/// holds a few thousand points per series instead of 1e5 (plotters keeps every point it
+/// is given, and the SVG text holds them all).
+///
+/// `points` are in `x` order; `len` is how many it yields (an upper bound will do, e.g.
+/// before a filter).
+///
+/// - `len <= 2 * buckets`: every point, unchanged (a short run is drawn exactly).
+/// - Otherwise the points are split by position into `buckets` runs of consecutive
+///   points of nearly equal length, and each keeps its point of least `y` (the first of
+///   equals) and its point of largest `y` (the last of equals), in their order: a spike
+///   stays, a flat stretch keeps both ends, and the `x` order is kept.
+/// - `y = NaN` is never a bucket's least or largest value; the first NaN point of a
+///   bucket is kept in its place, so that it reaches plotters as it does undecimated
+///   (the plots that leave NaN out filter it before).
+///
+/// At most `2 * buckets` points come out (`3 * buckets` with NaN); points beyond `len`
+/// go into the last bucket, so the bound holds even when `len` is too small.
+fn decimate<I>(points: I, len: usize, buckets: usize) -> Vec<(f64, f64)>
+where
+    I: IntoIterator<Item = (f64, f64)>,
+{
+    /// A kept point and its position in the series.
+    type Kept = Option<(usize, (f64, f64))>;
+    /// Append a bucket's kept points in series order, each once.
+    fn flush(out: &mut Vec<(f64, f64)>, mut kept: [Kept; 3]) {
+        kept.sort_by_key(|p| p.map(|(i, _)| i));
+        let mut last = None;
+        for (i, p) in kept.into_iter().flatten() {
+            if last != Some(i) {
+                out.push(p);
+                last = Some(i);
+            }
+        }
+    }
+    let buckets = buckets.max(1);
+    if len <= 2 * buckets {
+        let all: Vec<(f64, f64)> = points.into_iter().collect();
+        let n = all.len();
+        return if n <= 2 * buckets {
+            all
+        } else {
+            decimate(all, n, buckets)
+        };
+    }
+    let mut out = Vec::with_capacity(2 * buckets);
+    // The current bucket's [least, largest, first NaN].
+    let mut kept: [Kept; 3] = [None; 3];
+    let mut current = 0;
+    for (i, p) in points.into_iter().enumerate() {
+        let bucket = (i.saturating_mul(buckets) / len).min(buckets - 1);
+        if bucket != current {
+            flush(&mut out, kept);
+            kept = [None; 3];
+            current = bucket;
+        }
+        let y = p.1;
+        if y.is_nan() {
+            kept[2] = kept[2].or(Some((i, p)));
+            continue;
+        }
+        if kept[0].is_none_or(|(_, q)| y < q.1) {
+            kept[0] = Some((i, p));
+        }
+        if kept[1].is_none_or(|(_, q)| y >= q.1) {
+            kept[1] = Some((i, p));
+        }
+    }
+    flush(&mut out, kept);
+    out
+}
+
+/// The stroke width of a series of `len` points that is drawn `2` pixels wide: `1` once
+/// it is decimated ([`decimate`]). A decimated series is a zigzag a fraction of a pixel
+/// apart, and plotters' bitmap backend fills a polyline wider than one pixel as a single
+/// even-odd polygon with unbounded inner miter joins: the zigzag would come out with
+/// holes and with spikes beyond the data (one pixel lines are drawn segment by segment).
+fn wide_line(len: usize) -> u32 {
+    if len > 2 * PLOT_BUCKETS {
+        1
+    } else {
+        2
+    }
+}
+
+/// A chart over the steps `x0..x1` with a linear `y` range `lo..hi`, its mesh drawn in
 /// the style every time plot uses.
 fn time_chart<'a, DB: DrawingBackend + 'a>(
     area: &'a DrawingArea<DB, Shift>,
     caption: impl AsRef<str>,
-    t: f64,
+    span: (f64, f64),
     (lo, hi): (f64, f64),
     y_desc: impl Into<String>,
     y_labels: usize,
@@ -137,7 +246,7 @@ fn time_chart<'a, DB: DrawingBackend + 'a>(
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t.max(1.0), lo..hi)
+        .build_cartesian_2d(step_range(span), lo..hi)
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -177,26 +286,29 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
     run: &Run<N, M, P>,
 ) -> PlotResult {
     let panels = area.split_evenly((N, 1));
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     for (i, panel) in panels.iter().enumerate() {
         let label = run
             .state_labels
             .get(i)
             .cloned()
             .unwrap_or_else(|| format!("x{}", i + 1));
-        let xs: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.state[i]))
-            .chain(std::iter::once((t, run.final_state[i])))
-            .collect();
-        let rs: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.reference[i]))
-            .chain(std::iter::once((t, run.final_reference[i])))
-            .collect();
-        let (lo, hi) = range_with_headroom(xs.iter().chain(&rs).map(|p| p.1), 0.8);
+        let n = run.steps.len() + 1;
+        let states = || {
+            run.steps
+                .iter()
+                .map(|r| (r.k as f64, r.state[i]))
+                .chain(std::iter::once((span.1, run.final_state[i])))
+        };
+        let references = || {
+            run.steps
+                .iter()
+                .map(|r| (r.k as f64, r.reference[i]))
+                .chain(std::iter::once((span.1, run.final_reference[i])))
+        };
+        let (lo, hi) = range_with_headroom(states().chain(references()).map(|p| p.1), 0.8);
+        let xs = decimate(states(), n, PLOT_BUCKETS);
+        let rs = decimate(references(), n, PLOT_BUCKETS);
         let caption = if i == 0 {
             format!(
                 "{}: states and references ({})",
@@ -205,10 +317,10 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
         } else {
             String::new()
         };
-        let mut chart = time_chart(panel, caption, t, (lo, hi), label.clone(), 6)?;
+        let mut chart = time_chart(panel, caption, span, (lo, hi), label.clone(), 6)?;
         let c = colour(i);
         chart
-            .draw_series(LineSeries::new(xs, c.stroke_width(2)))
+            .draw_series(LineSeries::new(xs, c.stroke_width(wide_line(n))))
             .map_err(err)?
             .label(format!("{label}: plant x_k"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
@@ -229,11 +341,11 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     area: &DrawingArea<DB, Shift>,
     run: &Run<N, M, P>,
 ) -> PlotResult {
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     let (lo, hi) = range_with_headroom(
         run.steps
             .iter()
-            .flat_map(|r| r.input.iter().copied().collect::<Vec<_>>())
+            .flat_map(|r| r.input.iter().copied())
             .chain(box_sides(run.input_lo.iter()))
             .chain(box_sides(run.input_hi.iter())),
         0.2,
@@ -241,16 +353,23 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     let mut chart = time_chart(
         area,
         format!("input u_k ({})", run.controller),
-        t,
+        span,
         (lo, hi),
         "u",
         8,
     )?;
     for j in 0..M {
         let c = colour(j);
-        let pts: Vec<(f64, f64)> = run.steps.iter().map(|r| (r.k as f64, r.input[j])).collect();
+        let pts = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.input[j])),
+            run.steps.len(),
+            PLOT_BUCKETS,
+        );
         chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                pts,
+                c.stroke_width(wide_line(run.steps.len())),
+            ))
             .map_err(err)?
             .label(if M == 1 {
                 "u_k".to_string()
@@ -258,12 +377,13 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
                 format!("u_k[{j}]")
             })
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
-        let fb: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .filter(|r| r.fallback)
-            .map(|r| (r.k as f64, r.input[j]))
-            .collect();
+        let fallbacks = || {
+            run.steps
+                .iter()
+                .filter(|r| r.fallback)
+                .map(|r| (r.k as f64, r.input[j]))
+        };
+        let fb = decimate(fallbacks(), fallbacks().count(), PLOT_BUCKETS);
         if !fb.is_empty() {
             chart
                 .draw_series(
@@ -280,7 +400,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         for (v, first) in [(*l, true), (*h, false)] {
             let s = chart
                 .draw_series(DashedLineSeries::new(
-                    [(0.0, v), (t, v)],
+                    [(span.0, v), (span.1, v)],
                     8,
                     4,
                     bound.stroke_width(1),
@@ -302,7 +422,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
     area: &DrawingArea<DB, Shift>,
     run: &Run<N, M, P>,
 ) -> PlotResult {
-    let t = run.steps.len() as f64;
+    let span = time_span(run);
     let (lo, hi) = range_with_headroom(
         run.steps.iter().flat_map(|r| {
             (0..P).flat_map(move |j| [r.disturbance[j], r.predicted[j], r.deterministic[j]])
@@ -310,23 +430,24 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
         0.3,
     );
     let caption = format!("disturbance and forecast ({:?})", run.forecast_model).to_lowercase();
-    let mut chart = time_chart(area, caption, t, (lo, hi), "nu", 8)?;
+    let mut chart = time_chart(area, caption, span, (lo, hi), "nu", 8)?;
     for j in 0..P {
         let sfx = if P == 1 {
             String::new()
         } else {
             format!("[{j}]")
         };
-        let actual: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.disturbance[j]))
-            .collect();
-        let pred: Vec<(f64, f64)> = run
-            .steps
-            .iter()
-            .map(|r| (r.k as f64, r.predicted[j]))
-            .collect();
+        let n = run.steps.len();
+        let actual = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.disturbance[j])),
+            n,
+            PLOT_BUCKETS,
+        );
+        let pred = decimate(
+            run.steps.iter().map(|r| (r.k as f64, r.predicted[j])),
+            n,
+            PLOT_BUCKETS,
+        );
         let c = colour(j);
         chart
             .draw_series(LineSeries::new(actual, c.stroke_width(1)))
@@ -335,7 +456,7 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
         let fc = colour(j + 1);
         chart
-            .draw_series(LineSeries::new(pred, fc.stroke_width(2)))
+            .draw_series(LineSeries::new(pred, fc.stroke_width(wide_line(n))))
             .map_err(err)?
             .label(format!("forecast nu_hat_k{sfx} (made at k-1)"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], fc.stroke_width(2)));
@@ -350,25 +471,37 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     run: &Run<N, M, P>,
     beta: Option<f64>,
 ) -> PlotResult {
-    let d = run.distances();
-    let t = d.len().saturating_sub(1) as f64;
-    let d0 = d.first().copied().unwrap_or(0.0);
-    let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
-    if run.completed() {
-        errors.push((run.final_state - run.final_reference).norm());
-    }
-    let bound: Vec<(f64, f64)> = match beta {
-        // No bound for a start on the reference (d_0 at round-off): it would be noise.
-        Some(b) if d0 > ON_REFERENCE => (0..d.len())
-            .map(|k| (k as f64, (1.0 - b).sqrt().powi(k as i32) * d0))
-            .collect(),
-        _ => Vec::new(),
+    let (first, end) = time_span(run);
+    // The final distance (after the last step, at `end`) exists only for a completed run.
+    let last = if run.completed() { Some(end) } else { None };
+    let x_hi = last.unwrap_or_else(|| run.steps.last().map_or(first, |r| r.k as f64));
+    let final_error = (run.final_state - run.final_reference).norm();
+    let distances = || {
+        run.steps
+            .iter()
+            .map(|r| (r.k as f64, r.distance))
+            .chain(last.map(|x| (x, run.final_distance)))
     };
-    let positive = d
-        .iter()
-        .chain(errors.iter())
-        .copied()
-        .chain(bound.iter().map(|p| p.1))
+    let errors = || {
+        run.steps
+            .iter()
+            .map(|r| (r.k as f64, r.error_norm))
+            .chain(last.map(|x| (x, final_error)))
+    };
+    // The length of each distance series (before NaN is left out).
+    let n = run.steps.len() + usize::from(last.is_some());
+    let d0 = run.steps.first().map_or(0.0, |r| r.distance);
+    // No bound for a start on the reference (d_0 at round-off): it would be noise.
+    let rate = beta.filter(|_| d0 > ON_REFERENCE).map(|b| (1.0 - b).sqrt());
+    // `(1-beta)^{(k - k_0)/2} d_0` at every step of the distance series.
+    let bound = move || {
+        rate.into_iter()
+            .flat_map(move |q| distances().map(move |(x, _)| (x, q.powi((x - first) as i32) * d0)))
+    };
+    let positive = distances()
+        .chain(errors())
+        .chain(bound())
+        .map(|p| p.1)
         .filter(|v| v.is_finite() && *v > 0.0);
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for v in positive {
@@ -397,7 +530,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .build_cartesian_2d(step_range((first, x_hi)), (lo..hi).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -415,11 +548,14 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let dc = colour(0);
     chart
         .draw_series(LineSeries::new(
-            d.iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k as f64, clamp(*v))),
-            dc.stroke_width(2),
+            decimate(
+                distances()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(k, v)| (k, clamp(v))),
+                n,
+                PLOT_BUCKETS,
+            ),
+            dc.stroke_width(wide_line(n)),
         ))
         .map_err(err)?
         .label(format!(
@@ -430,21 +566,23 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
     let ec = colour(2);
     chart
         .draw_series(LineSeries::new(
-            errors
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.is_finite())
-                .map(|(k, v)| (k as f64, clamp(*v))),
+            decimate(
+                errors()
+                    .filter(|(_, v)| v.is_finite())
+                    .map(|(k, v)| (k, clamp(v))),
+                n,
+                PLOT_BUCKETS,
+            ),
             ec.stroke_width(1),
         ))
         .map_err(err)?
         .label("Euclidean |x_k - x*_k|")
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], ec.stroke_width(1)));
-    if !bound.is_empty() {
+    if rate.is_some() {
         let b = beta.unwrap_or(0.0);
         chart
             .draw_series(DashedLineSeries::new(
-                bound.into_iter().map(|(k, v)| (k, clamp(v))),
+                decimate(bound().map(|(k, v)| (k, clamp(v))), n, PLOT_BUCKETS),
                 8,
                 4,
                 BLACK.stroke_width(1),
@@ -584,7 +722,12 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
 ) -> PlotResult {
     let runs: Vec<&&Run<N, M, P>> = runs.iter().filter(|r| r.completed()).collect();
     let panels = area.split_evenly((2, 1));
-    let t = runs.iter().map(|r| r.steps.len()).max().unwrap_or(1) as f64;
+    // One time axis for all runs: from the earliest first step to the latest final state.
+    let span = runs
+        .iter()
+        .map(|r| time_span(r))
+        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+        .unwrap_or((0.0, 1.0));
     let scenario = runs.first().map_or("", |r| r.scenario.as_str());
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
     for r in &runs {
@@ -608,7 +751,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), (lo..hi).log_scale())
+        .build_cartesian_2d(step_range(span), (lo..hi).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -625,11 +768,15 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(
-                r.steps
-                    .iter()
-                    .filter(|s| s.error_norm.is_finite())
-                    .map(|s| (s.k as f64, s.error_norm.max(lo))),
-                c.stroke_width(2),
+                decimate(
+                    r.steps
+                        .iter()
+                        .filter(|s| s.error_norm.is_finite())
+                        .map(|s| (s.k as f64, s.error_norm.max(lo))),
+                    r.steps.len(),
+                    PLOT_BUCKETS,
+                ),
+                c.stroke_width(wide_line(r.steps.len())),
             ))
             .map_err(err)?
             .label(r.controller.clone())
@@ -650,7 +797,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t.max(1.0), ulo..uhi)
+        .build_cartesian_2d(step_range(span), ulo..uhi)
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -667,7 +814,11 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
         let c = colour(i);
         chart
             .draw_series(LineSeries::new(
-                r.steps.iter().map(|s| (s.k as f64, s.input[0])),
+                decimate(
+                    r.steps.iter().map(|s| (s.k as f64, s.input[0])),
+                    r.steps.len(),
+                    PLOT_BUCKETS,
+                ),
                 c.stroke_width(1),
             ))
             .map_err(err)?
@@ -874,7 +1025,220 @@ fn sweep_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
-    use super::{box_sides, range_with_headroom};
+    use super::*;
+    use crate::{Outcome, StepRecord};
+    use ctmpc_model::ForecastModel;
+    use ctmpc_mpc::{Applied, Status};
+    use nalgebra::SVector;
+
+    /// A completed run with one record per step index of `ks` (a slow oscillation around
+    /// a constant reference, distances that decay).
+    fn run_at(ks: impl IntoIterator<Item = usize>) -> Run<2, 1, 1> {
+        let record = |k: usize| {
+            let s = (0.05 * k as f64).sin();
+            StepRecord {
+                k,
+                state: SVector::from([1.0 + 0.1 * s, 1.0 - 0.1 * s]),
+                measured: SVector::from([1.0 + 0.1 * s, 1.0 - 0.1 * s]),
+                reference: SVector::from([1.0, 1.0]),
+                input: SVector::from([0.5 * s]),
+                reference_input: SVector::zeros(),
+                disturbance: SVector::from([0.1 * s]),
+                deterministic: SVector::from([0.1 * s]),
+                price: f64::NAN,
+                predicted: SVector::from([0.1 * s]),
+                distance: 0.1 * (-0.01 * k as f64).exp() + 1e-6,
+                error_norm: 0.1 * s.abs() + 1e-6,
+                state_in_box: true,
+                input_in_box: true,
+                status: Status::Solved,
+                applied: Applied::Optimal,
+                fallback: k.is_multiple_of(97),
+                iterations: 3,
+                kkt_residual: 1e-9,
+                contraction_residual: -1e-3,
+                step_time: 1e-4,
+                faults: ctmpc_mpc::Faults::NONE,
+                note: None,
+            }
+        };
+        let steps: Vec<_> = ks.into_iter().map(record).collect();
+        Run {
+            scenario: "test".into(),
+            controller: "ccmpc".into(),
+            plant: "plant".into(),
+            distance_measure: "riemannian".into(),
+            forecast_model: ForecastModel::Deterministic,
+            horizon: 1,
+            input_lo: SVector::from([-1.0]),
+            input_hi: SVector::from([1.0]),
+            state_labels: vec!["x1".into(), "x2".into()],
+            forecasts: steps.iter().map(|r| r.disturbance).collect(),
+            final_state: SVector::from([1.0, 1.0]),
+            final_state_in_box: true,
+            final_reference: SVector::from([1.0, 1.0]),
+            final_distance: 1e-6,
+            outcome: Outcome::Completed,
+            steps,
+        }
+    }
+
+    /// Every plot of `run` (the four, the overview and the comparison with itself) as SVG
+    /// text.
+    fn svgs(run: &Run<2, 1, 1>) -> Vec<String> {
+        register_fonts();
+        let mut out = Vec::new();
+        for which in [
+            Which::States,
+            Which::Input,
+            Which::Disturbance,
+            Which::Distance,
+            Which::Overview,
+        ] {
+            let mut text = String::new();
+            draw_on(
+                SVGBackend::with_string(&mut text, (900, 420)).into_drawing_area(),
+                which,
+                run,
+                Some(0.1),
+            )
+            .unwrap();
+            out.push(text);
+        }
+        let mut text = String::new();
+        comparison_on(
+            SVGBackend::with_string(&mut text, (900, 840)).into_drawing_area(),
+            &[run, run],
+        )
+        .unwrap();
+        out.push(text);
+        out
+    }
+
+    /// The number of points of each polyline in an SVG.
+    fn polyline_lengths(svg: &str) -> Vec<usize> {
+        svg.split("<polyline")
+            .skip(1)
+            .filter_map(|p| p.split("points=\"").nth(1))
+            .filter_map(|p| p.split('"').next())
+            .map(|p| p.split_whitespace().count())
+            .collect()
+    }
+
+    /// A noisy series of `n` points (`y` in `[-1, 1]`) at `x = 0, 1, ...`.
+    fn noise(n: usize) -> Vec<(f64, f64)> {
+        (0..n)
+            .map(|i| (i as f64, ((i * 7919) % 1000) as f64 / 500.0 - 1.0))
+            .collect()
+    }
+
+    #[test]
+    fn short_series_pass_unchanged() {
+        let mut series = noise(2 * PLOT_BUCKETS);
+        series[10].1 = f64::NAN;
+        series[11].1 = f64::NAN;
+        series[20].1 = series[21].1;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        assert_eq!(out.len(), series.len());
+        for (a, b) in out.iter().zip(&series) {
+            assert_eq!(a.0, b.0);
+            assert!(a.1 == b.1 || (a.1.is_nan() && b.1.is_nan()));
+        }
+        assert!(decimate(std::iter::empty(), 0, PLOT_BUCKETS).is_empty());
+        assert_eq!(decimate([(0.0, 1.0)], 1, PLOT_BUCKETS), vec![(0.0, 1.0)]);
+    }
+
+    #[test]
+    fn spikes_survive_decimation_and_the_output_is_bounded_and_ordered() {
+        let mut series = noise(100_000);
+        series[54_321].1 = 100.0;
+        series[77_777].1 = -50.0;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.len() > PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.contains(&(54_321.0, 100.0)));
+        assert!(out.contains(&(77_777.0, -50.0)));
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0), "x order");
+        // Every point is one of the series, and each stretch of 50 keeps its extremes.
+        assert!(out.iter().all(|p| series[p.0 as usize] == *p));
+        for bucket in series.chunks(50) {
+            let lo = bucket.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            let hi = bucket.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+            let (x0, x1) = (bucket[0].0, bucket[bucket.len() - 1].0);
+            let kept: Vec<f64> = out
+                .iter()
+                .filter(|p| (x0..=x1).contains(&p.0))
+                .map(|p| p.1)
+                .collect();
+            assert!(kept.contains(&lo) && kept.contains(&hi), "bucket at {x0}");
+        }
+        // A `len` that is too small (or too large) still gives a bounded output.
+        let out = decimate(series.iter().copied(), 5_000, PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        let out = decimate(series.iter().copied(), 10, PLOT_BUCKETS);
+        assert!(out.len() <= 2 * PLOT_BUCKETS, "{} points", out.len());
+        assert!(out.contains(&(54_321.0, 100.0)));
+        let out = decimate(series.iter().copied().take(3_000), 100_000, PLOT_BUCKETS);
+        assert!(out.len() <= 3_000 && out.contains(&(0.0, series[0].1)));
+    }
+
+    #[test]
+    fn flat_stretches_keep_both_ends_and_nan_stays_in_place() {
+        // Constant: each bucket keeps its first and its last point.
+        let flat: Vec<(f64, f64)> = (0..100_000).map(|i| (i as f64, 0.5)).collect();
+        let out = decimate(flat.iter().copied(), flat.len(), PLOT_BUCKETS);
+        assert_eq!(out.len(), 2 * PLOT_BUCKETS);
+        assert_eq!(out.first(), Some(&(0.0, 0.5)));
+        assert_eq!(out.last(), Some(&(99_999.0, 0.5)));
+        // NaN is never an extreme; a bucket's first NaN is kept in order.
+        let mut series = noise(100_000);
+        for p in series.iter_mut().skip(40_000).take(3) {
+            p.1 = f64::NAN;
+        }
+        series[40_010].1 = 10.0;
+        let out = decimate(series.iter().copied(), series.len(), PLOT_BUCKETS);
+        let nan: Vec<f64> = out.iter().filter(|p| p.1.is_nan()).map(|p| p.0).collect();
+        assert_eq!(nan, vec![40_000.0]);
+        assert!(out.contains(&(40_010.0, 10.0)));
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0), "x order");
+        // All NaN: one point per bucket, the bound holds.
+        let out = decimate(
+            (0..100_000).map(|i| (i as f64, f64::NAN)),
+            100_000,
+            PLOT_BUCKETS,
+        );
+        assert_eq!(out.len(), PLOT_BUCKETS);
+    }
+
+    #[test]
+    fn plots_of_long_runs_hold_a_bounded_number_of_points() {
+        // 300 steps: drawn exactly (301 points with the final state).
+        let short = svgs(&run_at(0..300));
+        assert!(polyline_lengths(&short[0]).contains(&301));
+        let long = run_at(0..100_000);
+        for (i, svg) in svgs(&long).iter().enumerate() {
+            let most = polyline_lengths(svg).into_iter().max().unwrap_or(0);
+            assert!(
+                (PLOT_BUCKETS..=2 * PLOT_BUCKETS).contains(&most),
+                "plot {i}: {most} points"
+            );
+            assert!(svg.len() < 2_000_000, "plot {i}: {} bytes", svg.len());
+        }
+    }
+
+    #[test]
+    fn the_time_axis_comes_from_the_step_indices() {
+        // Steps 5000..5300: positions 0..300 in `run.steps`.
+        let run = run_at(5000..5300);
+        assert_eq!(time_span(&run), (5000.0, 5300.0));
+        assert_eq!(time_span(&run_at(0..0)), (0.0, 0.0));
+        for (i, svg) in svgs(&run).iter().enumerate() {
+            // A tick label at k = 5000 and none at k = 0 or 100 (positions).
+            let labels: Vec<&str> = svg.lines().map(str::trim).collect();
+            assert!(labels.contains(&"5000"), "plot {i}: no tick at k = 5000");
+            assert!(!labels.contains(&"100"), "plot {i}: ticks at positions");
+        }
+    }
 
     #[test]
     fn axis_ranges_ignore_unbounded_box_sides() {

@@ -345,7 +345,9 @@ impl TheoryCheck {
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
         let e0 = run.steps.first().map_or(f64::NAN, |r| r.error_norm);
-        let mut errors: Vec<f64> = run.steps.iter().map(|r| r.error_norm).collect();
+        // One value per step and x_T (exact capacity: no doubling of a length-T copy).
+        let mut errors = Vec::with_capacity(run.steps.len() + 1);
+        errors.extend(run.steps.iter().map(|r| r.error_norm));
         if run.completed() {
             errors.push((run.final_state - run.final_reference).norm());
         }
