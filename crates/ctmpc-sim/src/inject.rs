@@ -188,7 +188,7 @@ impl<const N: usize, const P: usize> Injection<N, P> {
     }
 
     /// Whether the measurement is touched.
-    fn measures(&self) -> bool {
+    pub(crate) fn measures(&self) -> bool {
         self.measurement_noise.iter().any(|s| *s > 0.0) || self.measurement_dropout > 0.0
     }
 

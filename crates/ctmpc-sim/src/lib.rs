@@ -94,29 +94,39 @@ pub(crate) mod nan_null {
         Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
     }
 
-    /// The same for a vector: non-finite components as `null` (a lost measurement).
-    pub(crate) mod vector {
+    /// The same for a list of vectors: non-finite components as `null` (a lost
+    /// measurement).
+    pub(crate) mod vectors {
         use nalgebra::SVector;
         use serde::{Deserialize, Deserializer, Serializer};
 
         pub(crate) fn serialize<S: Serializer, const D: usize>(
-            v: &SVector<f64, D>,
+            v: &[SVector<f64, D>],
             s: S,
         ) -> Result<S::Ok, S::Error> {
-            s.collect_seq(v.iter().map(|x| x.is_finite().then_some(*x)))
+            s.collect_seq(v.iter().map(|x| {
+                x.iter()
+                    .map(|c| c.is_finite().then_some(*c))
+                    .collect::<Vec<_>>()
+            }))
         }
 
         pub(crate) fn deserialize<'de, De: Deserializer<'de>, const D: usize>(
             d: De,
-        ) -> Result<SVector<f64, D>, De::Error> {
-            let v = Vec::<Option<f64>>::deserialize(d)?;
-            if v.len() != D {
-                return Err(serde::de::Error::invalid_length(
-                    v.len(),
-                    &"one value per state",
-                ));
-            }
-            Ok(SVector::from_fn(|i, _| v[i].unwrap_or(f64::NAN)))
+        ) -> Result<Vec<SVector<f64, D>>, De::Error> {
+            Vec::<Vec<Option<f64>>>::deserialize(d)?
+                .into_iter()
+                .map(|v| {
+                    if v.len() == D {
+                        Ok(SVector::from_fn(|i, _| v[i].unwrap_or(f64::NAN)))
+                    } else {
+                        Err(serde::de::Error::invalid_length(
+                            v.len(),
+                            &"one value per state",
+                        ))
+                    }
+                })
+                .collect()
         }
     }
 }

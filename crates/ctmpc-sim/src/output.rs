@@ -47,8 +47,9 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
         }
     }
     writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,faults,note")?;
-    for r in &run.steps {
+    for (i, r) in run.steps.iter().enumerate() {
         write!(w, "{}", r.k)?;
+        let measured = run.measured_at(i).unwrap_or(r.state);
         let cols = r
             .state
             .iter()
@@ -58,7 +59,7 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
             .chain(r.disturbance.iter())
             .chain(r.deterministic.iter())
             .chain(r.predicted.iter())
-            .chain(r.measured.iter());
+            .chain(measured.iter());
         for v in cols {
             write!(w, ",{v:e}")?;
         }

@@ -1039,7 +1039,6 @@ mod tests {
             StepRecord {
                 k,
                 state: SVector::from([1.0 + 0.1 * s, 1.0 - 0.1 * s]),
-                measured: SVector::from([1.0 + 0.1 * s, 1.0 - 0.1 * s]),
                 reference: SVector::from([1.0, 1.0]),
                 input: SVector::from([0.5 * s]),
                 reference_input: SVector::zeros(),
@@ -1073,6 +1072,7 @@ mod tests {
             input_lo: SVector::from([-1.0]),
             input_hi: SVector::from([1.0]),
             state_labels: vec!["x1".into(), "x2".into()],
+            measured: Vec::new(),
             forecasts: steps.iter().map(|r| r.disturbance).collect(),
             final_state: SVector::from([1.0, 1.0]),
             final_state_in_box: true,

@@ -94,10 +94,6 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     pub k: usize,
     /// The plant state `x_k`.
     pub state: SVector<f64, N>,
-    /// The state the controller was given, `y_k` (`x_k` unless the scenario injects
-    /// measurement faults; NaN for a lost measurement).
-    #[serde(with = "crate::nan_null::vector")]
-    pub measured: SVector<f64, N>,
     /// The reference state `x*_k`.
     pub reference: SVector<f64, N>,
     /// The applied input `u_k`.
@@ -146,7 +142,7 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     #[serde(with = "crate::nan_null")]
     pub step_time: f64,
     /// A note (why a fallback was taken, a distance failure, ...).
-    pub note: Option<String>,
+    pub note: Option<Box<str>>,
 }
 
 /// How a run ended.
@@ -188,6 +184,11 @@ pub struct Run<const N: usize, const M: usize, const P: usize> {
     pub state_labels: Vec<String>,
     /// One record per step that ran.
     pub steps: Vec<StepRecord<N, M, P>>,
+    /// The states the controller was given, `y_k`, one per step, when the scenario
+    /// injects measurement faults (NaN components for a lost measurement); empty
+    /// otherwise, when the controller was given `x_k` itself (see [`Run::measured_at`]).
+    #[serde(default, with = "crate::nan_null::vectors")]
+    pub measured: Vec<SVector<f64, N>>,
     /// The forecasts, `H` values per step, step after step (`forecasts[k H + i]` is
     /// element `i` of the forecast at step `k`; element 0 is the measurement).
     pub forecasts: Vec<SVector<f64, P>>,
@@ -209,6 +210,15 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
     /// The forecast made at step `k` (`H` values), if that step ran.
     pub fn forecast_at(&self, k: usize) -> Option<&[SVector<f64, P>]> {
         self.forecasts.get(k * self.horizon..(k + 1) * self.horizon)
+    }
+
+    /// The state the controller was given at step `k` (`x_k` without measurement
+    /// faults), if that step ran.
+    pub fn measured_at(&self, k: usize) -> Option<SVector<f64, N>> {
+        self.measured
+            .get(k)
+            .copied()
+            .or_else(|| self.steps.get(k).map(|r| r.state))
     }
 
     /// The distances `d_0, ..., d_T` (the last one after the final step).
@@ -322,6 +332,7 @@ where
     let plant = setup.plant;
     let (xb, ub) = (plant.state_box(), plant.input_box());
     let mut steps = Vec::with_capacity(t);
+    let mut measured_log = Vec::with_capacity(if setup.injection.measures() { t } else { 0 });
     let mut forecasts = Vec::with_capacity(t * h);
     let mut forecast = Forecast::<P>::with_capacity(h);
     let mut x = setup.x0;
@@ -382,6 +393,9 @@ where
             None
         };
         let faults = faults.union(report.faults);
+        if setup.injection.measures() {
+            measured_log.push(measured);
+        }
         let d = match distance.distance(&xr, &x) {
             Ok(d) => d,
             Err(msg) => {
@@ -395,7 +409,6 @@ where
         steps.push(StepRecord {
             k,
             state: x,
-            measured,
             reference: xr,
             input: u,
             reference_input: setup.reference.inputs[k],
@@ -415,7 +428,7 @@ where
             kkt_residual: report.kkt_residual,
             contraction_residual: report.max_contraction_residual,
             step_time,
-            note,
+            note: note.map(String::into_boxed_str),
         });
         forecasts.extend_from_slice(forecast.as_slice());
         predicted = match forecast.as_slice().get(1) {
@@ -455,6 +468,7 @@ where
         input_hi: *ub.hi(),
         state_labels: plant.state_labels(),
         steps,
+        measured: measured_log,
         forecasts,
         final_state: x,
         final_state_in_box: xb.contains(&x),

@@ -144,10 +144,15 @@ impl FaultCounts {
 /// The `q`-quantile (`0 <= q <= 1`) of `values` by linear interpolation; `NaN` if empty.
 pub fn quantile(values: &[f64], q: f64) -> f64 {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+    v.sort_by(f64::total_cmp);
+    quantile_of_sorted(&v, q)
+}
+
+/// [`quantile`] of values already sorted, without NaN.
+fn quantile_of_sorted(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
     let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
     let frac = pos - lo as f64;
@@ -158,7 +163,13 @@ impl Summary {
     /// The columns of a run.
     pub fn of<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> Self {
         let s = &run.steps;
-        let times: Vec<f64> = s.iter().map(|r| r.step_time).collect();
+        // One sorted copy of the step times serves both quantiles.
+        let mut times: Vec<f64> = s
+            .iter()
+            .map(|r| r.step_time)
+            .filter(|t| !t.is_nan())
+            .collect();
+        times.sort_by(f64::total_cmp);
         let final_error = if run.completed() {
             (run.final_state - run.final_reference).norm()
         } else {
@@ -182,8 +193,8 @@ impl Summary {
             } else {
                 s.iter().filter(|r| r.fallback).count() as f64 / s.len() as f64
             },
-            median_step_time: quantile(&times, 0.5),
-            p95_step_time: quantile(&times, 0.95),
+            median_step_time: quantile_of_sorted(&times, 0.5),
+            p95_step_time: quantile_of_sorted(&times, 0.95),
             final_error,
             inputs_in_box: s.iter().all(|r| r.input_in_box),
             // The state that stopped a run (or x_T) is checked too.
@@ -345,46 +356,50 @@ impl TheoryCheck {
         let overshoot = (bounds.m_hi / bounds.m_lo).sqrt();
         let rate = (1.0 - beta).max(0.0).sqrt();
         let e0 = run.steps.first().map_or(f64::NAN, |r| r.error_norm);
-        // One value per step and x_T (exact capacity: no doubling of a length-T copy).
-        let mut errors = Vec::with_capacity(run.steps.len() + 1);
-        errors.extend(run.steps.iter().map(|r| r.error_norm));
-        if run.completed() {
-            errors.push((run.final_state - run.final_reference).norm());
-        }
+        // `|x_k - x*_k|` and `d_k` for k = 0..=T (T - 1 for a run that stopped), read
+        // from the record (no copies of length T).
+        let len = run.steps.len() + usize::from(run.completed());
+        let error = |k: usize| {
+            run.steps
+                .get(k)
+                .map_or((run.final_state - run.final_reference).norm(), |r| {
+                    r.error_norm
+                })
+        };
+        let distance = |k: usize| run.steps.get(k).map_or(run.final_distance, |r| r.distance);
         let valid: Vec<bool> = run
             .steps
             .iter()
             .map(|r| !r.faults.breaks_theory())
             .collect();
-        let chains = chains(&valid, errors.len());
+        let chains = chains(&valid, len);
         // Bound checks along each chain: `value(m) <= max(rate^(m - j) scale value(j),
         // floor)` for m in j + 1 ..= end; a chain with a zero start and no band (an
         // exact start: the bound is 0) or a NaN start is not checked.
-        let check = |values: &[f64], scale: f64, floor: f64, rel: f64| {
-            let (mut ratio, mut violations, mut checked) = (f64::NAN, 0, 0);
+        let check = |value: &dyn Fn(usize) -> f64, scale: f64, floor: f64, rel: f64| {
+            let (mut ratio, mut violations) = (f64::NAN, 0);
             for &(j, end) in &chains {
-                let base = values[j];
+                let base = value(j);
                 if base.is_nan() || !(base > 0.0 || band > 0.0) {
                     continue;
                 }
-                for (m, v) in values.iter().enumerate().take(end + 1).skip(j + 1) {
-                    checked += 1;
+                for m in j + 1..=end {
+                    let v = value(m);
                     let bound = (rate.powi((m - j) as i32) * scale * base).max(floor);
-                    if bound > 0.0 && *v > abs_tol {
+                    if bound > 0.0 && v > abs_tol {
                         // f64::max ignores the initial NaN.
                         ratio = f64::max(ratio, v / bound);
                     }
-                    if *v > bound * (1.0 + rel) + abs_tol {
+                    if v > bound * (1.0 + rel) + abs_tol {
                         violations += 1;
                     }
                 }
             }
-            (ratio, violations, checked)
+            (ratio, violations)
         };
-        let (e_ratio, e_viol, _) = check(&errors, overshoot, e_band, 1e-9);
-        let d = run.distances();
-        let d0 = d.first().copied().unwrap_or(f64::NAN);
-        let (d_ratio, d_viol, _) = check(&d, 1.0, band, 1e-6);
+        let (e_ratio, e_viol) = check(&error, overshoot, e_band, 1e-9);
+        let d0 = if len > 0 { distance(0) } else { f64::NAN };
+        let (d_ratio, d_viol) = check(&distance, 1.0, band, 1e-6);
         let checked_steps: usize = chains.iter().map(|(j, end)| end - j).sum();
         let in_chain = |k: usize| valid.get(k).copied().unwrap_or(false);
         let fe: f64 = run

@@ -69,8 +69,14 @@ fn lost_measurements_hold_the_last_input() {
     let r = p.run(ControllerKind::Ccmpc, None, None).unwrap();
     check_kept(&r);
     let steps = &r.run.steps;
+    assert_eq!(
+        r.run.measured.len(),
+        steps.len(),
+        "the measurements are recorded"
+    );
+    let measured = |k: usize| r.run.measured_at(k).unwrap();
     let lost: Vec<usize> = (0..steps.len())
-        .filter(|&k| steps[k].measured[0].is_nan())
+        .filter(|&k| measured(k)[0].is_nan())
         .collect();
     assert!(
         (5..=30).contains(&lost.len()),
@@ -85,10 +91,9 @@ fn lost_measurements_hold_the_last_input() {
             assert_eq!(s.input, steps[k - 1].input, "k {k}: the last input held");
         }
     }
-    let noise: Vec<f64> = steps
-        .iter()
-        .filter(|s| s.measured[0].is_finite())
-        .map(|s| s.measured[0] - s.state[0])
+    let noise: Vec<f64> = (0..steps.len())
+        .filter(|&k| measured(k)[0].is_finite())
+        .map(|k| measured(k)[0] - steps[k].state[0])
         .collect();
     let std = (noise.iter().map(|e| e * e).sum::<f64>() / noise.len() as f64).sqrt();
     assert!((std - 0.005).abs() < 0.001, "noise std {std}");
