@@ -182,7 +182,11 @@ where
     }
 }
 
-/// Open loop: `u_k = 0` at every step (the first row of the comparison table).
+/// Open loop: the reference's input `u_k = u*_k` (element 0 of the step's
+/// `reference_inputs`; `0` when none is given) at every step, with no feedback (the first
+/// row of the comparison table). For the paper's example `u* = 0`, so `u_k = 0`; for a
+/// process held at a nominal input (the CSTR's coolant temperature) it is that input,
+/// which lies in `U` where the reference does.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct OpenLoop;
 
@@ -201,10 +205,17 @@ impl<const N: usize, const M: usize, const P: usize> Controller<N, M, P> for Ope
         &mut self,
         input: &StepInput<'_, N, M, P>,
     ) -> Result<(SVector<f64, M>, StepReport), MpcError> {
+        let u = match input.reference_inputs.first() {
+            Some(u) => {
+                check_finite("reference input", 0, u)?;
+                *u
+            }
+            None => SVector::zeros(),
+        };
         Ok((
-            SVector::zeros(),
+            u,
             StepReport {
-                cost: 0.0,
+                cost: u.norm_squared(),
                 ..StepReport::new(input.k, Status::NoProblem, Applied::OpenLoop)
             },
         ))

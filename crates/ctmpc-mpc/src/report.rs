@@ -68,7 +68,7 @@ pub enum Applied {
     Fallback,
     /// The contracting feedback is the controller itself (baseline).
     Feedback,
-    /// The zero input (open loop, no controller).
+    /// The reference's input `u*_k` without feedback (open loop, no controller).
     OpenLoop,
     /// The last good input held, because the measured state was not finite
     /// ([`crate::KeepControl`]; `u*_k` saturated, or the centre of `U`, before any good

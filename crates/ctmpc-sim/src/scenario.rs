@@ -290,7 +290,7 @@ pub enum ControllerKind {
     /// The contracting feedback (eq. pre ctl int) with feedforward compensation
     /// `u* := u* - nu_k` (least squares in general).
     FeedbackFf,
-    /// Open loop, `u = 0`.
+    /// Open loop: the reference's input `u*_k` (`u = 0` in the paper's example).
     OpenLoop,
 }
 
@@ -325,7 +325,7 @@ impl ControllerKind {
             ControllerKind::CcmpcBand => "CCMPC with the economic band",
             ControllerKind::Empc => "economic MPC, no contraction constraint",
             ControllerKind::FeedbackFf => "contracting feedback + feedforward",
-            ControllerKind::OpenLoop => "open loop u = 0",
+            ControllerKind::OpenLoop => "open loop u = u*_k",
         }
     }
 

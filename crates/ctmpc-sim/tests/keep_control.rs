@@ -200,3 +200,19 @@ fn a_disturbance_beyond_v_is_survived() {
     );
     assert_eq!(Summary::of(&r.run).degraded_steps, r.summary.degraded_steps);
 }
+
+/// Item 8's "every input in U" holds for the open loop too: it applies the reference's
+/// input `u*_k` (the CSTR's nominal coolant temperature; `u = 0`, outside U, before).
+#[test]
+fn the_open_loop_applies_the_reference_input() {
+    let mut s = Scenario::load(&dir().join("cstr.toml")).unwrap();
+    s.steps = 60;
+    let plant = s.cstr().unwrap();
+    let p = Prepared::new(s, plant, None).unwrap();
+    let r = p.run(ControllerKind::OpenLoop, None, None).unwrap();
+    assert_eq!(r.summary.inputs_outside_box, 0);
+    for (k, step) in r.run.steps.iter().enumerate() {
+        assert_eq!(step.input, p.reference.inputs[k], "k {k}");
+    }
+    assert!(r.run.steps.iter().any(|s| s.input[0] != 0.0));
+}
