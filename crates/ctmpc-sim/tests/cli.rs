@@ -107,3 +107,40 @@ fn synthesize_then_simulate_with_the_metric_file() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("beta = 0.1"));
 }
+
+/// Keeping control is the default: a disturbance beyond `V` that drives the state out of
+/// the metric's domain ends with exit code 0 and a report of the degraded steps; with
+/// `--strict` the same run stops at its first fault with exit code 1.
+#[test]
+fn faults_exit_zero_unless_strict() {
+    let dir = temp_dir("strict");
+    let metric = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../crates/ctmpc-metric/tests/data/lv_metric_proven.json");
+    let run = |strict: bool| {
+        let mut c = ctmpc();
+        c.args(["simulate", "-q", "--steps", "160", "--out"])
+            .arg(&dir)
+            .arg("--metric")
+            .arg(&metric);
+        if strict {
+            c.arg("--strict");
+        }
+        c.arg(scenarios().join("faults/disturbance_beyond_v.toml"))
+            .output()
+            .unwrap()
+    };
+    let kept = run(false);
+    let report = String::from_utf8_lossy(&kept.stdout);
+    assert!(
+        kept.status.success(),
+        "{report}{}",
+        String::from_utf8_lossy(&kept.stderr)
+    );
+    assert!(report.contains("160 steps\n"), "{report}");
+    assert!(report.contains("degraded steps (control kept"), "{report}");
+    assert!(report.contains("domain"), "{report}");
+    let strict = run(true);
+    assert_eq!(strict.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&strict.stderr);
+    assert!(err.contains("stopped at step"), "{err}");
+}
