@@ -326,6 +326,9 @@ impl PlantRunner for ScenarioRun<'_> {
         if let Some(m) = &prepared.plant_mismatch {
             report.push_str(&m.report());
         }
+        if let Some(line) = prepared.injection(None)?.describe() {
+            report.push_str(&line);
+        }
         // The metric is needed by the metric-based controllers, and by every run for the
         // Riemannian distance in the record; a metric-free controller runs on without it.
         let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {

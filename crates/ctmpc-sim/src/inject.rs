@@ -187,6 +187,28 @@ impl<const N: usize, const P: usize> Injection<N, P> {
         Ok(inj)
     }
 
+    /// A report line naming the injected measurement and forecast faults (`None` without
+    /// any).
+    pub fn describe(&self) -> Option<String> {
+        let mut parts = Vec::new();
+        if self.measures() {
+            parts.push(format!(
+                "the controller is given x_k + noise of std {:?} per state, {}% of measurements lost",
+                self.measurement_noise.as_slice(),
+                100.0 * self.measurement_dropout
+            ));
+        }
+        if self.corrupts_forecast() {
+            parts.push(format!(
+                "forecast nu_hat_(k+i) -> {} nu_hat_(k+i) + {:?}, {}% of forecasts lost (the measurement held)",
+                self.forecast_scale,
+                self.forecast_bias.as_slice(),
+                100.0 * self.forecast_dropout
+            ));
+        }
+        (!parts.is_empty()).then(|| format!("INJECTED FAULTS: {}\n", parts.join("; ")))
+    }
+
     /// Whether the measurement is touched.
     pub(crate) fn measures(&self) -> bool {
         self.measurement_noise.iter().any(|s| *s > 0.0) || self.measurement_dropout > 0.0

@@ -99,6 +99,11 @@ fn lost_measurements_hold_the_last_input() {
     assert!((std - 0.005).abs() < 0.001, "noise std {std}");
     let t = r.theory.unwrap();
     assert_eq!((t.checked_steps, t.skipped_steps), (0, 300));
+    let line = p.injection(None).unwrap().describe().unwrap();
+    assert!(
+        line.contains("[0.005, 0.005]") && line.contains("5% of measurements lost"),
+        "{line}"
+    );
 }
 
 /// A scaled, biased and now and then lost forecast: the controller gets exactly the
