@@ -87,6 +87,10 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
 /// are never left out (a diverging run is drawn up to where it went).
 const BOX_SIDE_LIMIT: f64 = 1e12;
 
+/// The largest magnitude of data an axis range is computed from: spans, margins and
+/// headroom of values up to it stay finite.
+const DATA_LIMIT: f64 = 1e300;
+
 /// The sides of a box that may set an axis range (see [`BOX_SIDE_LIMIT`]).
 fn box_sides<'a>(sides: impl Iterator<Item = &'a f64> + 'a) -> impl Iterator<Item = f64> + 'a {
     sides.copied().filter(|v| v.abs() <= BOX_SIDE_LIMIT)
@@ -96,7 +100,11 @@ fn box_sides<'a>(sides: impl Iterator<Item = &'a f64> + 'a) -> impl Iterator<Ite
 /// top (room for a legend); `(-1, 1)` if there is no finite value.
 fn range_with_headroom(values: impl Iterator<Item = f64>, headroom: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    // Values are clamped to +-DATA_LIMIT for the range only (they are drawn as they
+    // are): a span of data near f64::MAX (a plant driven by noise of std 1e308) would
+    // overflow to infinity and the tick search would never end.
     for v in values.filter(|v| v.is_finite()) {
+        let v = v.clamp(-DATA_LIMIT, DATA_LIMIT);
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -181,9 +189,19 @@ where
             }
         }
     }
+    // Finite values beyond +-DATA_LIMIT are drawn at it, as the axis ranges see them
+    // ([`range_with_headroom`]): plotters maps a value far outside its range with an
+    // integer overflow.
+    let points = points.into_iter().map(|(x, y)| {
+        if y.is_finite() {
+            (x, y.clamp(-DATA_LIMIT, DATA_LIMIT))
+        } else {
+            (x, y)
+        }
+    });
     let buckets = buckets.max(1);
     if len <= 2 * buckets {
-        let all: Vec<(f64, f64)> = points.into_iter().collect();
+        let all: Vec<(f64, f64)> = points.collect();
         let n = all.len();
         return if n <= 2 * buckets {
             all
@@ -195,7 +213,7 @@ where
     // The current bucket's [least, largest, first NaN].
     let mut kept: [Kept; 3] = [None; 3];
     let mut current = 0;
-    for (i, p) in points.into_iter().enumerate() {
+    for (i, p) in points.enumerate() {
         let bucket = (i.saturating_mul(buckets) / len).min(buckets - 1);
         if bucket != current {
             flush(&mut out, kept);

@@ -850,6 +850,28 @@ fn regression_issue_14_an_unbounded_input_box_is_plotted() {
     assert!(files >= 12, "{files} files");
 }
 
+/// Found by the 10-minute run: disturbance noise of std 1e308 drives the plant to states
+/// near f64::MAX before it overflows; keeping control, the run reaches the plots, whose
+/// axis span overflowed to infinity (a hang in the tick search). Both cases of that run.
+#[test]
+fn regression_fuzzer_huge_noise_is_plotted() {
+    for file in [
+        "lotka_volterra_offset_l2.toml",
+        "faults/disturbance_step.toml",
+    ] {
+        let text = std::fs::read_to_string(scenarios_dir().join(file)).unwrap();
+        let bytes = text
+            .replacen("noise_std = 0.1", "noise_std = 1e308", 1)
+            .replacen("[metric]\n", "[metric]\nallow_unproven = true\n", 1)
+            .into_bytes();
+        let dir = scratch("huge-noise");
+        let d = dir.clone();
+        let out = guarded(CASE_LIMIT, move || scenario_case(&bytes, &d, true));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(matches!(out, Ok(Verdict::Ran)), "{file}: {out:?}");
+    }
+}
+
 /// Counts of `[metric.synthesis]` that size allocations are refused at load (found by
 /// reading what the fuzzer cannot reach, the synthesis: `verify_random_points =
 /// 4294967296` would have allocated 64 GB of random points before the first SDP).
