@@ -341,16 +341,25 @@ impl<const N: usize, const M: usize> StageCost<N, M> for EconomicCost<N, M> {
         usize::from(self.priced())
     }
 
+    /// Terms with a zero weight are left out, not multiplied by 0: a zero weight adds
+    /// exactly 0 even where the deviation's square overflows (a diverged state), where
+    /// `0 * inf` would make the cost NaN.
     fn eval<T: Real>(&self, x: &SVector<T, N>, u: &SVector<T, M>, stage: &Stage<'_, N, M>) -> T {
         let mut s = T::from(0.0);
         for j in 0..M {
-            s += u[j] * u[j] * self.input_energy;
-            let du = u[j] - stage.reference_input[j];
-            s += du * du * self.input_weights[j];
+            if self.input_energy != 0.0 {
+                s += u[j] * u[j] * self.input_energy;
+            }
+            if self.input_weights[j] != 0.0 {
+                let du = u[j] - stage.reference_input[j];
+                s += du * du * self.input_weights[j];
+            }
         }
         for j in 0..N {
-            let dx = x[j] - stage.reference[j];
-            s += dx * dx * self.state_weights[j];
+            if self.state_weights[j] != 0.0 {
+                let dx = x[j] - stage.reference[j];
+                s += dx * dx * self.state_weights[j];
+            }
         }
         if self.priced() {
             let mut amount = T::from(self.price_constant);
@@ -368,8 +377,10 @@ impl<const N: usize, const M: usize> StageCost<N, M> for EconomicCost<N, M> {
     fn terminal<T: Real>(&self, x: &SVector<T, N>, stage: &Stage<'_, N, M>) -> T {
         let mut s = T::from(0.0);
         for j in 0..N {
-            let dx = x[j] - stage.reference[j];
-            s += dx * dx * self.terminal_weights[j];
+            if self.terminal_weights[j] != 0.0 {
+                let dx = x[j] - stage.reference[j];
+                s += dx * dx * self.terminal_weights[j];
+            }
         }
         s
     }
@@ -419,6 +430,32 @@ impl<const N: usize, const M: usize> StageCost<N, M> for EconomicCost<N, M> {
 mod tests {
     use super::*;
     use nalgebra::vector;
+
+    /// A zero weight adds exactly 0, also where the deviation's square overflows (the
+    /// realised input energy of a diverged open loop was NaN: 0 * inf).
+    #[test]
+    fn zero_weights_add_nothing_at_a_diverged_state() {
+        let cost = EconomicCost::<2, 1>::default();
+        let (xr, ur) = (vector![1.0, 1.0], vector![0.0]);
+        let stage = Stage {
+            index: 0,
+            terminal: false,
+            reference: &xr,
+            reference_input: &ur,
+            parameters: &[],
+        };
+        let x = vector![3e200, -1e250];
+        assert_eq!(cost.eval(&x, &vector![0.5], &stage), 0.25);
+        assert_eq!(cost.terminal(&x, &stage), 0.0);
+        let tracking = EconomicCost {
+            state_weights: vector![0.0, 2.0],
+            ..cost
+        };
+        assert_eq!(
+            tracking.eval(&vector![3e200, 2.0], &vector![0.5], &stage),
+            2.25
+        );
+    }
 
     /// A nonlinear cost that uses its parameter, the reference and the feedforward.
     struct Mixed;
