@@ -284,14 +284,28 @@ where
         let v = self.plant.exogenous_box();
         let realisation = self.realise(None)?;
         for (k, nu) in realisation.deterministic.iter().enumerate() {
-            if let Some(j) = (0..P).find(|&j| !(nu[j] >= v.lo()[j] && nu[j] <= v.hi()[j])) {
-                return Err(SimError::invalid(
-                    format!("disturbance.channels[{j}]"),
-                    format!(
-                        "the deterministic part is {} at k = {k}, outside V = [{}, {}] where the metric is proven; keep the signal inside V, widen the plant's exogenous box and re-synthesise, or set faults.disturbance_beyond_v = true to run it as a fault",
-                        nu[j], v.lo()[j], v.hi()[j]
-                    ),
-                ));
+            match v.check("disturbance", nu) {
+                Ok(()) => {}
+                Err(ctmpc_model::ModelError::OutOfBox {
+                    index,
+                    value,
+                    lo,
+                    hi,
+                    ..
+                }) => {
+                    return Err(SimError::invalid(
+                        format!("disturbance.channels[{index}]"),
+                        format!(
+                            "the deterministic part is {value} at k = {k}, outside V = [{lo}, {hi}] where the metric is proven; keep the signal inside V, widen the plant's exogenous box and re-synthesise, or set faults.disturbance_beyond_v = true to run it as a fault"
+                        ),
+                    ))
+                }
+                Err(e) => {
+                    return Err(SimError::invalid(
+                        "disturbance.channels",
+                        format!("the deterministic part at k = {k}: {e}"),
+                    ))
+                }
             }
         }
         Ok(())
@@ -403,17 +417,7 @@ where
         // Keep control (docs/design.md): the contracting feedback with feedforward,
         // saturated, where the controller cannot act.
         let metric = self.metric(kind)?;
-        let c = &self.scenario.controller;
-        let fallback = FeedbackController::new(
-            self.plant.clone(),
-            metric.clone(),
-            GeodesicOracle::<N, M>::new(c.geodesic)?,
-            FeedbackOptions {
-                compensate: true,
-                saturate: true,
-                verify: c.verify,
-            },
-        )?;
+        let fallback = self.feedback(kind, true)?;
         Ok(Box::new(KeepControl::new(
             bare,
             fallback,
@@ -421,6 +425,27 @@ where
             self.plant.input_box(),
             self.plant.exogenous_box(),
         )))
+    }
+
+    /// The contracting feedback with feedforward on the scenario's model, geodesic
+    /// settings and `verify`: the `feedback_ff` controller (`saturate` from the scenario)
+    /// and the keep-control fallback of every kind (`saturate = true`).
+    fn feedback(
+        &self,
+        kind: ControllerKind,
+        saturate: bool,
+    ) -> Result<FeedbackController<Pl, Metric<N, M>, GeodesicOracle<N, M>, N, M, P>, SimError> {
+        let c = &self.scenario.controller;
+        Ok(FeedbackController::new(
+            self.plant.clone(),
+            self.metric(kind)?.clone(),
+            GeodesicOracle::<N, M>::new(c.geodesic)?,
+            FeedbackOptions {
+                compensate: true,
+                saturate,
+                verify: c.verify,
+            },
+        )?)
     }
 
     /// The controller of a kind without the keep-control policy (`controller.strict`).
@@ -431,21 +456,7 @@ where
         let c = &self.scenario.controller;
         Ok(match kind {
             ControllerKind::OpenLoop => Box::new(OpenLoop),
-            ControllerKind::FeedbackFf => {
-                let metric = self.metric(kind)?.clone();
-                let oracle = GeodesicOracle::<N, M>::new(c.geodesic)?;
-                let options = FeedbackOptions {
-                    compensate: true,
-                    saturate: c.saturate,
-                    verify: c.verify,
-                };
-                Box::new(FeedbackController::new(
-                    self.plant.clone(),
-                    metric,
-                    oracle,
-                    options,
-                )?)
-            }
+            ControllerKind::FeedbackFf => Box::new(self.feedback(kind, c.saturate)?),
             ControllerKind::Ccmpc
             | ControllerKind::CcmpcBand
             | ControllerKind::CcmpcHold

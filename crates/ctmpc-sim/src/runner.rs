@@ -332,7 +332,8 @@ where
     let plant = setup.plant;
     let (xb, ub) = (plant.state_box(), plant.input_box());
     let mut steps = Vec::with_capacity(t);
-    let mut measured_log = Vec::with_capacity(if setup.injection.measures() { t } else { 0 });
+    let measures = setup.injection.measures();
+    let mut measured_log = Vec::with_capacity(if measures { t } else { 0 });
     let mut forecasts = Vec::with_capacity(t * h);
     let mut forecast = Forecast::<P>::with_capacity(h);
     let mut x = setup.x0;
@@ -393,7 +394,7 @@ where
             None
         };
         let faults = faults.union(report.faults);
-        if setup.injection.measures() {
+        if measures {
             measured_log.push(measured);
         }
         let d = match distance.distance(&xr, &x) {

@@ -91,17 +91,12 @@ pub struct FaultCounts {
 impl FaultCounts {
     /// The count of one fault.
     pub fn get(&self, fault: Fault) -> usize {
-        match fault {
-            Fault::Measurement => self.measurement,
-            Fault::Forecast => self.forecast,
-            Fault::Domain => self.domain,
-            Fault::Controller => self.controller,
-            Fault::Disturbance => self.disturbance,
-            Fault::Noise => self.noise,
-            Fault::Mismatch => self.mismatch,
-        }
+        // Through the one map from a fault to its field ([`FaultCounts::slot`]).
+        let mut copy = *self;
+        *copy.slot(fault)
     }
 
+    /// The field that counts `fault`.
     fn slot(&mut self, fault: Fault) -> &mut usize {
         match fault {
             Fault::Measurement => &mut self.measurement,
