@@ -5,11 +5,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::sync::OnceLock;
 
-use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{synthesize_lotka_volterra, Metric};
-use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Trajectory};
+use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant};
 use ctmpc_mpc::{
     Applied, CcMpc, Controller, Fault, Faults, FeedbackController, FeedbackOptions, GeodesicOracle,
     InputEnergy, KeepControl, MpcError, MpcSettings, StepInput, StepReport,
@@ -27,22 +28,9 @@ fn metric() -> &'static Metric<2, 1> {
     METRIC.get_or_init(|| synthesize_lotka_volterra().unwrap())
 }
 
-fn reference(steps: usize) -> Vec<SVector<f64, 2>> {
-    Trajectory::generate(
-        &LotkaVolterra::default(),
-        &vector![0.99, 0.99],
-        steps,
-        |_| SVector::zeros(),
-        |_| SVector::zeros(),
-        true,
-    )
-    .unwrap()
-    .states
-}
+use common::lv_reference as reference;
 
-fn oracle() -> GeodesicOracle<2, 1> {
-    GeodesicOracle::new(GeodesicSettings::default()).unwrap()
-}
+use common::lv_oracle as oracle;
 
 fn mpc() -> Mpc {
     let settings = MpcSettings {

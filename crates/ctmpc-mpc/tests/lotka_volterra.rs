@@ -8,10 +8,10 @@ mod common;
 use common::step;
 use ctmpc_geodesic::{GeodesicSettings, GeodesicSolver, WarmStart};
 use ctmpc_metric::{synthesize_lotka_volterra, ContractionMetric, Metric};
-use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, Trajectory};
+use ctmpc_model::{Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant};
 use ctmpc_mpc::{
-    Applied, CcMpc, Controller, FeedbackController, FeedbackOptions, ForecastUse, GeodesicOracle,
-    InputEnergy, MpcSettings, Status,
+    Applied, CcMpc, Controller, FeedbackController, FeedbackOptions, ForecastUse, InputEnergy,
+    MpcSettings, Status,
 };
 use nalgebra::{vector, SVector};
 
@@ -19,19 +19,7 @@ fn metric() -> Metric<2, 1> {
     synthesize_lotka_volterra().unwrap()
 }
 
-fn reference(steps: usize) -> Vec<SVector<f64, 2>> {
-    let lv = LotkaVolterra::default();
-    Trajectory::generate(
-        &lv,
-        &vector![0.99, 0.99],
-        steps,
-        |_| SVector::zeros(),
-        |_| SVector::zeros(),
-        true,
-    )
-    .unwrap()
-    .states
-}
+use common::lv_reference as reference;
 
 /// Independent Riemannian distance: a fresh solver, cold start.
 fn distance(metric: &Metric<2, 1>, x_star: &SVector<f64, 2>, x: &SVector<f64, 2>) -> f64 {
@@ -41,9 +29,7 @@ fn distance(metric: &Metric<2, 1>, x_star: &SVector<f64, 2>, x: &SVector<f64, 2>
         .distance
 }
 
-fn oracle() -> GeodesicOracle<2, 1> {
-    GeodesicOracle::new(GeodesicSettings::default()).unwrap()
-}
+use common::lv_oracle as oracle;
 
 /// Closed loop with exact (perfect) forecasts from an offset start: the Riemannian
 /// distance decays at least as (1-beta)^{k/2} d_0, every input is in U, every solved step

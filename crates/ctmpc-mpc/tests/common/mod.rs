@@ -106,3 +106,23 @@ where
     let forecast = Forecast::new(values)?;
     controller.step(&ctmpc_mpc::StepInput::new(k, x, &forecast, reference))
 }
+
+/// The paper's LV reference orbit from `x*_0 = (0.99, 0.99)` under `u* = nu* = 0`,
+/// `steps + 1` states.
+pub fn lv_reference(steps: usize) -> Vec<SVector<f64, 2>> {
+    ctmpc_model::Trajectory::generate(
+        &ctmpc_model::LotkaVolterra::default(),
+        &nalgebra::vector![0.99, 0.99],
+        steps,
+        |_| SVector::zeros(),
+        |_| SVector::zeros(),
+        true,
+    )
+    .unwrap()
+    .states
+}
+
+/// The geodesic oracle with the default settings.
+pub fn lv_oracle() -> ctmpc_mpc::GeodesicOracle<2, 1> {
+    ctmpc_mpc::GeodesicOracle::new(ctmpc_geodesic::GeodesicSettings::default()).unwrap()
+}
