@@ -18,9 +18,10 @@ use crate::faults::PlantMismatch;
 use crate::inject::Injection;
 use crate::runner::PriceSeries;
 use crate::scenario::ControllerKind;
+use crate::summary::{SummaryBuilder, TheoryBuilder};
 use crate::{
-    simulate, DistanceMeasure, GeodesicDistance, Run, RunSetup, Scenario, SimError, Summary,
-    TheoryCheck,
+    simulate_into, Collect, DistanceMeasure, GeodesicDistance, RecordSink, Run, RunEnd, RunHeader,
+    RunSetup, Scenario, SimError, StepRecord, Summary, TheoryCheck,
 };
 
 /// The metric diameter of a box: the largest geodesic distance between opposite corners
@@ -351,31 +352,21 @@ where
     /// The scenario's realised cost of a run (see [`Summary::cost`]): for an economic cost
     /// `sum_k price_k (c^T u_k + d^T x_k + e)` at the actual prices, otherwise
     /// `sum_k l(x_k, u_k)` with the reference `x*_k` and the feedforward `u*_k` under the
-    /// actual `nu_k` (what the controller's `u*_0` is at that step).
+    /// actual `nu_k` (what the controller's `u*_0` is at that step). The record is
+    /// replayed through a [`CostTally`].
     pub fn realised_cost(&self, run: &Run<N, M, P>) -> f64 {
-        let cost = &self.cost;
-        let mut total = 0.0;
-        for (k, r) in run.steps.iter().enumerate() {
-            if cost.priced() {
-                total += r.price * cost.priced_amount(&r.state, &r.input);
-                continue;
-            }
-            let next = run
-                .steps
-                .get(k + 1)
-                .map_or(run.final_reference, |n| n.reference);
-            let ff = feedforward(&self.plant, &r.reference, &next, &r.disturbance)
-                .unwrap_or(r.reference_input);
-            let stage = Stage {
-                index: 0,
-                terminal: false,
-                reference: &r.reference,
-                reference_input: &ff,
-                parameters: &[],
-            };
-            total += cost.eval(&r.state, &r.input, &stage);
+        let mut tally = self.cost_tally();
+        run.steps.iter().for_each(|r| tally.push(r));
+        tally.finish(&run.final_reference)
+    }
+
+    /// [`Prepared::realised_cost`] step by step.
+    pub fn cost_tally(&self) -> CostTally<'_, Pl, N, M, P> {
+        CostTally {
+            prepared: self,
+            pending: None,
+            total: 0.0,
         }
-        total + 0.0
     }
 
     /// The metric, or an error naming the controller that needs it.
@@ -517,16 +508,48 @@ where
     }
 
     /// Run one controller kind on one noise realisation: the controller (built on the
-    /// model `plant`) in closed loop with the simulated `true_plant`.
+    /// model `plant`) in closed loop with the simulated `true_plant`, the whole record in
+    /// memory ([`Prepared::run_into`] with [`Collect`]).
     ///
     /// # Errors
-    /// The errors of [`Prepared::controller`], [`Prepared::realise`] and [`simulate`].
+    /// As [`Prepared::run_into`].
     pub fn run(
         &self,
         kind: ControllerKind,
         seed: Option<u64>,
         progress: Option<&indicatif::ProgressBar>,
     ) -> Result<RunResult<N, M, P>, SimError> {
+        let mut collect = Collect::default();
+        let tallied = self.run_into(kind, seed, progress, &mut collect)?;
+        let run = collect
+            .into_run()
+            .ok_or_else(|| SimError::invalid("record", "the run ended without its end record"))?;
+        Ok(RunResult {
+            cost_label: self.scenario.cost.label(),
+            kind,
+            run,
+            summary: tallied.summary,
+            theory: tallied.theory,
+            written: None,
+        })
+    }
+
+    /// Run one controller kind on one noise realisation with its record going to `sink`,
+    /// and return its figures: the [`Summary`] (with the realised cost) and the
+    /// [`TheoryCheck`] (with a metric) are tallied step by step on the way, so a sink that
+    /// keeps nothing ([`crate::Discard`]) or streams to disk ([`crate::stream::StreamSink`])
+    /// runs in memory that does not grow with `T`.
+    ///
+    /// # Errors
+    /// The errors of [`Prepared::controller`], [`Prepared::realise`] and
+    /// [`simulate_into`] (the sink's included).
+    pub fn run_into(
+        &self,
+        kind: ControllerKind,
+        seed: Option<u64>,
+        progress: Option<&indicatif::ProgressBar>,
+        sink: &mut dyn RecordSink<N, M, P>,
+    ) -> Result<Tallied<N>, SimError> {
         let realisation = self.realise(seed)?;
         let prices = self.prices(seed)?;
         let mut controller = self.controller(kind)?;
@@ -544,37 +567,53 @@ where
             }),
             injection: self.injection(seed)?,
         };
-        let (run, theory) = match &self.metric {
+        // The band of the bounds needs the metric (a band fraction is of its diameter).
+        let band = match self.metric {
+            Some(_) => self.checked_band(kind)?,
+            None => 0.0,
+        };
+        let mut tally = TallySink {
+            summary: SummaryBuilder::default(),
+            theory: self.metric.as_ref().map(|m| {
+                TheoryBuilder::new(
+                    m.beta,
+                    m.bounds(),
+                    m.alpha,
+                    TheoryCheck::DEFAULT_ABS_TOL,
+                    band,
+                )
+            }),
+            cost: self.cost_tally(),
+            inner: sink,
+        };
+        let end = match &self.metric {
             Some(metric) => {
                 let mut distance =
                     GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
                         .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;
-                let run = simulate(&setup, &mut controller, &mut distance, progress)?;
-                let theory = TheoryCheck::with_band(
-                    &run,
-                    metric.beta,
-                    metric.bounds(),
-                    metric.alpha,
-                    TheoryCheck::DEFAULT_ABS_TOL,
-                    self.checked_band(kind)?,
-                );
-                (run, Some(theory))
+                simulate_into(&setup, &mut controller, &mut distance, &mut tally, progress)?
             }
-            None => {
-                let run = simulate(&setup, &mut controller, &mut crate::Euclidean, progress)?;
-                (run, None)
-            }
+            None => simulate_into(
+                &setup,
+                &mut controller,
+                &mut crate::Euclidean,
+                &mut tally,
+                progress,
+            )?,
         };
-        let summary = Summary {
-            cost: self.realised_cost(&run),
-            ..Summary::of(&run)
-        };
-        Ok(RunResult {
-            cost_label: self.scenario.cost.label(),
-            kind,
-            run,
+        let TallySink {
             summary,
             theory,
+            cost,
+            ..
+        } = tally;
+        Ok(Tallied {
+            summary: Summary {
+                cost: cost.finish(&end.final_reference),
+                ..summary.finish(&end)
+            },
+            theory: theory.map(|t| t.finish(&end)),
+            end,
         })
     }
 
@@ -597,4 +636,118 @@ pub struct RunResult<const N: usize, const M: usize, const P: usize> {
     pub theory: Option<TheoryCheck>,
     /// What [`Summary::cost`] is (the unit of an economic cost, else its formula).
     pub cost_label: String,
+    /// The files the record was streamed to during the run (`None`: the record is all
+    /// in `run`). When `Some`, `run.steps` holds only the selection kept for the plots
+    /// ([`crate::stream::StreamSink`]) and `run.measured`, `run.forecasts` are empty.
+    pub written: Option<Vec<PathBuf>>,
+}
+
+/// What a run amounts to without its record ([`Prepared::run_into`]).
+#[derive(Debug, Clone)]
+pub struct Tallied<const N: usize> {
+    /// How the run ended.
+    pub end: RunEnd<N>,
+    /// Its columns, the realised cost included.
+    pub summary: Summary,
+    /// The checks of the theory (with a metric).
+    pub theory: Option<TheoryCheck>,
+}
+
+/// The sink of [`Prepared::run_into`]: tallies the figures, then hands each step on.
+struct TallySink<'a, 's, Pl, const N: usize, const M: usize, const P: usize> {
+    summary: SummaryBuilder,
+    theory: Option<TheoryBuilder>,
+    cost: CostTally<'a, Pl, N, M, P>,
+    inner: &'s mut dyn RecordSink<N, M, P>,
+}
+
+impl<Pl, const N: usize, const M: usize, const P: usize> RecordSink<N, M, P>
+    for TallySink<'_, '_, Pl, N, M, P>
+where
+    Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+{
+    fn begin(&mut self, header: &RunHeader<N, M>) -> Result<(), SimError> {
+        self.inner.begin(header)
+    }
+
+    fn step(
+        &mut self,
+        record: StepRecord<N, M, P>,
+        measured: Option<&SVector<f64, N>>,
+        forecast: &[SVector<f64, P>],
+    ) -> Result<(), SimError> {
+        self.summary.push(&record);
+        if let Some(t) = &mut self.theory {
+            t.push(&record);
+        }
+        self.cost.push(&record);
+        self.inner.step(record, measured, forecast)
+    }
+
+    fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError> {
+        self.inner.end(end)
+    }
+}
+
+/// The realised cost of a run built step by step ([`Prepared::cost_tally`]); a tracking
+/// stage needs the next step's reference for its feedforward, so each step is added when
+/// the next one (or the end) arrives.
+#[derive(Debug)]
+pub struct CostTally<'a, Pl, const N: usize, const M: usize, const P: usize> {
+    prepared: &'a Prepared<Pl, N, M, P>,
+    /// `(x_k, u_k, x*_k, u*_k, nu_k)` of the step waiting for `x*_{k+1}`.
+    pending: Option<PendingStage<N, M, P>>,
+    total: f64,
+}
+
+type PendingStage<const N: usize, const M: usize, const P: usize> = (
+    SVector<f64, N>,
+    SVector<f64, M>,
+    SVector<f64, N>,
+    SVector<f64, M>,
+    SVector<f64, P>,
+);
+
+impl<Pl, const N: usize, const M: usize, const P: usize> CostTally<'_, Pl, N, M, P>
+where
+    Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+{
+    /// Add a step.
+    pub fn push(&mut self, r: &StepRecord<N, M, P>) {
+        let cost = &self.prepared.cost;
+        if cost.priced() {
+            self.total += r.price * cost.priced_amount(&r.state, &r.input);
+            return;
+        }
+        self.settle(&r.reference);
+        self.pending = Some((
+            r.state,
+            r.input,
+            r.reference,
+            r.reference_input,
+            r.disturbance,
+        ));
+    }
+
+    /// Add the pending step, whose next reference state is `next`.
+    fn settle(&mut self, next: &SVector<f64, N>) {
+        let Some((x, u, xr, ur, nu)) = self.pending.take() else {
+            return;
+        };
+        let ff = feedforward(&self.prepared.plant, &xr, next, &nu).unwrap_or(ur);
+        let stage = Stage {
+            index: 0,
+            terminal: false,
+            reference: &xr,
+            reference_input: &ff,
+            parameters: &[],
+        };
+        self.total += self.prepared.cost.eval(&x, &u, &stage);
+    }
+
+    /// The cost, once the run has ended (`final_reference`: [`RunEnd::final_reference`]).
+    pub fn finish(mut self, final_reference: &SVector<f64, N>) -> f64 {
+        self.settle(final_reference);
+        self.total + 0.0
+    }
 }

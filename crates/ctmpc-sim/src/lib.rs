@@ -134,10 +134,17 @@ pub(crate) mod nan_null {
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
-pub use experiment::{metric_diameter, obtain_metric, MetricOrigin, Prepared, RunResult};
+pub use experiment::{
+    metric_diameter, obtain_metric, CostTally, MetricOrigin, Prepared, RunResult, Tallied,
+};
 pub use inject::{ForecastFaults, Injection, MeasurementFaults};
 pub use results::{ResultsFile, ScenarioResults};
-pub use runner::{simulate, Outcome, PriceSeries, Run, RunSetup, StepRecord};
+pub use runner::{
+    simulate, simulate_into, Collect, Discard, Outcome, PriceSeries, RecordSink, Run, RunEnd,
+    RunHeader, RunSetup, StepRecord,
+};
 pub use scenario::{ControllerKind, PlantRunner, Scenario};
-pub use summary::{quantile, FaultCounts, Summary, TheoryCheck};
+pub use summary::{
+    quantile, FaultCounts, StepTimes, Summary, SummaryBuilder, TheoryBuilder, TheoryCheck,
+};
 pub use tracking::{Tracked, Tracking};

@@ -18,9 +18,13 @@
 //! ([`Fault::Noise`]), a lost forecast ([`Fault::Forecast`]) and a plant that differs
 //! from the controllers' model ([`Fault::Mismatch`]).
 //!
-//! The record is allocated once before the loop (`T` steps and `T H` forecast values), so
-//! the loop itself does not touch the heap unless a step falls back because of an error
-//! (whose cause becomes the step's note) or a distance fails.
+//! Each step's record goes to a [`RecordSink`]: [`simulate`] collects them into a [`Run`]
+//! (allocated once before the loop, `T` steps and `T H` forecast values, so the loop
+//! itself does not touch the heap unless a step falls back because of an error, whose
+//! cause becomes the step's note, or a distance fails); [`simulate_into`] hands them to
+//! any sink, e.g. [`crate::stream::StreamSink`], which writes them to disk as they come
+//! and keeps a bounded selection for the plots, so that the memory of a run does not grow
+//! with `T`.
 
 use std::time::Instant;
 
@@ -234,20 +238,216 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
     pub fn completed(&self) -> bool {
         self.outcome == Outcome::Completed
     }
+
+    /// How the run ended (the parts of the record after its last step).
+    pub fn end(&self) -> RunEnd<N> {
+        RunEnd {
+            steps: self.steps.len(),
+            final_state: self.final_state,
+            final_state_in_box: self.final_state_in_box,
+            final_reference: self.final_reference,
+            final_distance: self.final_distance,
+            outcome: self.outcome.clone(),
+        }
+    }
+}
+
+/// The parts of a run's record known before its first step (a [`RecordSink`]'s
+/// [`RecordSink::begin`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunHeader<const N: usize, const M: usize> {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The controller's name.
+    pub controller: String,
+    /// The plant's name.
+    pub plant: String,
+    /// The distance measure's name.
+    pub distance_measure: String,
+    /// The forecast model.
+    pub forecast_model: ForecastModel,
+    /// The forecast length `H` the controller asked for.
+    pub horizon: usize,
+    /// The number of steps `T` the run is asked to take (fewer run if it stops).
+    pub steps: usize,
+    /// Whether each step comes with the measured state `y_k` (measurement faults are
+    /// injected; otherwise the controller is given `x_k` itself).
+    pub measured: bool,
+    /// The input box, lower corner.
+    pub input_lo: SVector<f64, M>,
+    /// The input box, upper corner.
+    pub input_hi: SVector<f64, M>,
+    /// State labels for plots.
+    pub state_labels: Vec<String>,
+}
+
+/// The parts of a run's record known after its last step ([`RecordSink::end`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunEnd<const N: usize> {
+    /// The steps that ran (`T` for a completed run).
+    pub steps: usize,
+    /// The state after the last step, `x_T`; for a run that stopped, the state at the step
+    /// that stopped it.
+    pub final_state: SVector<f64, N>,
+    /// Whether `final_state` lies in the plant's state box.
+    pub final_state_in_box: bool,
+    /// `x*_T` (the reference at the step that stopped a run).
+    pub final_reference: SVector<f64, N>,
+    /// `d(x_T, x*_T)` (`NaN` for a run that stopped).
+    pub final_distance: f64,
+    /// How the run ended.
+    pub outcome: Outcome,
+}
+
+impl<const N: usize> RunEnd<N> {
+    /// Whether all `T` steps ran.
+    pub fn completed(&self) -> bool {
+        self.outcome == Outcome::Completed
+    }
+}
+
+/// Where the record of a run goes, step by step ([`simulate_into`]).
+///
+/// [`simulate`] collects the record into a [`Run`] ([`Collect`]); a sink that writes each
+/// step to disk and keeps only running figures ([`crate::stream::StreamSink`]) runs in
+/// memory that does not grow with `T`; [`Discard`] keeps nothing (a Monte Carlo run whose
+/// figures are tallied on the way, [`crate::Prepared::run_into`]).
+pub trait RecordSink<const N: usize, const M: usize, const P: usize> {
+    /// Before the first step.
+    ///
+    /// # Errors
+    /// The sink's own (e.g. [`SimError::Io`] when a file cannot be created).
+    fn begin(&mut self, header: &RunHeader<N, M>) -> Result<(), SimError>;
+
+    /// One step: its record, the state the controller was given (`Some` exactly when
+    /// [`RunHeader::measured`]), and the forecast it was given (`H` values, element 0 the
+    /// measurement).
+    ///
+    /// # Errors
+    /// The sink's own; the run ends with it.
+    fn step(
+        &mut self,
+        record: StepRecord<N, M, P>,
+        measured: Option<&SVector<f64, N>>,
+        forecast: &[SVector<f64, P>],
+    ) -> Result<(), SimError>;
+
+    /// After the last step.
+    ///
+    /// # Errors
+    /// The sink's own.
+    fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError>;
+}
+
+/// A sink that keeps nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Discard;
+
+impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Discard {
+    fn begin(&mut self, _: &RunHeader<N, M>) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        _: StepRecord<N, M, P>,
+        _: Option<&SVector<f64, N>>,
+        _: &[SVector<f64, P>],
+    ) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    fn end(&mut self, _: &RunEnd<N>) -> Result<(), SimError> {
+        Ok(())
+    }
+}
+
+/// The sink of [`simulate`]: the whole record in memory, allocated at [`RecordSink::begin`]
+/// for `T` steps (so the loop does not allocate).
+#[derive(Debug, Clone)]
+pub struct Collect<const N: usize, const M: usize, const P: usize> {
+    header: Option<RunHeader<N, M>>,
+    steps: Vec<StepRecord<N, M, P>>,
+    measured: Vec<SVector<f64, N>>,
+    forecasts: Vec<SVector<f64, P>>,
+    end: Option<RunEnd<N>>,
+}
+
+impl<const N: usize, const M: usize, const P: usize> Default for Collect<N, M, P> {
+    fn default() -> Self {
+        Self {
+            header: None,
+            steps: Vec::new(),
+            measured: Vec::new(),
+            forecasts: Vec::new(),
+            end: None,
+        }
+    }
+}
+
+impl<const N: usize, const M: usize, const P: usize> Collect<N, M, P> {
+    /// The collected run; `None` before the run has ended ([`RecordSink::end`]).
+    pub fn into_run(self) -> Option<Run<N, M, P>> {
+        let (h, e) = (self.header?, self.end?);
+        Some(Run {
+            scenario: h.scenario,
+            controller: h.controller,
+            plant: h.plant,
+            distance_measure: h.distance_measure,
+            forecast_model: h.forecast_model,
+            horizon: h.horizon,
+            input_lo: h.input_lo,
+            input_hi: h.input_hi,
+            state_labels: h.state_labels,
+            steps: self.steps,
+            measured: self.measured,
+            forecasts: self.forecasts,
+            final_state: e.final_state,
+            final_state_in_box: e.final_state_in_box,
+            final_reference: e.final_reference,
+            final_distance: e.final_distance,
+            outcome: e.outcome,
+        })
+    }
+}
+
+impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Collect<N, M, P> {
+    fn begin(&mut self, header: &RunHeader<N, M>) -> Result<(), SimError> {
+        // `simulate_into` has checked that `T H` does not overflow.
+        let t = header.steps;
+        self.steps = Vec::with_capacity(t);
+        self.measured = Vec::with_capacity(if header.measured { t } else { 0 });
+        self.forecasts = Vec::with_capacity(t.saturating_mul(header.horizon));
+        self.header = Some(header.clone());
+        self.end = None;
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        record: StepRecord<N, M, P>,
+        measured: Option<&SVector<f64, N>>,
+        forecast: &[SVector<f64, P>],
+    ) -> Result<(), SimError> {
+        self.steps.push(record);
+        if let Some(y) = measured {
+            self.measured.push(*y);
+        }
+        self.forecasts.extend_from_slice(forecast);
+        Ok(())
+    }
+
+    fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError> {
+        self.end = Some(end.clone());
+        Ok(())
+    }
 }
 
 /// Run the closed loop of `setup` with `controller`, recording `d(x_k, x*_k)` by
-/// `distance`. `progress` is ticked once per step.
-///
-/// A step on which the controller fell back is recorded as a fallback step (with the
-/// cause, when an error was behind it); a controller error ends the run with
-/// [`Outcome::Stopped`], as does a plant step that is not finite. Those are
-/// outcomes, not errors: the record up to that step is returned.
+/// `distance`, and return the whole record ([`simulate_into`] with [`Collect`]).
 ///
 /// # Errors
-/// [`SimError::TooShort`] when the reference or the realisation does not cover
-/// `T + H` steps, [`SimError::Invalid`] for `T = 0` or a controller asking for `H = 0`,
-/// [`SimError::Model`] for a non-finite initial state.
+/// As [`simulate_into`].
 pub fn simulate<Pl, C, D, const N: usize, const M: usize, const P: usize>(
     setup: &RunSetup<'_, Pl, N, M, P>,
     controller: &mut C,
@@ -258,6 +458,38 @@ where
     Pl: Plant<N, M, P> + ?Sized,
     C: Controller<N, M, P> + ?Sized,
     D: DistanceMeasure<N> + ?Sized,
+{
+    let mut sink = Collect::default();
+    simulate_into(setup, controller, distance, &mut sink, progress)?;
+    sink.into_run()
+        .ok_or_else(|| SimError::invalid("record", "the run ended without its end record"))
+}
+
+/// Run the closed loop of `setup` with `controller`, recording `d(x_k, x*_k)` by
+/// `distance` into `sink`. `progress` is ticked once per step. Returns how the run ended
+/// (what the sink was given last).
+///
+/// A step on which the controller fell back is recorded as a fallback step (with the
+/// cause, when an error was behind it); a controller error ends the run with
+/// [`Outcome::Stopped`], as does a plant step that is not finite. Those are
+/// outcomes, not errors: the record up to that step is kept.
+///
+/// # Errors
+/// [`SimError::TooShort`] when the reference or the realisation does not cover
+/// `T + H` steps, [`SimError::Invalid`] for `T = 0` or a controller asking for `H = 0`,
+/// [`SimError::Model`] for a non-finite initial state; the sink's errors.
+pub fn simulate_into<Pl, C, D, S, const N: usize, const M: usize, const P: usize>(
+    setup: &RunSetup<'_, Pl, N, M, P>,
+    controller: &mut C,
+    distance: &mut D,
+    sink: &mut S,
+    progress: Option<&indicatif::ProgressBar>,
+) -> Result<RunEnd<N>, SimError>
+where
+    Pl: Plant<N, M, P> + ?Sized,
+    C: Controller<N, M, P> + ?Sized,
+    D: DistanceMeasure<N> + ?Sized,
+    S: RecordSink<N, M, P> + ?Sized,
 {
     let t = setup.steps;
     let h = controller.horizon();
@@ -331,10 +563,21 @@ where
     controller.reset();
     let plant = setup.plant;
     let (xb, ub) = (plant.state_box(), plant.input_box());
-    let mut steps = Vec::with_capacity(t);
     let measures = setup.injection.measures();
-    let mut measured_log = Vec::with_capacity(if measures { t } else { 0 });
-    let mut forecasts = Vec::with_capacity(t * h);
+    sink.begin(&RunHeader {
+        scenario: setup.scenario.to_string(),
+        controller: controller.name().to_string(),
+        plant: plant.name().to_string(),
+        distance_measure: distance.name().to_string(),
+        forecast_model: setup.forecast_model,
+        horizon: h,
+        steps: t,
+        measured: measures,
+        input_lo: *ub.lo(),
+        input_hi: *ub.hi(),
+        state_labels: plant.state_labels(),
+    })?;
+    let mut ran = 0;
     let mut forecast = Forecast::<P>::with_capacity(h);
     let mut x = setup.x0;
     let mut outcome = Outcome::Completed;
@@ -394,9 +637,6 @@ where
             None
         };
         let faults = faults.union(report.faults);
-        if measures {
-            measured_log.push(measured);
-        }
         let d = match distance.distance(&xr, &x) {
             Ok(d) => d,
             Err(msg) => {
@@ -407,7 +647,7 @@ where
                 f64::NAN
             }
         };
-        steps.push(StepRecord {
+        let record = StepRecord {
             k,
             state: x,
             reference: xr,
@@ -430,8 +670,9 @@ where
             contraction_residual: report.max_contraction_residual,
             step_time,
             note: note.map(String::into_boxed_str),
-        });
-        forecasts.extend_from_slice(forecast.as_slice());
+        };
+        sink.step(record, measures.then_some(&measured), forecast.as_slice())?;
+        ran += 1;
         predicted = match forecast.as_slice().get(1) {
             Some(v) => *v,
             None => one_step_prediction(setup.forecast_model, k, setup.realisation),
@@ -450,33 +691,24 @@ where
     }
     if let (Some(p), Outcome::Stopped { .. }) = (progress, &outcome) {
         // Complete the bar's share of this run.
-        p.inc(t.saturating_sub(steps.len()) as u64);
+        p.inc(t.saturating_sub(ran) as u64);
     }
-    let final_reference = setup.reference.states[steps.len()];
+    let final_reference = setup.reference.states[ran];
     let final_distance = if outcome == Outcome::Completed {
         distance.distance(&final_reference, &x).unwrap_or(f64::NAN)
     } else {
         f64::NAN
     };
-    Ok(Run {
-        scenario: setup.scenario.to_string(),
-        controller: controller.name().to_string(),
-        plant: plant.name().to_string(),
-        distance_measure: distance.name().to_string(),
-        forecast_model: setup.forecast_model,
-        horizon: h,
-        input_lo: *ub.lo(),
-        input_hi: *ub.hi(),
-        state_labels: plant.state_labels(),
-        steps,
-        measured: measured_log,
-        forecasts,
+    let end = RunEnd {
+        steps: ran,
         final_state: x,
         final_state_in_box: xb.contains(&x),
         final_reference,
         final_distance,
         outcome,
-    })
+    };
+    sink.end(&end)?;
+    Ok(end)
 }
 
 /// The forecast model's prediction of `nu_{k+1}` made at step `k` (for `H = 1`, where the
