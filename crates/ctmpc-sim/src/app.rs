@@ -194,7 +194,8 @@ impl PlantRunner for SynthesizeCommand<'_> {
     }
 }
 
-/// Write the CSV, JSON and plots of a run; returns the files.
+/// Write the CSV, JSON (unless they were streamed during the run) and plots of a run;
+/// returns the files.
 ///
 /// # Errors
 /// [`SimError::Io`], [`SimError::Json`], [`SimError::Plot`].
@@ -205,7 +206,11 @@ pub fn write_result<const N: usize, const M: usize, const P: usize>(
 ) -> Result<Vec<PathBuf>, SimError> {
     let o = &scenario.output;
     let prefix = format!("{}_{}", scenario.name, result.kind.as_str());
-    let mut files = write_run(&result.run, &o.dir, &prefix, o.csv, o.json)?;
+    // A streamed record is in its files already ([`RunResult::written`]).
+    let mut files = match &result.written {
+        Some(written) => written.clone(),
+        None => write_run(&result.run, &o.dir, &prefix, o.csv, o.json)?,
+    };
     if o.svg || o.png {
         files.extend(write_plots(
             &result.run,
@@ -275,6 +280,14 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
             out,
             "  verified contraction constraints (eq. cc_predH, fresh geodesic solves): max residual {:.2e}",
             s.max_contraction_residual
+        );
+    }
+    if let Some(files) = &result.written {
+        let _ = writeln!(
+            out,
+            "  record streamed to {} file(s) during the run (output.record); plots drawn from {} kept steps, every bucket's extremes",
+            files.len(),
+            result.run.steps.len()
         );
     }
     if let crate::Outcome::Stopped { message, .. } = &result.run.outcome {
@@ -376,7 +389,7 @@ impl PlantRunner for ScenarioRun<'_> {
             label,
             self.opts.quiet,
         );
-        let (rows, firsts) = compare(&prepared, &kinds, n, &bar)?;
+        let (rows, firsts) = compare(&prepared, &kinds, n, &bar, true)?;
         bar.finish_and_clear();
         // The reference (`T + N + 1` states, inputs and exogenous inputs) is not needed for
         // the files: free it before the plots' bitmaps are allocated (a 1e5-step run's

@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 use ctmpc_model::{ForecastModel, Plant};
 
 use crate::scenario::ControllerKind;
-use crate::{FaultCounts, Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
+use crate::stream::StreamSink;
+use crate::{Discard, FaultCounts, Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
 
 /// Mean and (sample) standard deviation of one column over the runs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -216,20 +217,58 @@ pub fn seeds(base: u64, count: usize) -> Vec<u64> {
 /// Run each controller kind on each seed (in parallel) and return one row per kind, plus
 /// the result of the first seed of each kind (for plots and files).
 ///
+/// Only the first seed's record is kept (the other runs are tallied on the way,
+/// [`Prepared::run_into`]). With `stream` and a scenario whose `output.record` streams
+/// its `T` ([`crate::scenario::RecordMode::streams`]), the first seed's record is
+/// written to the CSV and JSON files of `output` during the run
+/// ([`crate::stream::StreamSink`]) and [`RunResult::written`] names them.
+///
 /// A run that cannot start (e.g. a kind whose layer is unavailable) is an error; a run
 /// that stops is counted in [`Row::stopped`].
 ///
 /// # Errors
-/// The first error of [`Prepared::run`].
+/// The first error of [`Prepared::run_into`].
 pub fn compare<Pl, const N: usize, const M: usize, const P: usize>(
     prepared: &Prepared<Pl, N, M, P>,
     kinds: &[ControllerKind],
     seed_count: usize,
     progress: &ProgressBar,
+    stream: bool,
 ) -> Result<(Vec<Row>, Vec<RunResult<N, M, P>>), SimError>
 where
     Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
 {
+    let o = &prepared.scenario.output;
+    let streams = stream && o.record.streams(prepared.scenario.steps);
+    let first_seed = prepared.scenario.disturbance.seed;
+    // A job's figures and how it ended, with the whole result for the first seed.
+    type Done<const N: usize, const M: usize, const P: usize> =
+        (Summary, Outcome, Option<RunResult<N, M, P>>);
+    let run = |kind: ControllerKind, seed: u64| -> Result<Done<N, M, P>, SimError> {
+        let done = |r: RunResult<N, M, P>| (r.summary, r.run.outcome.clone(), Some(r));
+        if seed == first_seed && streams {
+            let prefix = format!("{}_{}", prepared.scenario.name, kind.as_str());
+            let mut sink = StreamSink::new(&o.dir, &prefix, o.csv, o.json);
+            let t = prepared.run_into(kind, Some(seed), Some(progress), &mut sink)?;
+            let (run, files) = sink.into_parts().ok_or_else(|| {
+                SimError::invalid("record", "the run ended without its end record")
+            })?;
+            return Ok(done(RunResult {
+                kind,
+                run,
+                summary: t.summary,
+                theory: t.theory,
+                cost_label: prepared.scenario.cost.label(),
+                written: Some(files),
+            }));
+        }
+        if seed == first_seed {
+            return prepared.run(kind, Some(seed), Some(progress)).map(done);
+        }
+        // Only the figures of the other seeds are kept.
+        let t = prepared.run_into(kind, Some(seed), Some(progress), &mut Discard)?;
+        Ok((t.summary, t.end.outcome, None))
+    };
     let seeds = seeds(prepared.scenario.disturbance.seed, seed_count);
     let jobs: Vec<(usize, ControllerKind, u64)> = kinds
         .iter()
@@ -239,14 +278,12 @@ where
     // A panic is a defect: it is caught per run, logged and counted in `Row::panics`
     // (the other runs go on), never hidden in a stopped run.
     type Job<const N: usize, const M: usize, const P: usize> =
-        Result<Result<(usize, u64, RunResult<N, M, P>), SimError>, (usize, u64, String)>;
+        Result<Result<(usize, u64, Done<N, M, P>), SimError>, (usize, u64, String)>;
     let results: Vec<Job<N, M, P>> = jobs
         .par_iter()
         .map(|&(i, kind, seed)| {
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                prepared
-                    .run(kind, Some(seed), Some(progress))
-                    .map(|r| (i, seed, r))
+                run(kind, seed).map(|r| (i, seed, r))
             }))
             .map_err(|payload| {
                 let msg = payload
@@ -274,14 +311,14 @@ where
                 continue;
             }
         };
-        let (i, seed, result) = r?;
+        let (i, seed, (summary, outcome, result)) = r?;
         per_kind[i].push(RunValues {
             seed,
-            summary: result.summary,
-            outcome: result.run.outcome.clone(),
+            summary,
+            outcome,
         });
-        if seed == seeds[0] {
-            firsts[i] = Some(result);
+        if result.is_some() {
+            firsts[i] = result;
         }
     }
     let rows = kinds

@@ -72,6 +72,7 @@ pub mod results;
 mod runner;
 pub mod scenario;
 pub mod series;
+pub mod stream;
 mod summary;
 pub mod sweep;
 mod tracking;

@@ -4,7 +4,9 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::{Run, SimError};
+use nalgebra::SVector;
+
+use crate::{Run, SimError, StepRecord};
 
 /// The run as CSV text: one header line, one line per step ([`write_csv`] into a string).
 ///
@@ -31,6 +33,20 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
     run: &Run<N, M, P>,
     w: &mut W,
 ) -> std::io::Result<()> {
+    write_csv_header::<N, M, P, W>(w)?;
+    for (i, r) in run.steps.iter().enumerate() {
+        write_csv_row(w, r, &run.measured_at(i).unwrap_or(r.state))?;
+    }
+    Ok(())
+}
+
+/// The header line of [`run_csv`].
+///
+/// # Errors
+/// The writer's I/O errors.
+pub fn write_csv_header<const N: usize, const M: usize, const P: usize, W: Write>(
+    w: &mut W,
+) -> std::io::Result<()> {
     write!(w, "k")?;
     for (prefix, n) in [
         ("x", N),
@@ -46,52 +62,63 @@ pub fn write_csv<const N: usize, const M: usize, const P: usize, W: Write>(
             write!(w, ",{prefix}{i}")?;
         }
     }
-    writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,faults,note")?;
-    for (i, r) in run.steps.iter().enumerate() {
-        write!(w, "{}", r.k)?;
-        let measured = run.measured_at(i).unwrap_or(r.state);
-        let cols = r
-            .state
-            .iter()
-            .chain(r.reference.iter())
-            .chain(r.input.iter())
-            .chain(r.reference_input.iter())
-            .chain(r.disturbance.iter())
-            .chain(r.deterministic.iter())
-            .chain(r.predicted.iter())
-            .chain(measured.iter());
-        for v in cols {
-            write!(w, ",{v:e}")?;
-        }
-        let note = r
-            .note
-            .as_deref()
-            .unwrap_or("")
-            .replace([',', '\n', '"'], " ");
-        writeln!(
-            w,
-            ",{:e},{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{},{}",
-            r.price,
-            r.distance,
-            r.error_norm,
-            r.status,
-            r.applied.as_str(),
-            r.fallback,
-            r.iterations,
-            r.kkt_residual,
-            r.contraction_residual,
-            r.step_time,
-            r.state_in_box,
-            r.input_in_box,
-            r.faults,
-            note
-        )?;
+    writeln!(w, ",price,distance,error_norm,status,applied,fallback,iterations,kkt_residual,contraction_residual,step_time_s,state_in_box,input_in_box,faults,note")
+}
+
+/// One step's line of [`run_csv`]; `measured` is the state the controller was given.
+///
+/// # Errors
+/// The writer's I/O errors.
+pub fn write_csv_row<const N: usize, const M: usize, const P: usize, W: Write>(
+    w: &mut W,
+    r: &StepRecord<N, M, P>,
+    measured: &SVector<f64, N>,
+) -> std::io::Result<()> {
+    write!(w, "{}", r.k)?;
+    let cols = r
+        .state
+        .iter()
+        .chain(r.reference.iter())
+        .chain(r.input.iter())
+        .chain(r.reference_input.iter())
+        .chain(r.disturbance.iter())
+        .chain(r.deterministic.iter())
+        .chain(r.predicted.iter())
+        .chain(measured.iter());
+    for v in cols {
+        write!(w, ",{v:e}")?;
     }
-    Ok(())
+    write!(
+        w,
+        ",{:e},{:e},{:e},{},{},{},{},{:e},{:e},{:e},{},{},{},",
+        r.price,
+        r.distance,
+        r.error_norm,
+        r.status,
+        r.applied.as_str(),
+        r.fallback,
+        r.iterations,
+        r.kkt_residual,
+        r.contraction_residual,
+        r.step_time,
+        r.state_in_box,
+        r.input_in_box,
+        r.faults,
+    )?;
+    // The note without the characters that would break the CSV (no copy of it).
+    if let Some(note) = r.note.as_deref() {
+        for part in note.split([',', '\n', '"']).enumerate() {
+            if part.0 > 0 {
+                w.write_all(b" ")?;
+            }
+            w.write_all(part.1.as_bytes())?;
+        }
+    }
+    writeln!(w)
 }
 
 /// A buffered writer of a new file at `path` (its folder created).
-fn create(path: &Path) -> Result<BufWriter<File>, SimError> {
+pub(crate) fn create(path: &Path) -> Result<BufWriter<File>, SimError> {
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
             std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;

@@ -236,6 +236,15 @@ where
     out
 }
 
+/// The steps from the first record to the last (the number of records of a whole run;
+/// more for a run thinned for its plots, [`crate::stream::Thinned`]).
+fn steps_spanned<const N: usize, const M: usize, const P: usize>(run: &Run<N, M, P>) -> usize {
+    match (run.steps.first(), run.steps.last()) {
+        (Some(a), Some(b)) => b.k + 1 - a.k.min(b.k),
+        _ => 0,
+    }
+}
+
 /// The stroke width of a series of `len` points that is drawn `2` pixels wide: `1` once
 /// it is decimated ([`decimate`]). A decimated series is a zigzag a fraction of a pixel
 /// apart, and plotters' bitmap backend fills a polyline wider than one pixel as a single
@@ -338,7 +347,10 @@ pub fn draw_states<DB: DrawingBackend, const N: usize, const M: usize, const P: 
         let mut chart = time_chart(panel, caption, span, (lo, hi), label.clone(), 6)?;
         let c = colour(i);
         chart
-            .draw_series(LineSeries::new(xs, c.stroke_width(wide_line(n))))
+            .draw_series(LineSeries::new(
+                xs,
+                c.stroke_width(wide_line(steps_spanned(run) + 1)),
+            ))
             .map_err(err)?
             .label(format!("{label}: plant x_k"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
@@ -386,7 +398,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         chart
             .draw_series(LineSeries::new(
                 pts,
-                c.stroke_width(wide_line(run.steps.len())),
+                c.stroke_width(wide_line(steps_spanned(run))),
             ))
             .map_err(err)?
             .label(if M == 1 {
@@ -474,7 +486,10 @@ pub fn draw_disturbance<DB: DrawingBackend, const N: usize, const M: usize, cons
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
         let fc = colour(j + 1);
         chart
-            .draw_series(LineSeries::new(pred, fc.stroke_width(wide_line(n))))
+            .draw_series(LineSeries::new(
+                pred,
+                fc.stroke_width(wide_line(steps_spanned(run))),
+            ))
             .map_err(err)?
             .label(format!("forecast nu_hat_k{sfx} (made at k-1)"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], fc.stroke_width(2)));
@@ -573,7 +588,7 @@ pub fn draw_distance<DB: DrawingBackend, const N: usize, const M: usize, const P
                 n,
                 PLOT_BUCKETS,
             ),
-            dc.stroke_width(wide_line(n)),
+            dc.stroke_width(wide_line(steps_spanned(run) + usize::from(last.is_some()))),
         ))
         .map_err(err)?
         .label(format!(
@@ -794,7 +809,7 @@ pub fn draw_comparison<DB: DrawingBackend, const N: usize, const M: usize, const
                     r.steps.len(),
                     PLOT_BUCKETS,
                 ),
-                c.stroke_width(wide_line(r.steps.len())),
+                c.stroke_width(wide_line(steps_spanned(r))),
             ))
             .map_err(err)?
             .label(r.controller.clone())

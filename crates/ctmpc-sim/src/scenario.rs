@@ -723,6 +723,36 @@ pub struct OutputSection {
     /// Write PNG plots (default `true`).
     #[serde(default = "yes")]
     pub png: bool,
+    /// Where the record of the run whose files are written goes (default `"auto"`).
+    #[serde(default)]
+    pub record: RecordMode,
+}
+
+/// `output.record`: whether the record of a run is held in memory until the files are
+/// written, or streamed to them as the run goes ([`crate::stream::StreamSink`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordMode {
+    /// Stream runs of more than [`crate::stream::STREAM_ABOVE`] steps, hold shorter ones.
+    #[default]
+    Auto,
+    /// Hold the whole record in memory (about 200 bytes a step and `H` forecast values).
+    Memory,
+    /// Stream it: CSV and JSON written during the run, the plots drawn from a bounded
+    /// selection of the steps ([`crate::stream::Thinned`]); memory does not grow with
+    /// the record.
+    Stream,
+}
+
+impl RecordMode {
+    /// Whether a run of `steps` steps is streamed.
+    pub fn streams(self, steps: usize) -> bool {
+        match self {
+            Self::Auto => steps > crate::stream::STREAM_ABOVE,
+            Self::Memory => false,
+            Self::Stream => true,
+        }
+    }
 }
 
 fn default_out() -> PathBuf {
@@ -737,6 +767,7 @@ impl Default for OutputSection {
             json: true,
             svg: true,
             png: true,
+            record: RecordMode::Auto,
         }
     }
 }
