@@ -301,15 +301,35 @@ impl Disturbance {
         }
     }
 
-    /// Draw `steps` values: the actual disturbance and its deterministic part.
+    /// Draw `steps` values: the actual disturbance and its deterministic part (the first
+    /// `steps` values of [`Disturbance::stream`]).
+    ///
+    /// # Errors
+    /// As [`Disturbance::stream`] and [`RealisationStream::next_values`] (a recorded
+    /// series, also inside a sum, shorter than `steps`).
+    pub fn realise<const P: usize>(&self, steps: usize) -> Result<Realisation<P>, ModelError> {
+        let mut stream = self.stream::<P>()?;
+        let mut actual = Vec::with_capacity(steps);
+        let mut deterministic = Vec::with_capacity(steps);
+        for _ in 0..steps {
+            let (act, det) = stream.next_values()?;
+            deterministic.push(det);
+            actual.push(act);
+        }
+        Ok(Realisation {
+            actual,
+            deterministic,
+        })
+    }
+
+    /// The realisation step by step, in memory that does not grow with the steps drawn.
     ///
     /// # Errors
     /// [`ModelError::DimensionMismatch`] when the number of channels is not `P`,
     /// [`ModelError::InvalidParameter`] for a non-finite or negative noise level or signal
     /// parameter, [`ModelError::InvalidSignal`] for a `sum` that [`Signal::validate`]
-    /// refuses, [`ModelError::TooShort`] for a recorded series (also inside a sum) shorter
-    /// than `steps`.
-    pub fn realise<const P: usize>(&self, steps: usize) -> Result<Realisation<P>, ModelError> {
+    /// refuses.
+    pub fn stream<const P: usize>(&self) -> Result<RealisationStream<'_, P>, ModelError> {
         if self.channels.len() != P {
             return Err(ModelError::DimensionMismatch {
                 what: "disturbance channels",
@@ -327,24 +347,44 @@ impl Disturbance {
                 });
             }
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        let mut actual = Vec::with_capacity(steps);
-        let mut deterministic = Vec::with_capacity(steps);
-        for k in 0..steps {
-            let mut det = SVector::<f64, P>::zeros();
-            let mut act = SVector::<f64, P>::zeros();
-            for (j, ch) in self.channels.iter().enumerate() {
-                let w: f64 = StandardNormal.sample(&mut rng);
-                det[j] = ch.signal.value(k)?;
-                act[j] = det[j] + ch.noise_std * w;
-            }
-            deterministic.push(det);
-            actual.push(act);
-        }
-        Ok(Realisation {
-            actual,
-            deterministic,
+        Ok(RealisationStream {
+            channels: &self.channels,
+            rng: ChaCha8Rng::seed_from_u64(self.seed),
+            k: 0,
         })
+    }
+}
+
+/// A [`Disturbance`] drawn step by step ([`Disturbance::stream`]): the same values as
+/// [`Disturbance::realise`], one step at a time.
+#[derive(Debug, Clone)]
+pub struct RealisationStream<'a, const P: usize> {
+    channels: &'a [Channel],
+    rng: ChaCha8Rng,
+    k: usize,
+}
+
+impl<const P: usize> RealisationStream<'_, P> {
+    /// The step the next values are drawn for.
+    pub fn step(&self) -> usize {
+        self.k
+    }
+
+    /// The actual disturbance and its deterministic part at the next step.
+    ///
+    /// # Errors
+    /// [`ModelError::TooShort`] for a recorded series (also inside a sum) that ends
+    /// before this step.
+    pub fn next_values(&mut self) -> Result<(SVector<f64, P>, SVector<f64, P>), ModelError> {
+        let mut det = SVector::<f64, P>::zeros();
+        let mut act = SVector::<f64, P>::zeros();
+        for (j, ch) in self.channels.iter().enumerate() {
+            let w: f64 = StandardNormal.sample(&mut self.rng);
+            det[j] = ch.signal.value(self.k)?;
+            act[j] = det[j] + ch.noise_std * w;
+        }
+        self.k += 1;
+        Ok((act, det))
     }
 }
 

@@ -138,16 +138,44 @@ impl ForecastModel {
                 got: realisation.len(),
             });
         }
+        self.forecast_from(
+            k,
+            horizon,
+            |j| realisation.actual.get(j).copied(),
+            |j| realisation.deterministic.get(j).copied(),
+            out,
+        )
+    }
+
+    /// [`ForecastModel::forecast`] from the actual and deterministic values by step
+    /// (`None` where they end): a realisation read in windows.
+    ///
+    /// # Errors
+    /// [`ModelError::TooShort`] when a value the model needs is `None`.
+    pub fn forecast_from<const P: usize>(
+        &self,
+        k: usize,
+        horizon: usize,
+        actual: impl Fn(usize) -> Option<SVector<f64, P>>,
+        deterministic: impl Fn(usize) -> Option<SVector<f64, P>>,
+        out: &mut Forecast<P>,
+    ) -> Result<(), ModelError> {
+        let short = |needed: usize| ModelError::TooShort {
+            what: "disturbance realisation",
+            needed,
+            got: needed - 1,
+        };
+        let now = actual(k).ok_or(short(k + 1))?;
         out.fill(horizon, |i| {
-            Ok(if i == 0 {
-                realisation.actual[k]
-            } else {
-                match self {
-                    ForecastModel::Deterministic => realisation.deterministic[k + i],
-                    ForecastModel::Perfect => realisation.actual[k + i],
-                    ForecastModel::HoldLast => realisation.actual[k],
-                }
-            })
+            if i == 0 {
+                return Ok(now);
+            }
+            match self {
+                ForecastModel::Deterministic => deterministic(k + i),
+                ForecastModel::Perfect => actual(k + i),
+                ForecastModel::HoldLast => Some(now),
+            }
+            .ok_or(short(k + i + 1))
         })
     }
 }

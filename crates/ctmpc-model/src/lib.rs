@@ -49,14 +49,14 @@ mod reference;
 
 pub use bounds::{check_finite, vector_from_slice, BoxSet};
 pub use cstr::{Cstr, CstrDisturbance};
-pub use disturbance::{Channel, Disturbance, Realisation, Signal};
+pub use disturbance::{Channel, Disturbance, Realisation, RealisationStream, Signal};
 pub use error::ModelError;
 pub use forecast::{Forecast, ForecastModel};
 pub use interval::Interval;
 pub use lotka_volterra::LotkaVolterra;
 pub use plant::{state_jacobian, Jacobians, Plant, Real};
 pub use quadruple_tank::QuadrupleTank;
-pub use reference::Trajectory;
+pub use reference::{Trajectory, TrajectoryGen, TrajectoryStep};
 
 pub use nalgebra;
 pub use num_dual;

@@ -30,31 +30,17 @@ impl<const N: usize, const M: usize, const P: usize> Trajectory<N, M, P> {
         plant: &Pl,
         x0: &SVector<f64, N>,
         steps: usize,
-        mut input: impl FnMut(usize) -> SVector<f64, M>,
-        mut exogenous: impl FnMut(usize) -> SVector<f64, P>,
+        input: impl FnMut(usize) -> SVector<f64, M>,
+        exogenous: impl FnMut(usize) -> SVector<f64, P>,
         require_box: bool,
     ) -> Result<Self, ModelError> {
-        check_finite("reference initial state", x0)?;
-        let (xb, ub, vb) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
+        let mut gen = TrajectoryGen::new(plant, x0, input, exogenous, require_box)?;
         let mut states = Vec::with_capacity(steps + 1);
         let mut inputs = Vec::with_capacity(steps);
         let mut exo = Vec::with_capacity(steps);
-        let mut x = *x0;
-        if require_box {
-            xb.check("reference state at step 0", &x)?;
-        }
-        states.push(x);
-        for k in 0..steps {
-            let u = input(k);
-            let nu = exogenous(k);
-            if require_box {
-                ub.check(&format!("reference input at step {k}"), &u)?;
-                vb.check(&format!("reference exogenous input at step {k}"), &nu)?;
-            }
-            x = plant.step(&x, &u, &nu)?;
-            if require_box {
-                xb.check(&format!("reference state at step {}", k + 1), &x)?;
-            }
+        states.push(*x0);
+        for _ in 0..steps {
+            let (u, nu, x) = gen.next_step()?;
             states.push(x);
             inputs.push(u);
             exo.push(nu);
@@ -95,5 +81,95 @@ impl<const N: usize, const M: usize, const P: usize> Trajectory<N, M, P> {
                 (self.states[k + 1] - pred).norm()
             })
             .fold(0.0, f64::max)
+    }
+}
+
+/// One step of a [`TrajectoryGen`]: `(u*_k, nu*_k, x*_{k+1})`.
+pub type TrajectoryStep<const N: usize, const M: usize, const P: usize> =
+    (SVector<f64, M>, SVector<f64, P>, SVector<f64, N>);
+
+/// A reference trajectory generated step by step ([`Trajectory::generate`] one step at a
+/// time, in memory that does not grow with the steps): `x*_{k+1} = step(x*_k, u*_k, nu*_k)`.
+#[derive(Debug, Clone)]
+pub struct TrajectoryGen<'a, Pl, FI, FE, const N: usize, const M: usize, const P: usize> {
+    plant: &'a Pl,
+    input: FI,
+    exogenous: FE,
+    require_box: bool,
+    x: SVector<f64, N>,
+    k: usize,
+}
+
+impl<'a, Pl, FI, FE, const N: usize, const M: usize, const P: usize>
+    TrajectoryGen<'a, Pl, FI, FE, N, M, P>
+where
+    Pl: Plant<N, M, P>,
+    FI: FnMut(usize) -> SVector<f64, M>,
+    FE: FnMut(usize) -> SVector<f64, P>,
+{
+    /// Start at `x*_0 = x0` under the input and exogenous sequences `input(k)`,
+    /// `exogenous(k)`; with `require_box`, every state, input and exogenous value must
+    /// lie in the plant's boxes.
+    ///
+    /// # Errors
+    /// [`ModelError::NonFinite`] for a NaN start, [`ModelError::OutOfBox`] for a start
+    /// outside the state box (with `require_box`).
+    pub fn new(
+        plant: &'a Pl,
+        x0: &SVector<f64, N>,
+        input: FI,
+        exogenous: FE,
+        require_box: bool,
+    ) -> Result<Self, ModelError> {
+        check_finite("reference initial state", x0)?;
+        if require_box {
+            plant.state_box().check("reference state at step 0", x0)?;
+        }
+        Ok(Self {
+            plant,
+            input,
+            exogenous,
+            require_box,
+            x: *x0,
+            k: 0,
+        })
+    }
+
+    /// The step `k` whose input comes next (`x*_k` is the current state).
+    pub fn step(&self) -> usize {
+        self.k
+    }
+
+    /// The current state `x*_k`.
+    pub fn state(&self) -> SVector<f64, N> {
+        self.x
+    }
+
+    /// Take step `k`: returns `(u*_k, nu*_k, x*_{k+1})`.
+    ///
+    /// # Errors
+    /// [`ModelError::NonFinite`] for NaN data, [`ModelError::OutOfBox`] naming the step
+    /// when `require_box` and the trajectory leaves a box.
+    pub fn next_step(&mut self) -> Result<TrajectoryStep<N, M, P>, ModelError> {
+        let k = self.k;
+        let u = (self.input)(k);
+        let nu = (self.exogenous)(k);
+        if self.require_box {
+            self.plant
+                .input_box()
+                .check(&format!("reference input at step {k}"), &u)?;
+            self.plant
+                .exogenous_box()
+                .check(&format!("reference exogenous input at step {k}"), &nu)?;
+        }
+        let x = self.plant.step(&self.x, &u, &nu)?;
+        if self.require_box {
+            self.plant
+                .state_box()
+                .check(&format!("reference state at step {}", k + 1), &x)?;
+        }
+        self.x = x;
+        self.k += 1;
+        Ok((u, nu, x))
     }
 }

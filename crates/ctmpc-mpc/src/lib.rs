@@ -93,7 +93,8 @@
 //!   within a quarter of the box width of it (the merit function and the KKT test see
 //!   every bound). Relative dual tolerance and a floor on the centring target keep the
 //!   interior point stable when barrier weights grow.
-//! - **Time budget** is checked between SQP iterations.
+//! - **Time budget** is checked between SQP iterations and between the trial points of
+//!   the line search, so a step overruns it by at most one QP solve and one trial point.
 //!
 //! ## Known limitations
 //! - Near the reference the energies are tiny: with a floor `E_0 <= 1e-10`, states within

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{synthesize, Metric, RiemannianMetric};
-use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
+use ctmpc_model::{ForecastModel, Plant, Realisation, RealisationStream, Trajectory};
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
@@ -16,12 +16,13 @@ use ctmpc_mpc::{
 
 use crate::faults::PlantMismatch;
 use crate::inject::Injection;
-use crate::runner::PriceSeries;
+use crate::runner::{run_loop, LoopSpec, RunInputs, Sliding};
 use crate::scenario::ControllerKind;
+use crate::scenario::ReferenceGen;
 use crate::summary::{SummaryBuilder, TheoryBuilder};
 use crate::{
-    simulate_into, Collect, DistanceMeasure, GeodesicDistance, RecordSink, Run, RunEnd, RunHeader,
-    RunSetup, Scenario, SimError, StepRecord, Summary, TheoryCheck,
+    Collect, DistanceMeasure, GeodesicDistance, RecordSink, Run, RunEnd, RunHeader, Scenario,
+    SimError, StepRecord, Summary, TheoryCheck,
 };
 
 /// The metric diameter of a box: the largest geodesic distance between opposite corners
@@ -207,15 +208,13 @@ pub struct Prepared<Pl, const N: usize, const M: usize, const P: usize> {
     /// Its plant as the controllers model it: the controllers, their feedforward, the
     /// reference, the metric and the realised cost use it.
     pub plant: Pl,
-    /// The simulated (true) plant of the closed loop ([`RunSetup::plant`]): `plant`
+    /// The simulated (true) plant of the closed loop ([`crate::RunSetup::plant`]): `plant`
     /// unless `[faults.plant]` gives a plant-model mismatch.
     pub true_plant: Pl,
     /// How `true_plant` differs from `plant` (`None`: they are the same).
     pub plant_mismatch: Option<PlantMismatch>,
     /// `x_0`.
     pub x0: SVector<f64, N>,
-    /// The reference over `T + N + 1` states.
-    pub reference: Trajectory<N, M, P>,
     /// The metric (absent when only metric-free controllers are run).
     pub metric: Option<Metric<N, M>>,
     /// The MPC controllers' stage cost (`[cost]`).
@@ -250,7 +249,10 @@ where
             )
         })?;
         let len = scenario.steps + scenario.controller.horizon;
-        let reference = scenario.reference(&plant, len).map_err(|e| match e {
+        // The reference over the whole run, checked without keeping it (each run
+        // generates it again step by step: the memory of a run does not grow with T).
+        let in_boxes = |e: SimError| {
+            match e {
             SimError::Model(m @ ctmpc_model::ModelError::OutOfBox { .. }) => SimError::invalid(
                 "reference",
                 format!(
@@ -258,7 +260,16 @@ where
                 ),
             ),
             other => other,
-        })?;
+        }
+        };
+        let mut reference = scenario
+            .reference_gen::<Pl, N, M, P>(&plant, len, true)
+            .map_err(in_boxes)?;
+        for _ in 0..len {
+            reference
+                .next_step()
+                .map_err(|e| in_boxes(SimError::from(e)))?;
+        }
         let cost = scenario.cost::<N, M>()?;
         let (true_plant, plant_mismatch) = crate::faults::true_plant(&scenario, &plant)?;
         let prepared = Self {
@@ -267,7 +278,6 @@ where
             true_plant,
             plant_mismatch,
             x0,
-            reference,
             metric,
             cost,
         };
@@ -283,9 +293,12 @@ where
     /// bounded and is left to the keep-control policy.
     fn check_disturbance_in_v(&self) -> Result<(), SimError> {
         let v = self.plant.exogenous_box();
-        let realisation = self.realise(None)?;
-        for (k, nu) in realisation.deterministic.iter().enumerate() {
-            match v.check("disturbance", nu) {
+        let len = self.scenario.steps + self.scenario.controller.horizon;
+        let disturbance = self.scenario.checked_disturbance(len, None)?;
+        let mut stream = disturbance.stream::<P>()?;
+        for k in 0..len {
+            let (_, nu) = stream.next_values()?;
+            match v.check("disturbance", &nu) {
                 Ok(()) => {}
                 Err(ctmpc_model::ModelError::OutOfBox {
                     index,
@@ -486,6 +499,18 @@ where
         })
     }
 
+    /// The reference over `T + N` steps (`T + N + 1` states), in memory: runs generate it
+    /// step by step ([`Scenario::reference_gen`]); this is for reading it whole.
+    ///
+    /// # Errors
+    /// As [`Scenario::reference`] (it was checked by [`Prepared::new`]).
+    pub fn reference(&self) -> Result<Trajectory<N, M, P>, SimError> {
+        self.scenario.reference(
+            &self.plant,
+            self.scenario.steps + self.scenario.controller.horizon,
+        )
+    }
+
     /// Realise the disturbance for `T + N` steps with an optional seed override.
     ///
     /// # Errors
@@ -542,7 +567,7 @@ where
     ///
     /// # Errors
     /// The errors of [`Prepared::controller`], [`Prepared::realise`] and
-    /// [`simulate_into`] (the sink's included).
+    /// [`crate::simulate_into`] (the sink's included).
     pub fn run_into(
         &self,
         kind: ControllerKind,
@@ -550,30 +575,40 @@ where
         progress: Option<&indicatif::ProgressBar>,
         sink: &mut dyn RecordSink<N, M, P>,
     ) -> Result<Tallied<N>, SimError> {
-        let realisation = self.realise(seed)?;
-        let prices = self.prices(seed)?;
+        let len = self.scenario.steps + self.scenario.controller.horizon;
+        let disturbance = self.scenario.checked_disturbance(len, seed)?;
+        let prices = self.scenario.checked_prices(len + 1, seed)?;
         let mut controller = self.controller(kind)?;
-        let setup = RunSetup {
+        let spec = LoopSpec {
             scenario: &self.scenario.name,
             plant: &self.true_plant,
             x0: self.x0,
             steps: self.scenario.steps,
-            reference: &self.reference,
-            realisation: &realisation,
             forecast_model: self.forecast_model(kind),
-            prices: prices.as_ref().map(|realisation| PriceSeries {
-                realisation,
-                model: self.scenario.cost.price_forecast,
-            }),
+            price_model: prices.as_ref().map(|_| self.scenario.cost.price_forecast),
             injection: self.injection(seed)?,
         };
+        let h = controller.horizon();
+        let mut inputs = Generated {
+            reference: self.scenario.reference_gen(&self.plant, len, false)?,
+            states: Sliding::new(h + 1),
+            inputs: Sliding::new(h + 1),
+            disturbance: disturbance.stream()?,
+            actual: Sliding::new(h + 1),
+            deterministic: Sliding::new(h + 1),
+            prices: match &prices {
+                Some(d) => Some((d.stream()?, Sliding::new(h + 1))),
+                None => None,
+            },
+        };
+        inputs.states.push(inputs.reference.state());
         // The band of the bounds needs the metric (a band fraction is of its diameter).
         let band = match self.metric {
             Some(_) => self.checked_band(kind)?,
             None => 0.0,
         };
         let mut tally = TallySink {
-            summary: SummaryBuilder::default(),
+            summary: SummaryBuilder::with_capacity(self.scenario.steps),
             theory: self.metric.as_ref().map(|m| {
                 TheoryBuilder::new(
                     m.beta,
@@ -591,10 +626,18 @@ where
                 let mut distance =
                     GeodesicDistance::new(metric.clone(), GeodesicSettings::default())
                         .map_err(|e| SimError::invalid("geodesic settings", e.to_string()))?;
-                simulate_into(&setup, &mut controller, &mut distance, &mut tally, progress)?
+                run_loop(
+                    &spec,
+                    &mut inputs,
+                    &mut controller,
+                    &mut distance,
+                    &mut tally,
+                    progress,
+                )?
             }
-            None => simulate_into(
-                &setup,
+            None => run_loop(
+                &spec,
+                &mut inputs,
                 &mut controller,
                 &mut crate::Euclidean,
                 &mut tally,
@@ -749,5 +792,71 @@ where
     pub fn finish(mut self, final_reference: &SVector<f64, N>) -> f64 {
         self.settle(final_reference);
         self.total + 0.0
+    }
+}
+
+/// The data of a run generated step by step ([`Prepared::run_into`]): the reference, the
+/// disturbance and the price, each in a window of the look-ahead `H`, so that a run's
+/// memory does not grow with `T`; the values are those of [`Prepared::reference`],
+/// [`Prepared::realise`] and [`Prepared::prices`].
+struct Generated<'a, Pl, const N: usize, const M: usize, const P: usize> {
+    reference: ReferenceGen<'a, Pl, N, M, P>,
+    states: Sliding<SVector<f64, N>>,
+    inputs: Sliding<SVector<f64, M>>,
+    disturbance: RealisationStream<'a, P>,
+    actual: Sliding<SVector<f64, P>>,
+    deterministic: Sliding<SVector<f64, P>>,
+    prices: Option<(RealisationStream<'a, 1>, Sliding<(f64, f64)>)>,
+}
+
+impl<Pl, const N: usize, const M: usize, const P: usize> RunInputs<N, M, P>
+    for Generated<'_, Pl, N, M, P>
+where
+    Pl: Plant<N, M, P>,
+{
+    fn reach(&mut self, k: usize, h: usize) -> Result<(), SimError> {
+        let last = k + h;
+        while self.states.end() <= last {
+            let (u, _, x) = self.reference.next_step()?;
+            self.inputs.push(u);
+            self.states.push(x);
+        }
+        while self.actual.end() <= last {
+            let (a, d) = self.disturbance.next_values()?;
+            self.actual.push(a);
+            self.deterministic.push(d);
+        }
+        if let Some((stream, window)) = &mut self.prices {
+            while window.end() <= last {
+                let (a, d) = stream.next_values()?;
+                window.push((a[0], d[0]));
+            }
+            window.forget_before(k);
+        }
+        self.states.forget_before(k);
+        self.inputs.forget_before(k);
+        self.actual.forget_before(k);
+        self.deterministic.forget_before(k);
+        Ok(())
+    }
+
+    fn reference_states(&self, k: usize, len: usize) -> &[SVector<f64, N>] {
+        self.states.slice(k, len)
+    }
+
+    fn reference_inputs(&self, k: usize, len: usize) -> &[SVector<f64, M>] {
+        self.inputs.slice(k, len)
+    }
+
+    fn actual(&self, k: usize) -> Option<SVector<f64, P>> {
+        self.actual.get(k)
+    }
+
+    fn deterministic(&self, k: usize) -> Option<SVector<f64, P>> {
+        self.deterministic.get(k)
+    }
+
+    fn price(&self, k: usize) -> Option<(f64, f64)> {
+        self.prices.as_ref()?.1.get(k)
     }
 }

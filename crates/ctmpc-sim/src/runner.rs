@@ -73,24 +73,6 @@ pub struct PriceSeries<'a> {
     pub model: ForecastModel,
 }
 
-impl PriceSeries<'_> {
-    /// Fill `out` with the forecast `theta_k..theta_{k+h}` made at step `k`.
-    fn forecast(&self, k: usize, out: &mut [f64]) {
-        let r = self.realisation;
-        for (i, v) in out.iter_mut().enumerate() {
-            *v = if i == 0 {
-                r.actual[k][0]
-            } else {
-                match self.model {
-                    ForecastModel::Deterministic => r.deterministic[k + i][0],
-                    ForecastModel::Perfect => r.actual[k + i][0],
-                    ForecastModel::HoldLast => r.actual[k][0],
-                }
-            };
-        }
-    }
-}
-
 /// One step of the record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
@@ -493,28 +475,7 @@ where
 {
     let t = setup.steps;
     let h = controller.horizon();
-    if t == 0 {
-        return Err(SimError::invalid("steps", "must be at least 1"));
-    }
-    if h == 0 {
-        return Err(SimError::invalid(
-            "controller horizon",
-            "must be at least 1 (the forecast holds the measurement)",
-        ));
-    }
-    ctmpc_model::check_finite("initial state", &setup.x0)?;
-    // Every length below is at most t + h + 1; the record needs t (H forecast values
-    // each): refuse sizes that overflow instead of panicking or aborting in an allocation.
-    if t.checked_add(h)
-        .and_then(|v| v.checked_add(1))
-        .and_then(|_| t.checked_mul(h))
-        .is_none()
-    {
-        return Err(SimError::invalid(
-            "steps",
-            format!("T = {t} with a controller horizon of {h} overflows the record's size"),
-        ));
-    }
+    check_sizes(t, h, &setup.x0)?;
     if setup.reference.states.len() < t + h + 1 {
         return Err(SimError::TooShort {
             what: "reference trajectory".into(),
@@ -560,16 +521,236 @@ where
             });
         }
     }
+    let spec = LoopSpec {
+        scenario: setup.scenario,
+        plant: setup.plant,
+        x0: setup.x0,
+        steps: t,
+        forecast_model: setup.forecast_model,
+        price_model: setup.prices.map(|p| p.model),
+        injection: setup.injection,
+    };
+    let mut inputs = Materialised {
+        reference: setup.reference,
+        realisation: setup.realisation,
+        prices: setup.prices.map(|p| p.realisation),
+    };
+    run_loop(&spec, &mut inputs, controller, distance, sink, progress)
+}
+
+/// `T >= 1`, `H >= 1`, a finite `x_0`, and sizes that do not overflow.
+fn check_sizes<const N: usize>(t: usize, h: usize, x0: &SVector<f64, N>) -> Result<(), SimError> {
+    if t == 0 {
+        return Err(SimError::invalid("steps", "must be at least 1"));
+    }
+    if h == 0 {
+        return Err(SimError::invalid(
+            "controller horizon",
+            "must be at least 1 (the forecast holds the measurement)",
+        ));
+    }
+    ctmpc_model::check_finite("initial state", x0)?;
+    // Every length is at most t + h + 1; the record needs t (H forecast values each):
+    // refuse sizes that overflow instead of panicking or aborting in an allocation.
+    if t.checked_add(h)
+        .and_then(|v| v.checked_add(1))
+        .and_then(|_| t.checked_mul(h))
+        .is_none()
+    {
+        return Err(SimError::invalid(
+            "steps",
+            format!("T = {t} with a controller horizon of {h} overflows the record's size"),
+        ));
+    }
+    Ok(())
+}
+
+/// What a closed-loop run needs besides the controller and its data ([`RunInputs`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LoopSpec<'a, Pl: ?Sized, const N: usize, const P: usize> {
+    pub(crate) scenario: &'a str,
+    pub(crate) plant: &'a Pl,
+    pub(crate) x0: SVector<f64, N>,
+    pub(crate) steps: usize,
+    pub(crate) forecast_model: ForecastModel,
+    /// How the price is forecast (`None`: no price).
+    pub(crate) price_model: Option<ForecastModel>,
+    pub(crate) injection: Injection<N, P>,
+}
+
+/// The data of a run read step by step with a look-ahead of `H`: the reference, the
+/// disturbance (actual and deterministic) and the price.
+pub(crate) trait RunInputs<const N: usize, const M: usize, const P: usize> {
+    /// Make step `k`'s data readable: `x*_k..=x*_{k+h}`, `u*_k..u*_{k+h}`, `nu_k..=nu_{k+h}`
+    /// and `theta_k..=theta_{k+h}` where the run has them. Called for `k = 0, 1, ...` in
+    /// order; the data before `k` may be forgotten.
+    fn reach(&mut self, k: usize, h: usize) -> Result<(), SimError>;
+    /// `x*_k..x*_{k+len-1}` (empty outside what was reached).
+    fn reference_states(&self, k: usize, len: usize) -> &[SVector<f64, N>];
+    /// `u*_k..u*_{k+len-1}` (empty outside what was reached).
+    fn reference_inputs(&self, k: usize, len: usize) -> &[SVector<f64, M>];
+    /// `nu_k`, `None` beyond the data.
+    fn actual(&self, k: usize) -> Option<SVector<f64, P>>;
+    /// The deterministic part of `nu_k`, `None` beyond the data.
+    fn deterministic(&self, k: usize) -> Option<SVector<f64, P>>;
+    /// `(theta_k, its deterministic part)`, `None` without a price or beyond it.
+    fn price(&self, k: usize) -> Option<(f64, f64)>;
+}
+
+/// The data of a [`RunSetup`], all in memory.
+struct Materialised<'a, const N: usize, const M: usize, const P: usize> {
+    reference: &'a Trajectory<N, M, P>,
+    realisation: &'a Realisation<P>,
+    prices: Option<&'a Realisation<1>>,
+}
+
+impl<const N: usize, const M: usize, const P: usize> RunInputs<N, M, P>
+    for Materialised<'_, N, M, P>
+{
+    fn reach(&mut self, _: usize, _: usize) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    fn reference_states(&self, k: usize, len: usize) -> &[SVector<f64, N>] {
+        self.reference.states.get(k..k + len).unwrap_or(&[])
+    }
+
+    fn reference_inputs(&self, k: usize, len: usize) -> &[SVector<f64, M>] {
+        self.reference.inputs.get(k..k + len).unwrap_or(&[])
+    }
+
+    fn actual(&self, k: usize) -> Option<SVector<f64, P>> {
+        self.realisation.actual.get(k).copied()
+    }
+
+    fn deterministic(&self, k: usize) -> Option<SVector<f64, P>> {
+        self.realisation.deterministic.get(k).copied()
+    }
+
+    fn price(&self, k: usize) -> Option<(f64, f64)> {
+        let p = self.prices?;
+        Some((p.actual.get(k)?[0], p.deterministic.get(k)?[0]))
+    }
+}
+
+/// A window of a series generated in order: values `base..base + len` held, the oldest
+/// forgotten in blocks, in a buffer allocated once (no allocation while it slides).
+#[derive(Debug, Clone)]
+pub(crate) struct Sliding<T> {
+    base: usize,
+    buf: Vec<T>,
+}
+
+impl<T: Copy> Sliding<T> {
+    /// An empty window that holds `look_ahead + 1` values without reallocating.
+    pub(crate) fn new(look_ahead: usize) -> Self {
+        Self {
+            base: 0,
+            buf: Vec::with_capacity(4 * (look_ahead + 2)),
+        }
+    }
+
+    /// The index after the last value held.
+    pub(crate) fn end(&self) -> usize {
+        self.base + self.buf.len()
+    }
+
+    /// Append the value at index [`Sliding::end`].
+    pub(crate) fn push(&mut self, v: T) {
+        self.buf.push(v);
+    }
+
+    /// Forget the values before `k` once they fill half the buffer.
+    pub(crate) fn forget_before(&mut self, k: usize) {
+        let n = k.saturating_sub(self.base).min(self.buf.len());
+        if 2 * n >= self.buf.capacity() {
+            self.buf.drain(..n);
+            self.base += n;
+        }
+    }
+
+    /// The value at `k`.
+    pub(crate) fn get(&self, k: usize) -> Option<T> {
+        k.checked_sub(self.base)
+            .and_then(|i| self.buf.get(i))
+            .copied()
+    }
+
+    /// The values at `k..k + len` (empty unless all are held).
+    pub(crate) fn slice(&self, k: usize, len: usize) -> &[T] {
+        k.checked_sub(self.base)
+            .and_then(|i| self.buf.get(i..i + len))
+            .unwrap_or(&[])
+    }
+}
+
+/// The price forecast at step `k`: element 0 the actual current price, element `i` the
+/// model's forecast of `theta_{k+i}` (the deterministic part, the actual value, or the
+/// current price held).
+fn price_forecast<I, const N: usize, const M: usize, const P: usize>(
+    model: ForecastModel,
+    inputs: &I,
+    k: usize,
+    out: &mut [f64],
+) -> Result<(), SimError>
+where
+    I: RunInputs<N, M, P> + ?Sized,
+{
+    let short = |needed: usize| SimError::TooShort {
+        what: "price realisation".into(),
+        needed,
+        got: needed - 1,
+    };
+    let (now, _) = inputs.price(k).ok_or_else(|| short(k + 1))?;
+    for (i, v) in out.iter_mut().enumerate() {
+        *v = if i == 0 {
+            now
+        } else {
+            let (actual, deterministic) = inputs.price(k + i).ok_or_else(|| short(k + i + 1))?;
+            match model {
+                ForecastModel::Deterministic => deterministic,
+                ForecastModel::Perfect => actual,
+                ForecastModel::HoldLast => now,
+            }
+        };
+    }
+    Ok(())
+}
+
+/// The closed loop ([`simulate_into`]) on data read through `inputs`.
+pub(crate) fn run_loop<Pl, I, C, D, S, const N: usize, const M: usize, const P: usize>(
+    spec: &LoopSpec<'_, Pl, N, P>,
+    inputs: &mut I,
+    controller: &mut C,
+    distance: &mut D,
+    sink: &mut S,
+    progress: Option<&indicatif::ProgressBar>,
+) -> Result<RunEnd<N>, SimError>
+where
+    Pl: Plant<N, M, P> + ?Sized,
+    I: RunInputs<N, M, P> + ?Sized,
+    C: Controller<N, M, P> + ?Sized,
+    D: DistanceMeasure<N> + ?Sized,
+    S: RecordSink<N, M, P> + ?Sized,
+{
+    let t = spec.steps;
+    let h = controller.horizon();
+    check_sizes(t, h, &spec.x0)?;
+    let missing = |what: &str, k: usize| SimError::TooShort {
+        what: what.into(),
+        needed: k + 1,
+        got: k,
+    };
     controller.reset();
-    let plant = setup.plant;
+    let plant = spec.plant;
     let (xb, ub) = (plant.state_box(), plant.input_box());
-    let measures = setup.injection.measures();
+    let measures = spec.injection.measures();
     sink.begin(&RunHeader {
-        scenario: setup.scenario.to_string(),
+        scenario: spec.scenario.to_string(),
         controller: controller.name().to_string(),
         plant: plant.name().to_string(),
         distance_measure: distance.name().to_string(),
-        forecast_model: setup.forecast_model,
+        forecast_model: spec.forecast_model,
         horizon: h,
         steps: t,
         measured: measures,
@@ -579,18 +760,26 @@ where
     })?;
     let mut ran = 0;
     let mut forecast = Forecast::<P>::with_capacity(h);
-    let mut x = setup.x0;
+    let mut x = spec.x0;
     let mut outcome = Outcome::Completed;
-    let mut predicted = setup.realisation.actual[0];
-    let mut theta = vec![0.0; if setup.prices.is_some() { h + 1 } else { 0 }];
-    let mut injector = Injector::new(setup.injection);
-    let corrupts = setup.injection.corrupts_forecast();
+    inputs.reach(0, h)?;
+    let mut predicted = inputs
+        .actual(0)
+        .ok_or_else(|| missing("disturbance realisation", 0))?;
+    let mut theta = vec![0.0; if spec.price_model.is_some() { h + 1 } else { 0 }];
+    let mut injector = Injector::new(spec.injection);
+    let corrupts = spec.injection.corrupts_forecast();
     let mut corrupted = Forecast::<P>::with_capacity(if corrupts { h } else { 0 });
     let vb = plant.exogenous_box();
     for k in 0..t {
-        setup
-            .forecast_model
-            .forecast(k, h, setup.realisation, &mut forecast)?;
+        inputs.reach(k, h)?;
+        spec.forecast_model.forecast_from(
+            k,
+            h,
+            |j| inputs.actual(j),
+            |j| inputs.deterministic(j),
+            &mut forecast,
+        )?;
         let mut faults = injector.standing();
         let forecast = if corrupts {
             faults = faults.union(injector.corrupt(&forecast, &mut corrupted));
@@ -600,16 +789,22 @@ where
         };
         let (measured, noise) = injector.measure(&x);
         faults = faults.union(noise);
-        let nu = setup.realisation.actual[k];
+        let nu = inputs
+            .actual(k)
+            .ok_or_else(|| missing("disturbance realisation", k))?;
         if !vb.contains(&nu) {
             faults.insert(Fault::Disturbance);
         }
-        let xr = setup.reference.states[k];
-        if let Some(p) = &setup.prices {
-            p.forecast(k, &mut theta);
+        let window = inputs.reference_states(k, h + 1);
+        let reference_inputs = inputs.reference_inputs(k, h);
+        let (Some(&xr), Some(&ur)) = (window.first(), reference_inputs.first()) else {
+            return Err(missing("reference trajectory", k + h));
+        };
+        if let Some(model) = spec.price_model {
+            price_forecast(model, &*inputs, k, &mut theta)?;
         }
-        let input = StepInput::new(k, &measured, forecast, &setup.reference.states[k..=k + h])
-            .with_reference_inputs(&setup.reference.inputs[k..k + h])
+        let input = StepInput::new(k, &measured, forecast, window)
+            .with_reference_inputs(reference_inputs)
             .with_parameters(ParameterForecast::new(
                 &theta,
                 usize::from(!theta.is_empty()),
@@ -652,9 +847,9 @@ where
             state: x,
             reference: xr,
             input: u,
-            reference_input: setup.reference.inputs[k],
+            reference_input: ur,
             disturbance: nu,
-            deterministic: setup.realisation.deterministic[k],
+            deterministic: inputs.deterministic(k).unwrap_or(nu),
             price: theta.first().copied().unwrap_or(f64::NAN),
             predicted,
             distance: d,
@@ -675,7 +870,7 @@ where
         ran += 1;
         predicted = match forecast.as_slice().get(1) {
             Some(v) => *v,
-            None => one_step_prediction(setup.forecast_model, k, setup.realisation),
+            None => one_step_prediction(spec.forecast_model, k, &*inputs),
         };
         progress.inspect(|p| p.inc(1));
         match plant.step(&x, &u, &nu) {
@@ -693,7 +888,11 @@ where
         // Complete the bar's share of this run.
         p.inc(t.saturating_sub(ran) as u64);
     }
-    let final_reference = setup.reference.states[ran];
+    let final_reference = inputs
+        .reference_states(ran, 1)
+        .first()
+        .copied()
+        .ok_or_else(|| missing("reference trajectory", ran))?;
     let final_distance = if outcome == Outcome::Completed {
         distance.distance(&final_reference, &x).unwrap_or(f64::NAN)
     } else {
@@ -713,16 +912,19 @@ where
 
 /// The forecast model's prediction of `nu_{k+1}` made at step `k` (for `H = 1`, where the
 /// forecast holds only the measurement).
-fn one_step_prediction<const P: usize>(
+fn one_step_prediction<I, const N: usize, const M: usize, const P: usize>(
     model: ForecastModel,
     k: usize,
-    realisation: &Realisation<P>,
-) -> SVector<f64, P> {
-    let fallback = realisation.actual[k];
+    inputs: &I,
+) -> SVector<f64, P>
+where
+    I: RunInputs<N, M, P> + ?Sized,
+{
+    let now = inputs.actual(k).unwrap_or_else(SVector::zeros);
     match model {
-        ForecastModel::Deterministic => realisation.deterministic.get(k + 1).copied(),
-        ForecastModel::Perfect => realisation.actual.get(k + 1).copied(),
-        ForecastModel::HoldLast => Some(fallback),
+        ForecastModel::Deterministic => inputs.deterministic(k + 1),
+        ForecastModel::Perfect => inputs.actual(k + 1),
+        ForecastModel::HoldLast => Some(now),
     }
-    .unwrap_or(fallback)
+    .unwrap_or(now)
 }

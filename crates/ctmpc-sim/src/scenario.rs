@@ -88,7 +88,7 @@ use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{
     Channel, Cstr, Disturbance, ForecastModel, LotkaVolterra, ModelError, Plant, QuadrupleTank,
-    Realisation, Signal, Trajectory,
+    Realisation, Signal, Trajectory, TrajectoryGen,
 };
 use ctmpc_mpc::{EconomicCost, ForecastUse, MpcError, MpcSettings, QpSettings, SqpSettings};
 use nalgebra::SVector;
@@ -141,7 +141,8 @@ pub struct Scenario {
     pub base_dir: PathBuf,
 }
 
-/// The longest run a scenario may ask for (`steps`): the record of a run keeps every step.
+/// The longest run a scenario may ask for (`steps`): its CSV and JSON files take about
+/// 1 kB a step (the memory of a run does not grow with `T`, see [`RecordMode`]).
 pub const MAX_STEPS: usize = 1_000_000;
 
 /// Which plant model.
@@ -901,7 +902,7 @@ impl Scenario {
             return Err(SimError::invalid(
                 "steps",
                 format!(
-                    "= {} is more than {MAX_STEPS} (the record keeps every step, about 1.2 kB each); split the run or shorten T",
+                    "= {} is more than {MAX_STEPS} (its files would take about 1 kB a step); split the run or shorten T",
                     self.steps
                 ),
             ));
@@ -1112,6 +1113,21 @@ impl Scenario {
         len: usize,
         seed: Option<u64>,
     ) -> Result<Option<Realisation<1>>, SimError> {
+        self.checked_prices(len, seed)?
+            .map(|d| d.realise::<1>(len).map_err(SimError::from))
+            .transpose()
+    }
+
+    /// The price model of [`Scenario::prices`] as a one-channel disturbance (`None`
+    /// without a price), its recorded series checked to cover `len` steps.
+    ///
+    /// # Errors
+    /// As [`Scenario::prices`].
+    pub fn checked_prices(
+        &self,
+        len: usize,
+        seed: Option<u64>,
+    ) -> Result<Option<Disturbance>, SimError> {
         let Some(ch) = &self.cost.price else {
             return Ok(None);
         };
@@ -1119,11 +1135,10 @@ impl Scenario {
         covers(&channel.signal, len, || {
             "recorded price series of cost.price".into()
         })?;
-        let d = Disturbance {
+        Ok(Some(Disturbance {
             channels: vec![channel],
             seed: seed.unwrap_or(self.disturbance.seed) ^ PRICE_SEED_SALT,
-        };
-        Ok(Some(d.realise::<1>(len)?))
+        }))
     }
 
     /// The Lotka-Volterra plant of a `plant.kind = "lotka_volterra"` scenario, with its
@@ -1209,6 +1224,48 @@ impl Scenario {
     where
         Pl: Plant<N, M, P>,
     {
+        let (x0, input, exo) = self.reference_parts::<N, M, P>(len)?;
+        Ok(Trajectory::generate(
+            plant,
+            &x0,
+            len,
+            input,
+            exo,
+            self.reference.require_box,
+        )?)
+    }
+
+    /// The reference of [`Scenario::reference`] step by step (the same states), with the
+    /// box checks of `reference.require_box` when `check_boxes`; it is defined for `len`
+    /// steps (recorded series are checked for that length).
+    ///
+    /// # Errors
+    /// As [`Scenario::reference`] for its start.
+    pub fn reference_gen<'a, Pl, const N: usize, const M: usize, const P: usize>(
+        &self,
+        plant: &'a Pl,
+        len: usize,
+        check_boxes: bool,
+    ) -> Result<ReferenceGen<'a, Pl, N, M, P>, SimError>
+    where
+        Pl: Plant<N, M, P>,
+    {
+        let (x0, input, exo) = self.reference_parts::<N, M, P>(len)?;
+        Ok(TrajectoryGen::new(
+            plant,
+            &x0,
+            input,
+            exo,
+            check_boxes && self.reference.require_box,
+        )?)
+    }
+
+    /// The reference's start and its input and exogenous sequences, checked to cover `len`
+    /// steps.
+    fn reference_parts<const N: usize, const M: usize, const P: usize>(
+        &self,
+        len: usize,
+    ) -> Result<(SVector<f64, N>, SignalFn<M>, SignalFn<P>), SimError> {
         let x0 = vector_of("reference.start", &self.reference.start)?;
         let signals = |given: &[Signal], count: usize| -> Vec<Signal> {
             (0..count)
@@ -1224,16 +1281,14 @@ impl Scenario {
         }
         // Signals are validated and series are long enough: `value` cannot fail here (a
         // NaN would be reported by the reference generator as a non-finite input).
-        let value = |s: &Signal, k: usize| s.value(k).unwrap_or(f64::NAN);
-        let traj = Trajectory::generate(
-            plant,
-            &x0,
-            len,
-            |k| SVector::<f64, M>::from_fn(|i, _| value(&input[i], k)),
-            |k| SVector::<f64, P>::from_fn(|i, _| value(&exo[i], k)),
-            self.reference.require_box,
-        )?;
-        Ok(traj)
+        fn value(s: &Signal, k: usize) -> f64 {
+            s.value(k).unwrap_or(f64::NAN)
+        }
+        Ok((
+            x0,
+            Box::new(move |k| SVector::<f64, M>::from_fn(|i, _| value(&input[i], k))),
+            Box::new(move |k| SVector::<f64, P>::from_fn(|i, _| value(&exo[i], k))),
+        ))
     }
 
     /// The disturbance model with recorded series read from their CSV files.
@@ -1262,6 +1317,20 @@ impl Scenario {
         len: usize,
         seed: Option<u64>,
     ) -> Result<Realisation<P>, SimError> {
+        Ok(self.checked_disturbance(len, seed)?.realise::<P>(len)?)
+    }
+
+    /// The disturbance model of [`Scenario::realise`] (seed overridden by `seed`), its
+    /// recorded series checked to cover `len` steps: draw it with
+    /// [`Disturbance::stream`] to read it step by step.
+    ///
+    /// # Errors
+    /// As [`Scenario::realise`].
+    pub fn checked_disturbance(
+        &self,
+        len: usize,
+        seed: Option<u64>,
+    ) -> Result<Disturbance, SimError> {
         let mut d = self.disturbance()?;
         if let Some(seed) = seed {
             d.seed = seed;
@@ -1271,9 +1340,16 @@ impl Scenario {
                 format!("recorded series of disturbance.channels[{i}]")
             })?;
         }
-        Ok(d.realise::<P>(len)?)
+        Ok(d)
     }
 }
+
+/// A boxed signal sequence of the reference ([`Scenario::reference_gen`]).
+pub type SignalFn<const D: usize> = Box<dyn FnMut(usize) -> SVector<f64, D> + Send>;
+
+/// The reference generated step by step ([`Scenario::reference_gen`]).
+pub type ReferenceGen<'a, Pl, const N: usize, const M: usize, const P: usize> =
+    TrajectoryGen<'a, Pl, SignalFn<M>, SignalFn<P>, N, M, P>;
 
 /// A signal's error under the dotted `key` of the signal: an invalid part of a `sum` is
 /// named by its path (`disturbance.channels[0].signal.parts[1]`).

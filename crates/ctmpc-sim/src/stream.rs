@@ -31,14 +31,14 @@ const THIN_BUCKETS: usize = 2048;
 /// The steps of a run kept for its plots, in memory bounded independently of `T`.
 ///
 /// The steps are grouped into buckets of `w` consecutive steps (`w` a power of two, at
-/// most [`THIN_BUCKETS`] buckets: when they are full, neighbours are merged and `w`
+/// most 2048 buckets: when they are full, neighbours are merged and `w`
 /// doubles). A bucket keeps, for every plotted series (each state and reference
 /// component, input, disturbance, its forecast and its deterministic part, the distance
 /// and the error), the step of its least value (the first of equals) and of its largest
 /// value (the last of equals), its first fallback step and its first step with a NaN
 /// value; the first and the last step of the run are always kept. So every series keeps
 /// its least and largest value over every bucket (and over the run), in `x` order, and
-/// a run of up to `2 THIN_BUCKETS` steps (buckets of one or two steps) keeps every step.
+/// a run of up to 4096 steps (buckets of one or two steps) keeps every step.
 #[derive(Debug, Clone)]
 pub struct Thinned<const N: usize, const M: usize, const P: usize> {
     width: usize,
@@ -135,19 +135,25 @@ impl<const N: usize, const M: usize, const P: usize> Selection<N, M, P> {
         );
         out.extend(self.fallback.take());
         out.extend(self.nan.take());
-        out[start..].sort_by_key(|r| r.k);
+        out[start..].sort_unstable_by_key(|r| r.k);
         dedup_tail(out, start);
     }
 }
 
-/// Remove repeated steps (equal `k`, adjacent) from `out[start..]`.
+/// Remove repeated steps (equal `k`, adjacent) from `out[start..]`, in place.
 fn dedup_tail<const N: usize, const M: usize, const P: usize>(
     out: &mut Vec<StepRecord<N, M, P>>,
     start: usize,
 ) {
-    let mut tail = out.split_off(start);
-    tail.dedup_by_key(|r| r.k);
-    out.append(&mut tail);
+    let mut kept = start;
+    for i in start..out.len() {
+        if kept > start && out[kept - 1].k == out[i].k {
+            continue;
+        }
+        out.swap(kept, i);
+        kept += 1;
+    }
+    out.truncate(kept);
 }
 
 impl<const N: usize, const M: usize, const P: usize> Thinned<N, M, P> {
@@ -209,7 +215,7 @@ impl<const N: usize, const M: usize, const P: usize> Thinned<N, M, P> {
         self.width
     }
 
-    /// The records held now (at most `THIN_BUCKETS` buckets of `2 S + 2` records, `S`
+    /// The records held now (at most 2048 buckets of `2 S + 2` records, `S`
     /// the plotted series, plus the first and last step).
     pub fn held(&self) -> usize {
         self.kept.len()

@@ -161,8 +161,10 @@ fn quantile_of_sorted(v: &[f64], q: f64) -> f64 {
 #[derive(Debug, Clone, Default)]
 pub struct StepTimes {
     exact: Vec<f64>,
-    /// Counts per bin, empty until the exact list is full.
+    /// Counts per bin once the exact list is full (allocated ahead by
+    /// [`StepTimes::with_capacity`] for a long run).
     bins: Vec<u64>,
+    histogram: bool,
     count: u64,
     min: f64,
     max: f64,
@@ -189,6 +191,19 @@ impl StepTimes {
         ((b as f64 + 0.5) / Self::PER_OCTAVE + Self::LOWEST_OCTAVE).exp2()
     }
 
+    /// Room for `steps` times without allocating while they are added.
+    pub fn with_capacity(steps: usize) -> Self {
+        Self {
+            exact: Vec::with_capacity(steps.min(Self::EXACT)),
+            bins: if steps > Self::EXACT {
+                vec![0; Self::BINS]
+            } else {
+                Vec::new()
+            },
+            ..Self::default()
+        }
+    }
+
     /// Add a time (`NaN` is left out).
     pub fn push(&mut self, t: f64) {
         if t.is_nan() {
@@ -200,16 +215,19 @@ impl StepTimes {
             (self.min, self.max) = (self.min.min(t), self.max.max(t));
         }
         self.count += 1;
-        if self.bins.is_empty() && self.exact.len() < Self::EXACT {
+        if !self.histogram && self.exact.len() < Self::EXACT {
             self.exact.push(t);
             return;
         }
-        if self.bins.is_empty() {
+        if !self.histogram {
             // The exact list is full: count it into the histogram and free it.
-            self.bins = vec![0; Self::BINS];
+            if self.bins.len() != Self::BINS {
+                self.bins = vec![0; Self::BINS];
+            }
             for v in std::mem::take(&mut self.exact) {
                 self.bins[Self::bin(v)] += 1;
             }
+            self.histogram = true;
         }
         self.bins[Self::bin(t)] += 1;
     }
@@ -219,25 +237,33 @@ impl StepTimes {
     /// [`StepTimes::EXACT`] times were added; otherwise from the bins' centres, kept
     /// within the least and the largest time.
     pub fn quantile(&self, q: f64) -> f64 {
-        if self.bins.is_empty() {
+        self.quantiles([q])[0]
+    }
+
+    /// Several quantiles ([`StepTimes::quantile`]) from one sorted copy of the times.
+    pub fn quantiles<const K: usize>(&self, qs: [f64; K]) -> [f64; K] {
+        if !self.histogram {
             let mut v = self.exact.clone();
-            v.sort_by(f64::total_cmp);
-            return quantile_of_sorted(&v, q);
+            // Unstable: no scratch buffer; equal times are indistinguishable.
+            v.sort_unstable_by(f64::total_cmp);
+            return qs.map(|q| quantile_of_sorted(&v, q));
         }
-        let pos = q.clamp(0.0, 1.0) * (self.count - 1) as f64;
-        let (lo, hi) = (pos.floor() as u64, pos.ceil() as u64);
-        let frac = pos - lo as f64;
-        let at = |rank: u64| {
-            let mut seen = 0;
-            for (b, &c) in self.bins.iter().enumerate() {
-                seen += c;
-                if seen > rank {
-                    return Self::centre(b).clamp(self.min, self.max);
+        qs.map(|q| {
+            let pos = q.clamp(0.0, 1.0) * (self.count - 1) as f64;
+            let (lo, hi) = (pos.floor() as u64, pos.ceil() as u64);
+            let frac = pos - lo as f64;
+            let at = |rank: u64| {
+                let mut seen = 0;
+                for (b, &c) in self.bins.iter().enumerate() {
+                    seen += c;
+                    if seen > rank {
+                        return Self::centre(b).clamp(self.min, self.max);
+                    }
                 }
-            }
-            self.max
-        };
-        at(lo) * (1.0 - frac) + at(hi) * frac
+                self.max
+            };
+            at(lo) * (1.0 - frac) + at(hi) * frac
+        })
     }
 }
 
@@ -262,6 +288,14 @@ pub struct SummaryBuilder {
 }
 
 impl SummaryBuilder {
+    /// A builder for a run of `steps` steps (no allocation while they are added).
+    pub fn with_capacity(steps: usize) -> Self {
+        Self {
+            times: StepTimes::with_capacity(steps),
+            ..Self::default()
+        }
+    }
+
     /// Add a step.
     pub fn push<const N: usize, const M: usize, const P: usize>(
         &mut self,
@@ -296,6 +330,7 @@ impl SummaryBuilder {
     /// The columns, once the run has ended (`cost` is `NaN`: the realised cost needs the
     /// scenario, [`crate::Prepared::realised_cost`]).
     pub fn finish<const N: usize>(&self, end: &RunEnd<N>) -> Summary {
+        let [median, p95] = self.times.quantiles([0.5, 0.95]);
         let final_error = if end.completed() {
             (end.final_state - end.final_reference).norm()
         } else {
@@ -315,8 +350,8 @@ impl SummaryBuilder {
             } else {
                 self.fallbacks as f64 / self.steps as f64
             },
-            median_step_time: self.times.quantile(0.5),
-            p95_step_time: self.times.quantile(0.95),
+            median_step_time: median,
+            p95_step_time: p95,
             final_error,
             inputs_in_box: self.inputs_outside == 0,
             // The state that stopped a run (or x_T) is checked too.

@@ -4,25 +4,28 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ctmpc_model::{Disturbance, ForecastModel, LotkaVolterra, Signal, Trajectory};
 use ctmpc_sim::{simulate, Euclidean, OpenLoop, RunSetup};
 use nalgebra::{vector, SVector};
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
 thread_local! {
-    // Count only on the thread under test: the test harness allocates on its own threads
-    // at any time (a global count made this test fail intermittently on a loaded machine).
+    // Count only on the thread under test, into its own counter: the test harness and the
+    // other test allocate on their own threads at any time (a global count made this test
+    // fail intermittently on a loaded machine).
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
         }
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
@@ -64,11 +67,11 @@ fn allocations_of_a_run(steps: usize) -> usize {
         prices: None,
         injection: Default::default(),
     };
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     COUNTING.with(|c| c.set(true));
     let run = simulate(&setup, &mut OpenLoop, &mut Euclidean, None);
     COUNTING.with(|c| c.set(false));
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     let run = run.unwrap();
     assert_eq!(run.steps.len(), steps);
     after - before
@@ -83,4 +86,42 @@ fn the_loop_does_not_allocate_per_step() {
         "allocations grow with T: {short} for 10 steps, {long} for 1000"
     );
     assert!(short < 20, "{short} allocations of setup");
+}
+
+/// The allocations of a scenario run through `Prepared::run_into` with a sink that keeps
+/// nothing: the reference, the disturbance and the figures are generated and tallied
+/// step by step.
+fn allocations_of_a_generated_run(steps: usize) -> usize {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/scenarios");
+    let mut s = ctmpc_sim::Scenario::load(&dir.join("lotka_volterra.toml")).unwrap();
+    s.steps = steps;
+    s.disturbance.channels[0].noise_std = 0.001;
+    s.disturbance.channels[0].signal = Some(Signal::Zero);
+    s.initial.state = s.reference.start.clone();
+    let plant = s.lotka_volterra().unwrap();
+    let p = ctmpc_sim::Prepared::new(s, plant, None).unwrap();
+    let before = allocations();
+    COUNTING.with(|c| c.set(true));
+    let t = p.run_into(
+        ctmpc_sim::ControllerKind::OpenLoop,
+        None,
+        None,
+        &mut ctmpc_sim::Discard,
+    );
+    COUNTING.with(|c| c.set(false));
+    let after = allocations();
+    let t = t.unwrap();
+    assert!(t.end.completed(), "{:?}", t.end.outcome);
+    assert_eq!(t.summary.steps, steps);
+    after - before
+}
+
+#[test]
+fn a_generated_run_does_not_allocate_per_step() {
+    let short = allocations_of_a_generated_run(10);
+    let long = allocations_of_a_generated_run(800);
+    assert_eq!(
+        short, long,
+        "allocations grow with T: {short} for 10 steps, {long} for 800"
+    );
 }

@@ -107,12 +107,13 @@ fn record_matches_an_independent_recomputation() {
     let p = prepared("lotka_volterra_offset.toml", 30);
     let r = p.run(ControllerKind::FeedbackFf, Some(11), None).unwrap();
     let real = p.realise(Some(11)).unwrap();
+    let reference = p.reference().unwrap();
     let plant = LotkaVolterra::default();
     let run = &r.run;
     for (k, st) in run.steps.iter().enumerate() {
         assert_eq!(st.k, k);
         assert_eq!(st.disturbance, real.actual[k]);
-        assert_eq!(st.reference, p.reference.states[k]);
+        assert_eq!(st.reference, reference.states[k]);
         // The forecast: element 0 is the exact measurement, then the deterministic part.
         let f = run.forecast_at(k).unwrap();
         assert_eq!(f[0], real.actual[k]);
@@ -536,12 +537,13 @@ fn the_feedback_baseline_agrees_with_an_independent_implementation() {
         )
         .unwrap(),
     };
+    let reference = p.reference().unwrap();
     let setup = RunSetup {
         scenario: "same",
         plant: &p.plant,
         x0: p.x0,
         steps: 40,
-        reference: &p.reference,
+        reference: &reference,
         realisation: &real,
         forecast_model: ForecastModel::Deterministic,
         prices: None,

@@ -216,8 +216,9 @@ fn the_open_loop_applies_the_reference_input() {
     let p = Prepared::new(s, plant, None).unwrap();
     let r = p.run(ControllerKind::OpenLoop, None, None).unwrap();
     assert_eq!(r.summary.inputs_outside_box, 0);
+    let reference = p.reference().unwrap();
     for (k, step) in r.run.steps.iter().enumerate() {
-        assert_eq!(step.input, p.reference.inputs[k], "k {k}");
+        assert_eq!(step.input, reference.inputs[k], "k {k}");
     }
     assert!(r.run.steps.iter().any(|s| s.input[0] != 0.0));
 }

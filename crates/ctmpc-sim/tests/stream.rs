@@ -370,3 +370,37 @@ fn a_run_without_steps_streams_a_valid_document() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Runs generate their reference, disturbance and price step by step (in windows of the
+/// horizon): the record equals the reference, realisation and prices materialised whole,
+/// on the economic CSTR (a price with noise, two seeds).
+#[test]
+fn generated_inputs_equal_the_materialised_ones() {
+    let mut s = Scenario::load(&dir().join("cstr_economic.toml")).unwrap();
+    s.steps = 150;
+    let plant = s.cstr().unwrap();
+    let p = Prepared::new(s, plant, None).unwrap();
+    let reference = p.reference().unwrap();
+    for seed in [None, Some(77)] {
+        let real = p.realise(seed).unwrap();
+        let prices = p.prices(seed).unwrap().unwrap();
+        // (The open loop of this unstable reactor diverges after some 60 steps.)
+        let r = p.run(ControllerKind::OpenLoop, seed, None).unwrap();
+        let ran = r.run.steps.len();
+        assert!(ran >= 50, "{ran}");
+        for (k, st) in r.run.steps.iter().enumerate() {
+            assert_eq!(st.reference, reference.states[k], "k {k}");
+            assert_eq!(st.reference_input, reference.inputs[k], "k {k}");
+            assert_eq!(st.disturbance, real.actual[k], "k {k}");
+            assert_eq!(st.deterministic, real.deterministic[k], "k {k}");
+            assert_eq!(st.price, prices.actual[k][0], "k {k}");
+            // The forecast: the measurement, then the deterministic part.
+            let f = r.run.forecast_at(k).unwrap();
+            assert_eq!(f[0], real.actual[k]);
+            for (i, v) in f.iter().enumerate().skip(1) {
+                assert_eq!(*v, real.deterministic[k + i], "k {k} i {i}");
+            }
+        }
+        assert_eq!(r.run.final_reference, reference.states[ran]);
+    }
+}
