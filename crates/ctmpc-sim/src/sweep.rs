@@ -8,13 +8,16 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use ctmpc_model::Plant;
+use nalgebra::SVector;
 
 use crate::app::{metric_report, CommonOptions};
 use crate::compare::{seeds, Stat};
 use crate::output::{check_writable, write_text};
 use crate::plot::{write_sweep, PlotOptions};
 use crate::scenario::{ControllerKind, PlantRunner};
-use crate::{obtain_metric, Prepared, Scenario, SimError};
+use crate::{
+    obtain_metric, Prepared, RecordSink, RunEnd, RunHeader, Scenario, SimError, StepRecord,
+};
 
 /// One band of a sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -144,32 +147,35 @@ impl PlantRunner for SweepRun<'_> {
             } else {
                 ControllerKind::Ccmpc
             };
+            // The runs keep no record: their figures and distances are tallied as they go.
             let results: Vec<_> = seed_list
                 .par_iter()
-                .map(|&seed| prepared.run(kind, Some(seed), None))
+                .map(|&seed| {
+                    let mut d = DistanceTally::default();
+                    prepared
+                        .run_into(kind, Some(seed), None, &mut d)
+                        .map(|t| (t, d))
+                })
                 .collect::<Result<_, _>>()?;
-            let col = |f: &dyn Fn(&crate::RunResult<N, M, P>) -> f64| {
+            let col = |f: &dyn Fn(&(crate::Tallied<N>, DistanceTally)) -> f64| {
                 Stat::of(&results.iter().map(f).collect::<Vec<_>>())
             };
-            // Each run was checked against this band by `Prepared::run` (its
+            // Each run was checked against this band by `Prepared::run_into` (its
             // `checked_band` is the band for `ccmpc_band` and 0 for `ccmpc` at band 0).
             let band_violations = results
                 .iter()
-                .map(|r| r.theory.map_or(0, |t| t.distance_violations))
+                .map(|(r, _)| r.theory.map_or(0, |t| t.distance_violations))
                 .sum();
             let point = SweepPoint {
                 band,
-                cost: col(&|r| r.summary.cost),
-                max_distance: col(&|r| r.run.distances().into_iter().fold(0.0, f64::max)),
-                mean_distance: col(&|r| {
-                    let d = r.run.distances();
-                    d.iter().sum::<f64>() / d.len().max(1) as f64
-                }),
-                tracking: col(&|r| r.summary.tracking),
+                cost: col(&|(r, _)| r.summary.cost),
+                max_distance: col(&|(_, d)| d.max),
+                mean_distance: col(&|(_, d)| d.sum / d.count.max(1) as f64),
+                tracking: col(&|(r, _)| r.summary.tracking),
                 band_violations,
                 fallback_share: results
                     .iter()
-                    .map(|r| r.summary.fallback_share)
+                    .map(|(r, _)| r.summary.fallback_share)
                     .sum::<f64>()
                     / results.len().max(1) as f64,
             };
@@ -235,5 +241,45 @@ impl PlantRunner for SweepRun<'_> {
             self.opts.command
         );
         Ok((report, sweep))
+    }
+}
+
+/// The distances `d_0, ..., d_T` of a run ([`crate::Run::distances`]: `d_T` only for a
+/// completed run), tallied: the largest (NaN left out) and the sum.
+#[derive(Debug, Clone, Copy, Default)]
+struct DistanceTally {
+    max: f64,
+    sum: f64,
+    count: usize,
+}
+
+impl DistanceTally {
+    fn add(&mut self, d: f64) {
+        self.max = self.max.max(d);
+        self.sum += d;
+        self.count += 1;
+    }
+}
+
+impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for DistanceTally {
+    fn begin(&mut self, _: &RunHeader<N, M>) -> Result<(), SimError> {
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        record: StepRecord<N, M, P>,
+        _: Option<&SVector<f64, N>>,
+        _: &[SVector<f64, P>],
+    ) -> Result<(), SimError> {
+        self.add(record.distance);
+        Ok(())
+    }
+
+    fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError> {
+        if end.completed() {
+            self.add(end.final_distance);
+        }
+        Ok(())
     }
 }
