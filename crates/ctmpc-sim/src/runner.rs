@@ -221,6 +221,35 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
         self.outcome == Outcome::Completed
     }
 
+    /// A run from its header, its records and how it ended.
+    pub fn from_parts(
+        h: RunHeader<N, M>,
+        steps: Vec<StepRecord<N, M, P>>,
+        measured: Vec<SVector<f64, N>>,
+        forecasts: Vec<SVector<f64, P>>,
+        e: RunEnd<N>,
+    ) -> Self {
+        Self {
+            scenario: h.scenario,
+            controller: h.controller,
+            plant: h.plant,
+            distance_measure: h.distance_measure,
+            forecast_model: h.forecast_model,
+            horizon: h.horizon,
+            input_lo: h.input_lo,
+            input_hi: h.input_hi,
+            state_labels: h.state_labels,
+            steps,
+            measured,
+            forecasts,
+            final_state: e.final_state,
+            final_state_in_box: e.final_state_in_box,
+            final_reference: e.final_reference,
+            final_distance: e.final_distance,
+            outcome: e.outcome,
+        }
+    }
+
     /// How the run ended (the parts of the record after its last step).
     pub fn end(&self) -> RunEnd<N> {
         RunEnd {
@@ -370,26 +399,13 @@ impl<const N: usize, const M: usize, const P: usize> Default for Collect<N, M, P
 impl<const N: usize, const M: usize, const P: usize> Collect<N, M, P> {
     /// The collected run; `None` before the run has ended ([`RecordSink::end`]).
     pub fn into_run(self) -> Option<Run<N, M, P>> {
-        let (h, e) = (self.header?, self.end?);
-        Some(Run {
-            scenario: h.scenario,
-            controller: h.controller,
-            plant: h.plant,
-            distance_measure: h.distance_measure,
-            forecast_model: h.forecast_model,
-            horizon: h.horizon,
-            input_lo: h.input_lo,
-            input_hi: h.input_hi,
-            state_labels: h.state_labels,
-            steps: self.steps,
-            measured: self.measured,
-            forecasts: self.forecasts,
-            final_state: e.final_state,
-            final_state_in_box: e.final_state_in_box,
-            final_reference: e.final_reference,
-            final_distance: e.final_distance,
-            outcome: e.outcome,
-        })
+        Some(Run::from_parts(
+            self.header?,
+            self.steps,
+            self.measured,
+            self.forecasts,
+            self.end?,
+        ))
     }
 }
 

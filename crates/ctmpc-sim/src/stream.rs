@@ -336,25 +336,7 @@ impl<const N: usize, const M: usize, const P: usize> StreamSink<N, M, P> {
         let thinned = std::mem::take(&mut self.thinned);
         let files = std::mem::take(&mut self.files);
         Some((
-            Run {
-                scenario: h.scenario,
-                controller: h.controller,
-                plant: h.plant,
-                distance_measure: h.distance_measure,
-                forecast_model: h.forecast_model,
-                horizon: h.horizon,
-                input_lo: h.input_lo,
-                input_hi: h.input_hi,
-                state_labels: h.state_labels,
-                steps: thinned.into_steps(),
-                measured: Vec::new(),
-                forecasts: Vec::new(),
-                final_state: e.final_state,
-                final_state_in_box: e.final_state_in_box,
-                final_reference: e.final_reference,
-                final_distance: e.final_distance,
-                outcome: e.outcome,
-            },
+            Run::from_parts(h, thinned.into_steps(), Vec::new(), Vec::new(), e),
             files,
         ))
     }
