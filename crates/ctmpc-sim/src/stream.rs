@@ -25,20 +25,35 @@ use crate::{Outcome, RecordSink, Run, RunEnd, RunHeader, SimError, StepRecord};
 /// `[output] record = "auto"` streams runs of more than this many steps.
 pub const STREAM_ABOVE: usize = 10_000;
 
-/// The buckets of consecutive steps [`Thinned`] keeps at most.
-const THIN_BUCKETS: usize = 2048;
+/// The records [`Thinned`] may hold at most (2048 buckets of the Lotka-Volterra
+/// example's 22 records; fewer buckets for a plant with more series).
+const THIN_RECORDS: usize = 2048 * 22;
+
+/// The buckets of [`Thinned`]: the largest power of two, between 256 and 2048, of buckets
+/// of `records` records within [`THIN_RECORDS`].
+fn thin_buckets(records: usize) -> usize {
+    let fit = THIN_RECORDS / records.max(1);
+    let mut b = 2048;
+    while b > 256 && b > fit {
+        b /= 2;
+    }
+    b
+}
 
 /// The steps of a run kept for its plots, in memory bounded independently of `T`.
 ///
 /// The steps are grouped into buckets of `w` consecutive steps (`w` a power of two, at
-/// most 2048 buckets: when they are full, neighbours are merged and `w`
-/// doubles). A bucket keeps, for every plotted series (each state and reference
+/// most `B` buckets: when they are full, neighbours are merged and `w` doubles). A
+/// bucket keeps at most `2 S + 2` records (`S` plotted series: 10 for the
+/// Lotka-Volterra example, 15 for the quadruple tank), and `B` is the largest power of
+/// two from 256 to 2048 with `B (2 S + 2) <= 45056` (2048 for the Lotka-Volterra
+/// example, 1024 for the quadruple tank). A bucket keeps, for every plotted series (each state and reference
 /// component, input, disturbance, its forecast and its deterministic part, the distance
 /// and the error), the step of its least value (the first of equals) and of its largest
 /// value (the last of equals), its first fallback step and its first step with a NaN
 /// value; the first and the last step of the run are always kept. So every series keeps
 /// its least and largest value over every bucket (and over the run), in `x` order, and
-/// a run of up to 4096 steps (buckets of one or two steps) keeps every step.
+/// a run of up to `2 B` steps (buckets of one or two steps) keeps every step.
 #[derive(Debug, Clone)]
 pub struct Thinned<const N: usize, const M: usize, const P: usize> {
     width: usize,
@@ -177,7 +192,7 @@ impl<const N: usize, const M: usize, const P: usize> Thinned<N, M, P> {
         self.starts.push(self.kept.len());
         self.open.drain_into(&mut self.kept);
         self.in_open = 0;
-        if self.starts.len() == THIN_BUCKETS {
+        if self.starts.len() == thin_buckets(self.open.extremes.len() + 2) {
             self.merge();
         }
     }
@@ -215,8 +230,8 @@ impl<const N: usize, const M: usize, const P: usize> Thinned<N, M, P> {
         self.width
     }
 
-    /// The records held now (at most 2048 buckets of `2 S + 2` records, `S`
-    /// the plotted series, plus the first and last step).
+    /// The records held now (at most `B` buckets of `2 S + 2` records, `S` the plotted
+    /// series, plus the first and last step: at most 45058).
     pub fn held(&self) -> usize {
         self.kept.len()
             + self.open.extremes.iter().flatten().count()
@@ -483,4 +498,21 @@ fn copy_spool(path: &Path, out: &mut Out) -> Result<(), SimError> {
     let mut f = File::open(path).map_err(|e| SimError::io("read", path, e))?;
     std::io::copy(&mut f, &mut out.w).map_err(|e| out.io(e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{thin_buckets, Selection, THIN_RECORDS};
+
+    #[test]
+    fn buckets_shrink_with_the_series_of_the_plant() {
+        // Lotka-Volterra (N, M, P) = (2, 1, 1): 10 series, 22 records a bucket.
+        let lv = Selection::<2, 1, 1>::default().extremes.len() + 2;
+        assert_eq!((lv, thin_buckets(lv)), (22, 2048));
+        // Quadruple tank (4, 2, 1): 15 series, 32 records a bucket.
+        let qt = Selection::<4, 2, 1>::default().extremes.len() + 2;
+        assert_eq!((qt, thin_buckets(qt)), (32, 1024));
+        assert!(thin_buckets(qt) * qt <= THIN_RECORDS);
+        assert_eq!(thin_buckets(10_000), 256);
+    }
 }
