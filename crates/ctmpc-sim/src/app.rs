@@ -391,9 +391,9 @@ impl PlantRunner for ScenarioRun<'_> {
         );
         let (rows, firsts) = compare(&prepared, &kinds, n, &bar, true)?;
         bar.finish_and_clear();
-        // The reference (`T + N + 1` states, inputs and exogenous inputs) is not needed for
-        // the files: free it before the plots' bitmaps are allocated (a 1e5-step run's
-        // peak memory is reached while they are drawn).
+        // The prepared scenario (its metric, the controllers' model) is not needed for the
+        // files: free it before the plots' bitmaps are allocated (a run's peak memory is
+        // reached while they are drawn).
         let plant_mismatch = prepared.plant_mismatch.clone();
         drop(prepared);
         let mut files = 0;
