@@ -205,7 +205,7 @@ pub fn write_result<const N: usize, const M: usize, const P: usize>(
     beta: Option<f64>,
 ) -> Result<Vec<PathBuf>, SimError> {
     let o = &scenario.output;
-    let prefix = format!("{}_{}", scenario.name, result.kind.as_str());
+    let prefix = scenario.run_prefix(result.kind);
     // A streamed record is in its files already ([`RunResult::written`]).
     let mut files = match &result.written {
         Some(written) => written.clone(),

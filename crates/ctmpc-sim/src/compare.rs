@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 use ctmpc_model::{ForecastModel, Plant};
 
 use crate::scenario::ControllerKind;
-use crate::stream::StreamSink;
 use crate::{Discard, FaultCounts, Outcome, Prepared, RunResult, SimError, Summary, TheoryCheck};
 
 /// Mean and (sample) standard deviation of one column over the runs.
@@ -247,20 +246,9 @@ where
     let run = |kind: ControllerKind, seed: u64| -> Result<Done<N, M, P>, SimError> {
         let done = |r: RunResult<N, M, P>| (r.summary, r.run.outcome.clone(), Some(r));
         if seed == first_seed && streams {
-            let prefix = format!("{}_{}", prepared.scenario.name, kind.as_str());
-            let mut sink = StreamSink::new(&o.dir, &prefix, o.csv, o.json);
-            let t = prepared.run_into(kind, Some(seed), Some(progress), &mut sink)?;
-            let (run, files) = sink.into_parts().ok_or_else(|| {
-                SimError::invalid("record", "the run ended without its end record")
-            })?;
-            return Ok(done(RunResult {
-                kind,
-                run,
-                summary: t.summary,
-                theory: t.theory,
-                cost_label: prepared.scenario.cost.label(),
-                written: Some(files),
-            }));
+            return prepared
+                .run_streamed(kind, Some(seed), Some(progress))
+                .map(done);
         }
         if seed == first_seed {
             return prepared.run(kind, Some(seed), Some(progress)).map(done);

@@ -16,9 +16,10 @@ use ctmpc_mpc::{
 
 use crate::faults::PlantMismatch;
 use crate::inject::Injection;
-use crate::runner::{run_loop, LoopSpec, RunInputs, Sliding};
+use crate::runner::{run_loop, unended, LoopSpec, RunInputs, Sliding};
 use crate::scenario::ControllerKind;
 use crate::scenario::ReferenceGen;
+use crate::stream::StreamSink;
 use crate::summary::{SummaryBuilder, TheoryBuilder};
 use crate::{
     Collect, DistanceMeasure, GeodesicDistance, RecordSink, Run, RunEnd, RunHeader, Scenario,
@@ -248,7 +249,7 @@ where
                 format!("{e}; start inside the plant's state box"),
             )
         })?;
-        let len = scenario.steps + scenario.controller.horizon;
+        let len = scenario.data_steps();
         // The reference over the whole run, checked without keeping it (each run
         // generates it again step by step: the memory of a run does not grow with T).
         let in_boxes = |e: SimError| {
@@ -293,7 +294,7 @@ where
     /// bounded and is left to the keep-control policy.
     fn check_disturbance_in_v(&self) -> Result<(), SimError> {
         let v = self.plant.exogenous_box();
-        let len = self.scenario.steps + self.scenario.controller.horizon;
+        let len = self.scenario.data_steps();
         let disturbance = self.scenario.checked_disturbance(len, None)?;
         let mut stream = disturbance.stream::<P>()?;
         for k in 0..len {
@@ -505,10 +506,8 @@ where
     /// # Errors
     /// As [`Scenario::reference`] (it was checked by [`Prepared::new`]).
     pub fn reference(&self) -> Result<Trajectory<N, M, P>, SimError> {
-        self.scenario.reference(
-            &self.plant,
-            self.scenario.steps + self.scenario.controller.horizon,
-        )
+        self.scenario
+            .reference(&self.plant, self.scenario.data_steps())
     }
 
     /// Realise the disturbance for `T + N` steps with an optional seed override.
@@ -516,8 +515,7 @@ where
     /// # Errors
     /// As [`Scenario::realise`].
     pub fn realise(&self, seed: Option<u64>) -> Result<Realisation<P>, SimError> {
-        self.scenario
-            .realise(self.scenario.steps + self.scenario.controller.horizon, seed)
+        self.scenario.realise(self.scenario.data_steps(), seed)
     }
 
     /// Realise the price of an economic cost for `T + N + 1` steps (the last forecast
@@ -526,10 +524,7 @@ where
     /// # Errors
     /// As [`Scenario::prices`].
     pub fn prices(&self, seed: Option<u64>) -> Result<Option<Realisation<1>>, SimError> {
-        self.scenario.prices(
-            self.scenario.steps + self.scenario.controller.horizon + 1,
-            seed,
-        )
+        self.scenario.prices(self.scenario.data_steps() + 1, seed)
     }
 
     /// Run one controller kind on one noise realisation: the controller (built on the
@@ -546,17 +541,45 @@ where
     ) -> Result<RunResult<N, M, P>, SimError> {
         let mut collect = Collect::default();
         let tallied = self.run_into(kind, seed, progress, &mut collect)?;
-        let run = collect
-            .into_run()
-            .ok_or_else(|| SimError::invalid("record", "the run ended without its end record"))?;
-        Ok(RunResult {
+        let run = collect.into_run().ok_or_else(unended)?;
+        Ok(self.result(kind, run, tallied, None))
+    }
+
+    /// [`Prepared::run`] with the record streamed to the files of `[output]` during the
+    /// run ([`StreamSink`], prefix [`Scenario::run_prefix`]): the result's `run` holds the
+    /// steps kept for the plots and [`RunResult::written`] names the files.
+    ///
+    /// # Errors
+    /// As [`Prepared::run_into`] (a file that cannot be written included).
+    pub fn run_streamed(
+        &self,
+        kind: ControllerKind,
+        seed: Option<u64>,
+        progress: Option<&indicatif::ProgressBar>,
+    ) -> Result<RunResult<N, M, P>, SimError> {
+        let o = &self.scenario.output;
+        let mut sink = StreamSink::new(&o.dir, &self.scenario.run_prefix(kind), o.csv, o.json);
+        let tallied = self.run_into(kind, seed, progress, &mut sink)?;
+        let (run, files) = sink.into_parts().ok_or_else(unended)?;
+        Ok(self.result(kind, run, tallied, Some(files)))
+    }
+
+    /// The result of a run of `kind` from its record and its tallied figures.
+    fn result(
+        &self,
+        kind: ControllerKind,
+        run: Run<N, M, P>,
+        tallied: Tallied<N>,
+        written: Option<Vec<PathBuf>>,
+    ) -> RunResult<N, M, P> {
+        RunResult {
             cost_label: self.scenario.cost.label(),
             kind,
             run,
             summary: tallied.summary,
             theory: tallied.theory,
-            written: None,
-        })
+            written,
+        }
     }
 
     /// Run one controller kind on one noise realisation with its record going to `sink`,
@@ -575,7 +598,7 @@ where
         progress: Option<&indicatif::ProgressBar>,
         sink: &mut dyn RecordSink<N, M, P>,
     ) -> Result<Tallied<N>, SimError> {
-        let len = self.scenario.steps + self.scenario.controller.horizon;
+        let len = self.scenario.data_steps();
         let disturbance = self.scenario.checked_disturbance(len, seed)?;
         let prices = self.scenario.checked_prices(len + 1, seed)?;
         let mut controller = self.controller(kind)?;

@@ -459,8 +459,12 @@ where
 {
     let mut sink = Collect::default();
     simulate_into(setup, controller, distance, &mut sink, progress)?;
-    sink.into_run()
-        .ok_or_else(|| SimError::invalid("record", "the run ended without its end record"))
+    sink.into_run().ok_or_else(unended)
+}
+
+/// The error of a sink asked for its run before the run ended (a defect of the caller).
+pub(crate) fn unended() -> SimError {
+    SimError::invalid("record", "the run ended without its end record")
 }
 
 /// Run the closed loop of `setup` with `controller`, recording `d(x_k, x*_k)` by

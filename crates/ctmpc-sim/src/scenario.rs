@@ -1202,6 +1202,18 @@ impl Scenario {
         }
     }
 
+    /// The steps of data a run reads, `T + N` (`steps + controller.horizon`): the
+    /// reference, the disturbance and (one more) the price cover them.
+    pub fn data_steps(&self) -> usize {
+        self.steps + self.controller.horizon
+    }
+
+    /// The files of a run of controller `kind` are `{output.dir}/{prefix}.csv`, `.json`,
+    /// `_states.svg`, ...: the prefix is `{name}_{kind}`.
+    pub fn run_prefix(&self, kind: ControllerKind) -> String {
+        format!("{}_{}", self.name, kind.as_str())
+    }
+
     /// The plant's initial state `x_0`.
     ///
     /// # Errors

@@ -292,9 +292,7 @@ impl Out {
     }
 
     fn bytes(&mut self, b: &[u8]) -> Result<(), SimError> {
-        self.w
-            .write_all(b)
-            .map_err(|e| SimError::io("write", &self.path, e))
+        self.w.write_all(b).map_err(|e| self.io(e))
     }
 }
 
