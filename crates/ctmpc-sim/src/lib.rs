@@ -58,24 +58,18 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod app;
-pub mod compare;
-mod distance;
+// The folders follow the data's way, each importing only the ones before it
+// (`.ci/layering.py` checks it): scenario -> prepare -> run -> tally -> study -> report ->
+// plot -> cli (and the binary).
+pub mod cli;
 mod error;
-pub mod experiment;
-pub mod faults;
-mod inject;
-mod keys;
-pub mod output;
 pub mod plot;
-pub mod results;
-mod runner;
+pub mod prepare;
+pub mod report;
+pub mod run;
 pub mod scenario;
-pub mod series;
-pub mod stream;
-mod summary;
-pub mod sweep;
-mod tracking;
+pub mod study;
+pub mod tally;
 
 /// Serde for `f64` fields that may be `NaN` or infinite (a failed distance, a residual
 /// that was not computed, a diverged state): JSON has no such numbers, so they are
@@ -133,19 +127,61 @@ pub(crate) mod nan_null {
 }
 
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
-pub use distance::{DistanceMeasure, Euclidean, GeodesicDistance, StraightLineLength};
 pub use error::SimError;
-pub use experiment::{
-    metric_diameter, obtain_metric, CostTally, MetricOrigin, Prepared, RunResult, Tallied,
+pub use prepare::{metric_diameter, obtain_metric, Injection, MetricOrigin, Prepared};
+pub use report::{ResultsFile, ScenarioResults};
+pub use run::{
+    simulate, simulate_into, Collect, Discard, DistanceMeasure, Euclidean, GeodesicDistance,
+    Outcome, PriceSeries, RecordSink, Run, RunEnd, RunHeader, RunSetup, StepRecord,
+    StraightLineLength,
 };
-pub use inject::{ForecastFaults, Injection, MeasurementFaults};
-pub use results::{ResultsFile, ScenarioResults};
-pub use runner::{
-    simulate, simulate_into, Collect, Discard, Outcome, PriceSeries, RecordSink, Run, RunEnd,
-    RunHeader, RunSetup, StepRecord,
+pub use scenario::{ControllerKind, ForecastFaults, MeasurementFaults, PlantRunner, Scenario};
+pub use study::{Tracked, Tracking};
+pub use tally::{
+    quantile, CostTally, FaultCounts, RunResult, StepTimes, Summary, SummaryBuilder, Tallied,
+    TheoryBuilder, TheoryCheck,
 };
-pub use scenario::{ControllerKind, PlantRunner, Scenario};
-pub use summary::{
-    quantile, FaultCounts, StepTimes, Summary, SummaryBuilder, TheoryBuilder, TheoryCheck,
-};
-pub use tracking::{Tracked, Tracking};
+
+// The paths of the flat layout before the folders, kept for the code that uses them.
+pub use run::{files as output, stream};
+pub use scenario::series;
+
+/// The commands of the `ctmpc` binary (now in [`cli`], the text reports in [`report`]).
+pub mod app {
+    pub use crate::cli::{
+        compare_command, load_scenario, simulate_command, synthesize_command, write_result,
+        CommonOptions,
+    };
+    pub use crate::report::{metric_report, run_report};
+}
+
+/// The comparison and its tables (now in [`study`] and [`report`]).
+pub mod compare {
+    pub use crate::cli::progress_bar;
+    pub use crate::report::{
+        checks_table, cost_legend, findings, markdown_table, robustness_table, text_table,
+    };
+    pub use crate::study::{compare, seeds, Row, RunValues, Stat};
+}
+
+/// From a scenario to runs (now in [`prepare`] and [`tally`]).
+pub mod experiment {
+    pub use crate::prepare::{metric_diameter, obtain_metric, MetricOrigin, Prepared};
+    pub use crate::tally::{CostTally, RunResult, Tallied};
+}
+
+/// The true plant of a scenario (now in [`scenario`]).
+pub mod faults {
+    pub use crate::scenario::{true_plant, ParameterChange, PlantFaults, PlantMismatch};
+}
+
+/// The data behind every table (now in [`report::results`]).
+pub mod results {
+    pub use crate::report::results::*;
+}
+
+/// The band sweep (now in [`study::sweep`] and [`cli`]).
+pub mod sweep {
+    pub use crate::cli::sweep_command;
+    pub use crate::study::{Sweep, SweepPoint};
+}

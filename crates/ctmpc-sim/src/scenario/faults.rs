@@ -21,14 +21,18 @@
 //! list kept here; unknown keys and wrong types are refused with the dotted key
 //! (`faults.plant.lotka_volterra.gamma`).
 
+//!
+//! The faults injected into the closed loop ([`MeasurementFaults`], [`ForecastFaults`])
+//! are sections read here too; [`crate::prepare`] resolves them into an injection.
+
 use std::any::Any;
 
 use ctmpc_model::{Cstr, LotkaVolterra, ModelError, Plant, QuadrupleTank};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::{PlantKind, PlantRunner};
-use crate::{Scenario, SimError};
+use super::{PlantKind, PlantRunner, Scenario};
+use crate::SimError;
 
 /// `[faults.plant]`: the true plant's parameters that differ from the model's, in a
 /// sub-table named after the plant kind (only the scenario's kind may be given). Each
@@ -196,7 +200,7 @@ where
 
 /// The parameters `base` with the keys of `table` replaced, as a `T`, if that
 /// deserialises.
-fn merge<T: DeserializeOwned>(base: &toml::Table, table: &toml::Table) -> Option<T> {
+pub(crate) fn merge<T: DeserializeOwned>(base: &toml::Table, table: &toml::Table) -> Option<T> {
     let mut merged = base.clone();
     for (k, v) in table {
         merged.insert(k.clone(), v.clone());
@@ -205,7 +209,7 @@ fn merge<T: DeserializeOwned>(base: &toml::Table, table: &toml::Table) -> Option
 }
 
 /// A plant's parameters as a TOML table (the keys of its `[plant.<kind>]`).
-fn parameters<T: Serialize>(plant: &T) -> Option<toml::Table> {
+pub(crate) fn parameters<T: Serialize>(plant: &T) -> Option<toml::Table> {
     match toml::Value::try_from(plant).ok()? {
         toml::Value::Table(t) => Some(t),
         _ => None,
@@ -213,7 +217,7 @@ fn parameters<T: Serialize>(plant: &T) -> Option<toml::Table> {
 }
 
 /// Which of the boxes of `truth` differs from the model's (`None`: all equal).
-fn changed_box<Pl, const N: usize, const M: usize, const P: usize>(
+pub(crate) fn changed_box<Pl, const N: usize, const M: usize, const P: usize>(
     model: &Pl,
     truth: &Pl,
 ) -> Option<String>
@@ -248,7 +252,7 @@ where
 
 /// `model` with the parameters of `table` (the overlay at `key`) replaced, checked by
 /// `validate`, and the parameters that changed.
-fn overlay<T, const N: usize, const M: usize, const P: usize>(
+pub(crate) fn overlay<T, const N: usize, const M: usize, const P: usize>(
     model: &T,
     table: &toml::Table,
     key: &str,
@@ -274,7 +278,7 @@ where
     let truth: T = serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| {
         let at = e.path().to_string();
         let message = e.inner().message().trim().replace('\n', "; ");
-        SimError::invalid(format!("{key}.{at}"), crate::keys::phrase("", &message))
+        SimError::invalid(format!("{key}.{at}"), super::keys::phrase("", &message))
     })?;
     validate(&truth).map_err(|e| {
         let at = match &e {
@@ -341,4 +345,50 @@ impl PlantRunner for CheckTruePlant {
     {
         true_plant(scenario, &plant).map(|_| ())
     }
+}
+
+/// `[faults.measurement]`: the controller is given a noisy state, and now and then none.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementFaults {
+    /// Standard deviation of the additive Gaussian noise per state (one value: every
+    /// state), in the states' units.
+    #[serde(default)]
+    pub noise_std: Vec<f64>,
+    /// The probability that a step's measurement is lost (the controller gets NaN and the
+    /// keep-control policy holds the last good input), in `[0, 1]`.
+    #[serde(default)]
+    pub dropout: f64,
+}
+
+/// `[faults.forecast]`: the forecast `nu_hat_{k+1..}` is scaled, biased and now and then
+/// lost (element 0, the measured `nu_k`, is never touched).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForecastFaults {
+    /// A factor on every forecast value (default 1).
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// An offset added to every forecast value after scaling, one per exogenous input
+    /// (one value: every input; default 0).
+    #[serde(default)]
+    pub bias: Vec<f64>,
+    /// The probability that a step's forecast is lost: the controller then gets the
+    /// measurement held over the horizon (flagged [`Fault::Forecast`]), in `[0, 1]`.
+    #[serde(default)]
+    pub dropout: f64,
+}
+
+impl Default for ForecastFaults {
+    fn default() -> Self {
+        Self {
+            scale: 1.0,
+            bias: Vec::new(),
+            dropout: 0.0,
+        }
+    }
+}
+
+pub(crate) fn one() -> f64 {
+    1.0
 }

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::SVector;
 
-use crate::{Run, SimError, StepRecord};
+use super::record::{Run, StepRecord};
+use crate::SimError;
 
 /// The run as CSV text: one header line, one line per step ([`write_csv`] into a string).
 ///

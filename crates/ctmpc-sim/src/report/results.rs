@@ -7,9 +7,10 @@ use ctmpc_metric::{Metric, RiemannianMetric};
 use ctmpc_model::Plant;
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{checks_table, findings, markdown_table, robustness_table, text_table, Row};
-use crate::faults::PlantMismatch;
-use crate::MetricOrigin;
+use super::tables::{checks_table, findings, markdown_table, robustness_table, text_table};
+use crate::prepare::MetricOrigin;
+use crate::scenario::PlantMismatch;
+use crate::study::Row;
 
 /// The whole `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -93,7 +94,7 @@ pub struct MetricInfo {
 }
 
 impl MetricInfo {
-    /// The figures of `metric`; `report` is its text report ([`crate::app::metric_report`]).
+    /// The figures of `metric`; `report` is its text report ([`crate::report::metric_report`]).
     pub fn of<const N: usize, const M: usize>(
         metric: &Metric<N, M>,
         origin: &MetricOrigin,

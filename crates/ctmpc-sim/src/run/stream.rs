@@ -2,7 +2,7 @@
 //!
 //! [`StreamSink`] is a [`RecordSink`] that writes each step's CSV line and JSON record
 //! while the loop runs (the same columns and the same JSON document as
-//! [`crate::output::write_run`] writes from a whole [`Run`]; the measured states and the
+//! [`crate::run::files::write_run`] writes from a whole [`Run`]; the measured states and the
 //! forecasts, which the JSON document holds after the steps, are spooled to hidden files
 //! next to it and copied in at the end), and keeps for the plots only a bounded
 //! selection of the steps ([`Thinned`]). The figures of the run ([`crate::Summary`],
@@ -19,11 +19,12 @@ use std::path::{Path, PathBuf};
 use nalgebra::SVector;
 use serde::Serialize;
 
-use crate::output::{create, write_csv_header, write_csv_row};
-use crate::{Outcome, RecordSink, Run, RunEnd, RunHeader, SimError, StepRecord};
+use super::files::{create, write_csv_header, write_csv_row};
+use super::record::{Outcome, Run, RunEnd, RunHeader, StepRecord};
+use super::sink::RecordSink;
+use crate::SimError;
 
-/// `[output] record = "auto"` streams runs of more than this many steps.
-pub const STREAM_ABOVE: usize = 10_000;
+pub use crate::scenario::STREAM_ABOVE;
 
 /// The records [`Thinned`] may hold at most (2048 buckets of the Lotka-Volterra
 /// example's 22 records; fewer buckets for a plant with more series).

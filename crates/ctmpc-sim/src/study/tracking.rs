@@ -6,7 +6,9 @@ use ctmpc_model::{Disturbance, ForecastModel, Plant, Trajectory};
 use ctmpc_mpc::Controller;
 use nalgebra::SVector;
 
-use crate::{simulate, GeodesicDistance, Run, RunSetup, SimError, Summary, TheoryCheck};
+use crate::run::{simulate, GeodesicDistance, Run, RunSetup};
+use crate::tally::{Summary, TheoryCheck};
+use crate::SimError;
 
 /// Track the unforced reference from `x_star0` (`u*_k = 0`, `nu*_k` the plant's nominal
 /// exogenous input) from the initial state `x0` for `steps` steps, under `disturbance`

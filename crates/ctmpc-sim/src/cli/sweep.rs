@@ -1,83 +1,21 @@
-//! The economic band's trade-off curve (`ctmpc sweep SCENARIO --band 0,0.01,...`): for each
-//! band `rho` the banded CCMPC (`rho = 0`: the paper's CCMPC) over a set of noise
-//! realisations, with its realised cost and the largest distance to the reference.
+//! `ctmpc sweep`.
 
 use std::fmt::Write as _;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use ctmpc_model::Plant;
-use nalgebra::SVector;
 
-use crate::app::{metric_report, CommonOptions};
-use crate::compare::{seeds, Stat};
-use crate::output::{check_writable, write_text};
+use super::options::CommonOptions;
 use crate::plot::{write_sweep, PlotOptions};
-use crate::scenario::{ControllerKind, PlantRunner};
-use crate::{
-    obtain_metric, Prepared, RecordSink, RunEnd, RunHeader, Scenario, SimError, StepRecord,
-};
-
-/// One band of a sweep.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SweepPoint {
-    /// The band `rho` (a Riemannian radius).
-    pub band: f64,
-    /// The realised cost over the runs (mean, std).
-    pub cost: Stat,
-    /// `max_k d(x_k, x*_k)` over each run (mean, std).
-    pub max_distance: Stat,
-    /// `mean_k d(x_k, x*_k)` over each run (mean, std).
-    pub mean_distance: Stat,
-    /// `sum_k |x_k - x*_k|` (mean, std).
-    pub tracking: Stat,
-    /// Violations of `d_k <= max((1-beta)^{k/2} d_0, rho)` summed over the runs.
-    pub band_violations: usize,
-    /// Share of fallback steps (mean over the runs).
-    pub fallback_share: f64,
-}
-
-/// A band sweep of one scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Sweep {
-    /// The scenario.
-    pub scenario: String,
-    /// What the cost is (unit or formula).
-    pub cost_label: String,
-    /// Noise realisations per band.
-    pub runs: usize,
-    /// One point per band, in the order given.
-    pub points: Vec<SweepPoint>,
-}
-
-impl Sweep {
-    /// The sweep as a Markdown table.
-    pub fn markdown(&self) -> String {
-        let mut s = format!(
-            "| band rho | cost [{}] | max_k d(x_k, x*_k) | mean_k d(x_k, x*_k) | sum_k \\|x_k - x*_k\\| | band violations | fallback |\n|---:|---:|---:|---:|---:|---:|---:|\n",
-            self.cost_label
-        );
-        for p in &self.points {
-            let _ = writeln!(
-                s,
-                "| {:.4} | {:.5} ± {:.5} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.3} ± {:.3} | {} | {:.1}% |",
-                p.band,
-                p.cost.mean,
-                p.cost.std,
-                p.max_distance.mean,
-                p.max_distance.std,
-                p.mean_distance.mean,
-                p.mean_distance.std,
-                p.tracking.mean,
-                p.tracking.std,
-                p.band_violations,
-                100.0 * p.fallback_share
-            );
-        }
-        s
-    }
-}
+use crate::prepare::{obtain_metric, Prepared};
+use crate::report::metric_report;
+use crate::run::files::{check_writable, write_text};
+use crate::scenario::{ControllerKind, PlantRunner, Scenario};
+use crate::study::sweep::DistanceTally;
+use crate::study::{seeds, Stat, Sweep, SweepPoint};
+use crate::tally::Tallied;
+use crate::SimError;
 
 /// `ctmpc sweep`: run the banded CCMPC of `scenario` for each band in `bands` over
 /// `seeds` realisations (in parallel), write `{name}_band_sweep.{csv,json,svg,png}` and
@@ -111,7 +49,7 @@ pub fn sweep_command(
     })
 }
 
-struct SweepRun<'a> {
+pub(crate) struct SweepRun<'a> {
     bands: &'a [f64],
     seeds: usize,
     opts: &'a CommonOptions,
@@ -157,7 +95,7 @@ impl PlantRunner for SweepRun<'_> {
                         .map(|t| (t, d))
                 })
                 .collect::<Result<_, _>>()?;
-            let col = |f: &dyn Fn(&(crate::Tallied<N>, DistanceTally)) -> f64| {
+            let col = |f: &dyn Fn(&(Tallied<N>, DistanceTally)) -> f64| {
                 Stat::of(&results.iter().map(f).collect::<Vec<_>>())
             };
             // Each run was checked against this band by `Prepared::run_into` (its
@@ -241,45 +179,5 @@ impl PlantRunner for SweepRun<'_> {
             self.opts.command
         );
         Ok((report, sweep))
-    }
-}
-
-/// The distances `d_0, ..., d_T` of a run ([`crate::Run::distances`]: `d_T` only for a
-/// completed run), tallied: the largest (NaN left out) and the sum.
-#[derive(Debug, Clone, Copy, Default)]
-struct DistanceTally {
-    max: f64,
-    sum: f64,
-    count: usize,
-}
-
-impl DistanceTally {
-    fn add(&mut self, d: f64) {
-        self.max = self.max.max(d);
-        self.sum += d;
-        self.count += 1;
-    }
-}
-
-impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for DistanceTally {
-    fn begin(&mut self, _: &RunHeader<N, M>) -> Result<(), SimError> {
-        Ok(())
-    }
-
-    fn step(
-        &mut self,
-        record: StepRecord<N, M, P>,
-        _: Option<&SVector<f64, N>>,
-        _: &[SVector<f64, P>],
-    ) -> Result<(), SimError> {
-        self.add(record.distance);
-        Ok(())
-    }
-
-    fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError> {
-        if end.completed() {
-            self.add(end.final_distance);
-        }
-        Ok(())
     }
 }

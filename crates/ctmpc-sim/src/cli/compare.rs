@@ -1,0 +1,56 @@
+//! `ctmpc compare`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::options::CommonOptions;
+use super::scenario_run::{write_summary, ScenarioRun};
+use crate::report::ResultsFile;
+use crate::run::files::write_text;
+use crate::scenario::{ControllerKind, Scenario};
+use crate::SimError;
+
+/// `ctmpc compare`: the baseline set on each scenario; returns the text report and the
+/// data, writes one overview plot per scenario and controller and `summary.json` (into
+/// the first scenario's output folder). With `results`, also writes the Markdown page
+/// there, headed by `opts.command` (the command that regenerates it).
+///
+/// # Errors
+/// As [`simulate_command`].
+pub fn compare_command(
+    scenarios: &[Scenario],
+    kinds: &[ControllerKind],
+    seeds: usize,
+    opts: &CommonOptions,
+    results: Option<&Path>,
+) -> Result<(String, ResultsFile), SimError> {
+    let mut report = String::new();
+    let n = seeds.max(1);
+    let mut data = ResultsFile {
+        command: opts.command.clone(),
+        seeds: n,
+        threads: rayon::current_num_threads(),
+        scenarios: Vec::new(),
+    };
+    for scenario in scenarios {
+        let out = scenario.dispatch(ScenarioRun {
+            kinds,
+            seeds: n,
+            opts,
+            metric_optional: false,
+        })?;
+        report.push_str(&out.report);
+        data.scenarios.push(out.results);
+    }
+    report.push('\n');
+    report.push_str(&data.text_table());
+    if let Some(first) = scenarios.first() {
+        write_summary(&first.output.dir, &data)?;
+    }
+    if let Some(path) = results {
+        let first_seed = scenarios.first().map_or(0, |s| s.disturbance.seed);
+        write_text(path, &data.markdown(first_seed))?;
+        let _ = writeln!(report, "wrote {}", path.display());
+    }
+    Ok((report, data))
+}

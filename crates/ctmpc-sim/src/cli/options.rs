@@ -1,0 +1,55 @@
+//! Options shared by the commands.
+
+use std::path::{Path, PathBuf};
+
+use crate::scenario::Scenario;
+use crate::SimError;
+
+/// Options shared by the commands.
+#[derive(Debug, Clone, Default)]
+pub struct CommonOptions {
+    /// Output folder (overrides the scenario's `output.dir`).
+    pub out: Option<PathBuf>,
+    /// Override the number of steps `T`.
+    pub steps: Option<usize>,
+    /// Use this metric file instead of the scenario's metric settings.
+    pub metric: Option<PathBuf>,
+    /// Accept a metric file without a valid proof (`--allow-unproven-metric`).
+    pub allow_unproven_metric: bool,
+    /// Hide progress bars.
+    pub quiet: bool,
+    /// Stop each run at its first fault instead of keeping control (`--strict`: sets
+    /// `controller.strict`).
+    pub strict: bool,
+    /// The command line, recorded in `summary.json` and the results page.
+    pub command: String,
+}
+
+/// Load a scenario and apply the command-line overrides.
+///
+/// # Errors
+/// As [`Scenario::load`], and [`SimError::Invalid`] for `--steps 0`.
+pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimError> {
+    let mut s = Scenario::load(path)?;
+    if let Some(t) = opts.steps {
+        s.steps = t;
+    }
+    if let Some(m) = &opts.metric {
+        s.metric.file = Some(
+            std::env::current_dir()
+                .map(|d| d.join(m))
+                .unwrap_or(m.clone()),
+        );
+    }
+    if opts.allow_unproven_metric {
+        s.metric.allow_unproven = true;
+    }
+    if opts.strict {
+        s.controller.strict = true;
+    }
+    if let Some(out) = &opts.out {
+        s.output.dir = out.clone();
+    }
+    s.validate()?;
+    Ok(s)
+}

@@ -1,0 +1,195 @@
+//! One scenario run for the commands: its metric, the controllers over the seeds, the
+//! files, the text report and the data.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use ctmpc_model::Plant;
+
+use super::options::CommonOptions;
+use super::progress::{progress_bar, spinner};
+use crate::plot::{write_comparison, write_plots, PlotOptions};
+use crate::prepare::{obtain_metric, Prepared};
+use crate::report::{
+    metric_report, run_report, MetricInfo, PlantInfo, ResultsFile, ScenarioResults,
+};
+use crate::run::files::{check_writable, write_run, write_text};
+use crate::run::Run;
+use crate::scenario::{ControllerKind, PlantRunner, Scenario};
+use crate::study::compare;
+use crate::tally::RunResult;
+use crate::SimError;
+
+/// Write the CSV, JSON (unless they were streamed during the run) and plots of a run;
+/// returns the files.
+///
+/// # Errors
+/// [`SimError::Io`], [`SimError::Json`], [`SimError::Plot`].
+pub fn write_result<const N: usize, const M: usize, const P: usize>(
+    scenario: &Scenario,
+    result: &RunResult<N, M, P>,
+    beta: Option<f64>,
+) -> Result<Vec<PathBuf>, SimError> {
+    let o = &scenario.output;
+    let prefix = scenario.run_prefix(result.kind);
+    // A streamed record is in its files already ([`RunResult::written`]).
+    let mut files = match &result.written {
+        Some(written) => written.clone(),
+        None => write_run(&result.run, &o.dir, &prefix, o.csv, o.json)?,
+    };
+    if o.svg || o.png {
+        files.extend(write_plots(
+            &result.run,
+            &PlotOptions {
+                dir: o.dir.clone(),
+                prefix,
+                svg: o.svg,
+                png: o.png,
+                beta,
+                size: (900, 420),
+            },
+        )?);
+    }
+    Ok(files)
+}
+
+/// One scenario run for the commands: its metric, the controllers over the seeds, the
+/// files, the text report and the data.
+pub(crate) struct ScenarioRun<'a> {
+    pub(crate) kinds: &'a [ControllerKind],
+    pub(crate) seeds: usize,
+    pub(crate) opts: &'a CommonOptions,
+    /// `simulate`: a controller that needs no metric runs on without one.
+    pub(crate) metric_optional: bool,
+}
+
+/// What [`ScenarioRun`] returns.
+pub(crate) struct ScenarioOutput {
+    pub(crate) report: String,
+    pub(crate) results: ScenarioResults,
+    pub(crate) files: usize,
+}
+
+impl PlantRunner for ScenarioRun<'_> {
+    type Output = ScenarioOutput;
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<ScenarioOutput, SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        let mut report = String::new();
+        let mut metric_info = None;
+        let plant_info = PlantInfo::of(&plant);
+        // Everything cheap is checked before the metric is synthesised (seconds to a
+        // minute): the initial state and the reference over the whole run.
+        let mut prepared = Prepared::new(scenario.clone(), plant.clone(), None)?;
+        check_writable(&scenario.output.dir)?;
+        if let Some(m) = &prepared.plant_mismatch {
+            report.push_str(&m.report());
+        }
+        if let Some(line) = prepared.injection(None)?.describe() {
+            report.push_str(&line);
+        }
+        // The metric is needed by the metric-based controllers, and by every run for the
+        // Riemannian distance in the record; a metric-free controller runs on without it.
+        let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {
+            let bar = spinner("synthesising the metric", self.opts.quiet);
+            let got = obtain_metric(scenario, &plant);
+            bar.finish_and_clear();
+            match got {
+                Ok((m, origin)) => {
+                    let text = metric_report(&m, &origin);
+                    metric_info = Some(MetricInfo::of(&m, &origin, &text));
+                    report.push_str(&text);
+                    Some(m)
+                }
+                Err(e) if self.metric_optional && !self.kinds.iter().any(|k| k.needs_metric()) => {
+                    let _ = writeln!(report, "no metric ({e}); distances are Euclidean");
+                    None
+                }
+                Err(e) => return Err(e),
+            }
+        } else {
+            None
+        };
+        let beta = metric.as_ref().map(|m| m.beta);
+        prepared.metric = metric;
+        let n = self.seeds.max(1);
+        // `ccmpc_band` runs only where the scenario gives a band (else it is `ccmpc`).
+        let kinds: Vec<ControllerKind> = self
+            .kinds
+            .iter()
+            .copied()
+            .filter(|k| *k != ControllerKind::CcmpcBand || scenario.controller.has_band())
+            .collect();
+        if kinds.is_empty() {
+            return Err(SimError::invalid(
+                "controller.kind",
+                "= \"ccmpc_band\" needs an economic band: give controller.band or controller.band_fraction",
+            ));
+        }
+        let label = match self.kinds {
+            [one] => one.as_str(),
+            _ => &scenario.name,
+        };
+        let bar = progress_bar(
+            (n * kinds.len() * scenario.steps) as u64,
+            label,
+            self.opts.quiet,
+        );
+        let (rows, firsts) = compare(&prepared, &kinds, n, &bar, true)?;
+        bar.finish_and_clear();
+        // The prepared scenario (its metric, the controllers' model) is not needed for the
+        // files: free it before the plots' bitmaps are allocated (a run's peak memory is
+        // reached while they are drawn).
+        let plant_mismatch = prepared.plant_mismatch.clone();
+        drop(prepared);
+        let mut files = 0;
+        for f in &firsts {
+            report.push_str(&run_report(f));
+            files += write_result(scenario, f, beta)?.len();
+        }
+        let o = &scenario.output;
+        // `compare` draws every controller of a scenario into one overview.
+        if !self.metric_optional && (o.svg || o.png) {
+            let runs: Vec<&Run<N, M, P>> = firsts.iter().map(|f| &f.run).collect();
+            write_comparison(
+                &runs,
+                &PlotOptions {
+                    dir: o.dir.clone(),
+                    prefix: scenario.name.clone(),
+                    svg: o.svg,
+                    png: o.png,
+                    beta,
+                    size: (900, 420),
+                },
+            )?;
+        }
+        Ok(ScenarioOutput {
+            report,
+            results: ScenarioResults {
+                scenario: scenario.name.clone(),
+                plant: plant_info,
+                plant_mismatch,
+                metric: metric_info,
+                rows,
+            },
+            files,
+        })
+    }
+}
+
+/// Write `summary.json` into `dir`; returns its path.
+pub(crate) fn write_summary(dir: &Path, results: &ResultsFile) -> Result<PathBuf, SimError> {
+    let path = dir.join("summary.json");
+    let json = serde_json::to_string_pretty(results).map_err(|source| SimError::Json {
+        path: path.clone(),
+        source,
+    })?;
+    write_text(&path, &json)?;
+    Ok(path)
+}
