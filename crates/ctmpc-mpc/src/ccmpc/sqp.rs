@@ -281,25 +281,26 @@ where
         let (h, n) = (ws.horizon, ws.n_vars);
         match &mut ws.qp {
             Subproblem::Condensed(qp) => {
-                qp.h.copy_from_slice(&ws.hessian);
-                qp.g.copy_from_slice(&ws.cost_grad);
+                qp.sys.h.copy_from_slice(&ws.hessian);
+                qp.sys.g.copy_from_slice(&ws.cost_grad);
                 for i in 0..h {
-                    qp.a[i * n..(i + 1) * n]
+                    qp.sys.a[i * n..(i + 1) * n]
                         .copy_from_slice(&ws.constraint_grad[i * n..(i + 1) * n]);
-                    qp.row_len[i] = (i + 1) * M;
+                    qp.sys.row_len[i] = (i + 1) * M;
                 }
                 for i in 0..h {
                     for r in 0..N {
                         let row = h + i * N + r;
                         let off = ((i + 1) * N + r) * n;
-                        qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sensitivity[off..off + n]);
-                        qp.row_len[row] = (i + 1) * M;
+                        qp.sys.a[row * n..(row + 1) * n]
+                            .copy_from_slice(&ws.sensitivity[off..off + n]);
+                        qp.sys.row_len[row] = (i + 1) * M;
                     }
                 }
             }
             Subproblem::Riccati(qp) => {
                 for i in 0..h {
-                    qp.row[i] = ws.energy_grad[i] / ws.energy_bound[i];
+                    qp.sys.row[i] = ws.energy_grad[i] / ws.energy_bound[i];
                 }
             }
         }

@@ -3,8 +3,8 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::qp::riccati::RiccatiQp;
-use crate::qp::{DenseQp, QpFormulation, QpSettings, QpStatus};
+use crate::qp::riccati::Riccati;
+use crate::qp::{DenseQp, QpFormulation, QpSettings, QpStatus, RiccatiQp};
 use crate::Stage;
 
 /// Per-step data and scratch of the horizon solver. Vectors of length `N_h` (the horizon)
@@ -110,10 +110,10 @@ impl<const N: usize, const M: usize> Subproblem<N, M> {
     }
 
     /// The lifted QP's stage data, `None` for the condensed formulation.
-    pub(super) fn lifted(&mut self) -> Option<&mut RiccatiQp<N, M>> {
+    pub(super) fn lifted(&mut self) -> Option<&mut Riccati<N, M>> {
         match self {
             Self::Condensed(_) => None,
-            Self::Riccati(qp) => Some(qp.as_mut()),
+            Self::Riccati(qp) => Some(&mut qp.sys),
         }
     }
 
@@ -128,16 +128,16 @@ impl<const N: usize, const M: usize> Subproblem<N, M> {
     /// The multipliers of the bounds on `p`, lower and upper.
     pub(super) fn bound_multipliers(&self) -> (&[f64], &[f64]) {
         match self {
-            Self::Condensed(qp) => (&qp.z_lo, &qp.z_hi),
-            Self::Riccati(qp) => (&qp.z_lo, &qp.z_hi),
+            Self::Condensed(qp) => qp.bound_multipliers(),
+            Self::Riccati(qp) => qp.bound_multipliers(),
         }
     }
 
     /// The multipliers of the rows, lower and upper (the caller's scaling).
     pub(super) fn row_multipliers(&self) -> (&[f64], &[f64]) {
         match self {
-            Self::Condensed(qp) => (&qp.y_lo, &qp.y_hi),
-            Self::Riccati(qp) => (&qp.y_lo, &qp.y_hi),
+            Self::Condensed(qp) => qp.row_multipliers(),
+            Self::Riccati(qp) => qp.row_multipliers(),
         }
     }
 
