@@ -74,7 +74,9 @@ where
                 break;
             }
             let multiplier_max = self.take_multipliers();
-            rho = rho.max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor);
+            rho = rho
+                .max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor)
+                .max(self.descent_penalty());
             let alpha = match self.line_search(f, rho, t0, report) {
                 Search::Accepted(alpha) => alpha,
                 Search::Failed => {
@@ -135,6 +137,29 @@ where
         ws.input_mult_lo.copy_from_slice(z_lo);
         ws.input_mult_hi.copy_from_slice(z_hi);
         multiplier_max
+    }
+
+    /// The least penalty that makes the QP step a descent direction of the l1 merit
+    /// (Nocedal and Wright, eq. 18.36 without the curvature term): when the step raises
+    /// the cost (`grad f^T p > 0`) at an infeasible iterate, `rho >= penalty_factor
+    /// grad f^T p / violation`, so that the merit's directional derivative is at most
+    /// `-(penalty_factor - 1) grad f^T p < 0`; 0 otherwise. The multipliers alone
+    /// (`rho = penalty_factor max multiplier`) price feasibility correctly only at an exact
+    /// QP solution: on the LV episode at `N = 40` the interior point's residual duality
+    /// gap (with the QP tolerance then, `mu <= 1e-10` over about 130 sides; now `1e-11`,
+    /// [`crate::QpSettings::tolerance`]) let the step raise the cost by `6.7e-9` to
+    /// remove a violation of `1.1e-8` that the multipliers (`2.3e-4`) priced at `3e-12`;
+    /// the merit rose along the step, the line search failed and 4 of 60 steps fell back
+    /// (issue 28).
+    fn descent_penalty(&self) -> f64 {
+        let ws = &self.ws;
+        let viol = self.violation(&ws.x, &ws.energy);
+        let slope = dot(&ws.cost_grad, ws.qp.p());
+        if viol > 0.0 && slope > 0.0 {
+            self.settings.sqp.penalty_factor * slope / viol
+        } else {
+            0.0
+        }
     }
 
     /// Backtracking line search on the l1 merit `phi = f + rho * violation` along the QP

@@ -13,7 +13,12 @@ use crate::MpcError;
 pub struct QpSettings {
     /// Tolerance on the primal residual and the complementarity `mu`; the dual residual
     /// is tested against `dual_tolerance_factor * tolerance` relative to the gradient's
-    /// scale. Default `1e-10`.
+    /// scale. Default `1e-11`: the duality gap left, up to `mu` times the number of
+    /// sides, must stay below the SQP's merit changes near its solution. With `1e-10` the
+    /// gap of the LV episode at `N_h = 40` (about 130 sides, up to `1.3e-8`) was as large
+    /// as those changes and 4 of 60 steps fell back (issue 28); a test on the summed gap
+    /// `s^T z <= tolerance` instead was too strict for the quadruple tank's QPs (round-off
+    /// floor: `QpFailed` at 1 to 4 of 60 steps).
     pub tolerance: f64,
     /// Interior-point iteration cap. Default 60.
     pub max_iterations: usize,
@@ -59,7 +64,7 @@ pub enum QpFormulation {
 impl Default for QpSettings {
     fn default() -> Self {
         Self {
-            tolerance: 1e-10,
+            tolerance: 1e-11,
             max_iterations: 60,
             dual_tolerance_factor: 10.0,
             centring_floor: 0.01,
