@@ -16,7 +16,10 @@
 //! - `mpc/quadruple_tank/step_condensed/N{10,40}`: the same with the condensed QP.
 //!
 //! `cargo bench --bench mpc -- --warm-up-time 1 --measurement-time 3`. After each bench an
-//! untimed episode prints the mean SQP iterations and the statuses.
+//! untimed episode prints the mean SQP iterations and the statuses, and the bench panics
+//! (non-zero exit) when a step of it ends in anything but `Solved` or `OnReference` (a
+//! fallback to the feedback, issue 28); `crates/ctmpc-mpc/tests/long_horizons.rs` tests
+//! the same episodes.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -151,6 +154,21 @@ fn run(
         iters as f64 / solved.max(1) as f64,
         1e6 * time / EPISODE as f64
     );
+    every_step_solved(name, &other);
+}
+
+/// Fail loudly when an untimed episode fell back to the feedback at some step (any status
+/// other than `Solved` and `OnReference`).
+fn every_step_solved(name: &str, statuses: &[Status]) {
+    let fell_back: Vec<_> = statuses
+        .iter()
+        .filter(|s| !matches!(s, Status::Solved | Status::OnReference))
+        .collect();
+    assert!(
+        fell_back.is_empty(),
+        "{name}: the untimed episode fell back to the feedback at {} of {EPISODE} steps: {fell_back:?}",
+        fell_back.len()
+    );
 }
 
 fn bench_step(c: &mut Criterion) {
@@ -265,13 +283,17 @@ fn bench_tank(c: &mut Criterion) {
         lp.step();
         c.bench_function(&name, |b| b.iter(|| lp.step()));
         let mut rec = TankLoop::new(h, formulation);
-        let mut times: Vec<f64> = (0..EPISODE).map(|_| rec.step().solve_time).collect();
+        let reports: Vec<StepReport> = (0..EPISODE).map(|_| rec.step()).collect();
+        let mut times: Vec<f64> = reports.iter().map(|r| r.solve_time).collect();
         times.sort_by(f64::total_cmp);
+        let statuses: Vec<Status> = reports.iter().map(|r| r.status).collect();
         eprintln!(
-            "{name}: untimed episode of {EPISODE} steps: median {:.1} us, p95 {:.1} us",
+            "{name}: untimed episode of {EPISODE} steps: median {:.1} us, p95 {:.1} us, {} solved",
             1e6 * times[EPISODE / 2],
-            1e6 * times[(EPISODE * 95) / 100]
+            1e6 * times[(EPISODE * 95) / 100],
+            statuses.iter().filter(|s| **s == Status::Solved).count()
         );
+        every_step_solved(&name, &statuses);
     }
 }
 
