@@ -74,7 +74,9 @@ where
                 break;
             }
             let multiplier_max = self.take_multipliers();
-            rho = rho.max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor);
+            rho = rho
+                .max(sqp.penalty_factor * multiplier_max + sqp.penalty_floor)
+                .max(self.descent_penalty());
             let alpha = match self.line_search(f, rho, t0, report) {
                 Search::Accepted(alpha) => alpha,
                 Search::Failed => {
@@ -135,6 +137,29 @@ where
         ws.input_mult_lo.copy_from_slice(z_lo);
         ws.input_mult_hi.copy_from_slice(z_hi);
         multiplier_max
+    }
+
+    /// The least penalty that makes the QP step a descent direction of the l1 merit
+    /// (Nocedal and Wright, eq. 18.36 without the curvature term): when the step raises
+    /// the cost (`grad f^T p > 0`) at an infeasible iterate, `rho >= penalty_factor
+    /// grad f^T p / violation`, so that the merit's directional derivative is at most
+    /// `-(penalty_factor - 1) grad f^T p < 0`; 0 otherwise. The multipliers alone
+    /// (`rho = penalty_factor max multiplier`) price feasibility correctly only at an exact
+    /// QP solution: on the LV episode at `N = 40` the interior point's residual duality
+    /// gap (with the QP tolerance then, `mu <= 1e-10` over about 130 sides; now `1e-11`,
+    /// [`crate::QpSettings::tolerance`]) let the step raise the cost by `6.7e-9` to
+    /// remove a violation of `1.1e-8` that the multipliers (`2.3e-4`) priced at `3e-12`;
+    /// the merit rose along the step, the line search failed and 4 of 60 steps fell back
+    /// (issue 28).
+    fn descent_penalty(&self) -> f64 {
+        let ws = &self.ws;
+        let viol = self.violation(&ws.x, &ws.energy);
+        let slope = dot(&ws.cost_grad, ws.qp.p());
+        if viol > 0.0 && slope > 0.0 {
+            self.settings.sqp.penalty_factor * slope / viol
+        } else {
+            0.0
+        }
     }
 
     /// Backtracking line search on the l1 merit `phi = f + rho * violation` along the QP
@@ -281,25 +306,26 @@ where
         let (h, n) = (ws.horizon, ws.n_vars);
         match &mut ws.qp {
             Subproblem::Condensed(qp) => {
-                qp.h.copy_from_slice(&ws.hessian);
-                qp.g.copy_from_slice(&ws.cost_grad);
+                qp.sys.h.copy_from_slice(&ws.hessian);
+                qp.sys.g.copy_from_slice(&ws.cost_grad);
                 for i in 0..h {
-                    qp.a[i * n..(i + 1) * n]
+                    qp.sys.a[i * n..(i + 1) * n]
                         .copy_from_slice(&ws.constraint_grad[i * n..(i + 1) * n]);
-                    qp.row_len[i] = (i + 1) * M;
+                    qp.sys.row_len[i] = (i + 1) * M;
                 }
                 for i in 0..h {
                     for r in 0..N {
                         let row = h + i * N + r;
                         let off = ((i + 1) * N + r) * n;
-                        qp.a[row * n..(row + 1) * n].copy_from_slice(&ws.sensitivity[off..off + n]);
-                        qp.row_len[row] = (i + 1) * M;
+                        qp.sys.a[row * n..(row + 1) * n]
+                            .copy_from_slice(&ws.sensitivity[off..off + n]);
+                        qp.sys.row_len[row] = (i + 1) * M;
                     }
                 }
             }
             Subproblem::Riccati(qp) => {
                 for i in 0..h {
-                    qp.row[i] = ws.energy_grad[i] / ws.energy_bound[i];
+                    qp.sys.row[i] = ws.energy_grad[i] / ws.energy_bound[i];
                 }
             }
         }
