@@ -39,6 +39,7 @@
 mod bounds;
 mod cstr;
 mod disturbance;
+pub mod equations;
 mod error;
 mod forecast;
 mod interval;
@@ -50,6 +51,7 @@ mod reference;
 pub use bounds::{check_finite, vector_from_slice, BoxSet};
 pub use cstr::{Cstr, CstrDisturbance};
 pub use disturbance::{Channel, Disturbance, Realisation, RealisationStream, Signal};
+pub use equations::{EquationError, EquationModel, EquationPlant, EquationSpec, TimeKind};
 pub use error::ModelError;
 pub use forecast::{Forecast, ForecastModel};
 pub use interval::Interval;

@@ -78,6 +78,14 @@ pub trait Plant<const N: usize, const M: usize, const P: usize>: Send + Sync {
         SVector::zeros()
     }
 
+    /// A canonical description of everything that defines the plant, when its name,
+    /// boxes and sampled steps may not tell two plants apart (a plant written as
+    /// equations: [`EquationModel::identity`](crate::EquationModel::identity)). The metric
+    /// proof's plant fingerprint includes it when present. Defaults to `None`.
+    fn identity(&self) -> Option<&str> {
+        None
+    }
+
     /// Labels of the states for reports and plots. Defaults to `x1, x2, ...`.
     fn state_labels(&self) -> Vec<String> {
         (1..=N).map(|i| format!("x{i}")).collect()
