@@ -265,3 +265,52 @@ proptest! {
         }
     }
 }
+
+/// Two plants written as equations that differ only in a parameter whose term vanishes at
+/// every point the sampled part of the fingerprint looks at (the corners and the centre of
+/// `X`) still get different fingerprints: the plant's identity is hashed too.
+#[test]
+fn equation_plants_that_differ_in_a_parameter_differ_in_the_fingerprint() {
+    use ctmpc_metric::plant_fingerprint;
+    use ctmpc_model::EquationPlant;
+    let text = |k: f64| {
+        format!(
+            r#"name = "cubic"
+            time = "discrete"
+            states = ["x1", "x2"]
+            inputs = ["u"]
+            exogenous = ["nu"]
+            parameters = {{ k = {k:?} }}
+            next = ["0.9*x1 + k*(x1 - 0.5)*(x1 - 1)*(x1 - 1.5) + u + nu", "0.8*x2"]
+            box = {{ x1 = [0.5, 1.5], x2 = [0.5, 1.5], u = [-1.0, 1.0], nu = [-0.1, 0.1] }}"#
+        )
+    };
+    let a: EquationPlant<2, 1, 1> = EquationPlant::from_toml(&text(0.1)).unwrap();
+    let b: EquationPlant<2, 1, 1> = EquationPlant::from_toml(&text(0.2)).unwrap();
+    // The sampled steps agree (the cubic term is 0 at x1 = 0.5, 1, 1.5) ...
+    let xb = a.state_box();
+    let mut points = xb.corners();
+    points.push(xb.centre());
+    for p in &points {
+        for (u, v) in [
+            (a.input_box().lo(), a.exogenous_box().lo()),
+            (a.input_box().hi(), a.exogenous_box().hi()),
+        ] {
+            assert_eq!(a.step_unchecked(p, u, v), b.step_unchecked(p, u, v));
+        }
+    }
+    // ... but the plants differ, and so do their fingerprints.
+    let x = Vector2::new(0.7, 1.0);
+    assert_ne!(
+        a.step_unchecked(&x, &SVector::zeros(), &SVector::zeros()),
+        b.step_unchecked(&x, &SVector::zeros(), &SVector::zeros())
+    );
+    assert_ne!(plant_fingerprint(&a), plant_fingerprint(&b));
+    assert_eq!(
+        plant_fingerprint(&a),
+        plant_fingerprint(&EquationPlant::<2, 1, 1>::from_toml(&text(0.1)).unwrap())
+    );
+    // The built-in plants have no identity: their fingerprints (stored in proven metric
+    // files) do not change.
+    assert!(LotkaVolterra::default().identity().is_none());
+}

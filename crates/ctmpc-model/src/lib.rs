@@ -12,6 +12,10 @@
 //! - Section V: the discrete Lotka-Volterra model [`LotkaVolterra`], plus a textbook
 //!   non-isothermal CSTR [`Cstr`] and the quadruple-tank process [`QuadrupleTank`]
 //!   (4 states, 2 inputs);
+//! - plants written as equations ([`equations`]): text in the language of issue 22
+//!   (`+ - * / ^`, `exp ln sqrt sin cos tanh`, `pi`), checked (names, box, domain,
+//!   control-affine form), parsed once into a tape evaluated over every scalar below, and
+//!   converted to a [`Plant`] of fixed shape ([`EquationPlant`]);
 //! - feasible references `x*_{k+1} = f(x*_k) + B_u u*_k + B_nu nu*_k` ([`Trajectory`]);
 //! - exogenous inputs with seeded noise, e.g. `nu_k = 0.1 sin(0.1 k) + 0.1 w_k`
 //!   ([`Disturbance`], [`Signal`]), and `H`-step forecasts whose element 0 is the current

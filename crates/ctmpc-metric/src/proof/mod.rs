@@ -318,13 +318,20 @@ pub(crate) fn fingerprint<const N: usize, const M: usize>(
 /// its step `f(x) + B_u u + B_nu nu` at every corner and the centre of `X`, each with `u`
 /// and `nu` at the lower and the upper corners of `U` and `V`. A proof records it, so that
 /// a metric file proven for one plant is not taken for another with the same name and
-/// boxes but other parameters (any change that moves the step at these points).
+/// boxes but other parameters (any change that moves the step at these points). A plant
+/// with an [`identity`](Plant::identity) (a plant written as equations) also has it hashed,
+/// so any change of its equations, parameters or boxes changes the fingerprint even where
+/// the sampled steps do not move; plants without one keep their fingerprints.
 pub fn plant_fingerprint<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     plant: &Pl,
 ) -> String {
     let mut h = Fnv::new();
     h.len(plant.name().len());
     plant.name().bytes().for_each(|b| h.word(u64::from(b)));
+    if let Some(id) = plant.identity() {
+        h.len(id.len());
+        id.bytes().for_each(|b| h.word(u64::from(b)));
+    }
     let (x, u, v) = (plant.state_box(), plant.input_box(), plant.exogenous_box());
     for (lo, hi) in [
         (x.lo().as_slice(), x.hi().as_slice()),

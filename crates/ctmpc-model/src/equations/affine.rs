@@ -13,7 +13,7 @@
 
 use std::collections::BTreeSet;
 
-use super::error::EquationError;
+use super::error::{EquationError, NotAffineReason};
 use super::graph::{Graph, Node, NodeId, Origin, UnOp};
 use super::parse::BinOp;
 
@@ -107,7 +107,7 @@ impl Splitter<'_> {
         self.memo[id as usize].as_ref().unwrap_or(&EMPTY)
     }
 
-    fn refuse(&self, id: NodeId, parts: &[NodeId], reason: String) -> EquationError {
+    fn refuse(&self, id: NodeId, parts: &[NodeId], reason: NotAffineReason) -> EquationError {
         let o = self.g.origin[id as usize];
         let mut vars = BTreeSet::new();
         for &p in parts {
@@ -213,22 +213,14 @@ impl Splitter<'_> {
                         }
                         out
                     }
-                    UnOp::F(f) => {
-                        return Err(self.refuse(
-                            id,
-                            &[a],
-                            format!("an input or exogenous input inside {}", f.name()),
-                        ));
+                    UnOp::F(_) => {
+                        return Err(self.refuse(id, &[a], NotAffineReason::InsideFunction));
                     }
                 }
             }
-            Node::PowI(a, k) => {
+            Node::PowI(a, _) => {
                 if !self.lin(a).w.is_empty() {
-                    return Err(self.refuse(
-                        id,
-                        &[a],
-                        format!("a power {k} of an input or exogenous input"),
-                    ));
+                    return Err(self.refuse(id, &[a], NotAffineReason::Power));
                 }
                 Lin {
                     c0: Some(id),
@@ -267,15 +259,11 @@ impl Splitter<'_> {
                     BinOp::Mul if la.w.is_empty() => self.scale(la.c0, &lb, o)?,
                     BinOp::Mul if lb.w.is_empty() => self.scale(lb.c0, &la, o)?,
                     BinOp::Mul => {
-                        return Err(self.refuse(
-                            id,
-                            &[a, b],
-                            "a product of inputs or exogenous inputs".into(),
-                        ));
+                        return Err(self.refuse(id, &[a, b], NotAffineReason::Product));
                     }
                     BinOp::Div if lb.w.is_empty() => {
                         let Some(den) = lb.c0 else {
-                            return Err(self.refuse(id, &[a], "a division by zero".into()));
+                            return Err(self.refuse(id, &[b], NotAffineReason::Denominator));
                         };
                         let mut out = Lin {
                             c0: match la.c0 {
@@ -290,11 +278,7 @@ impl Splitter<'_> {
                         out
                     }
                     BinOp::Div => {
-                        return Err(self.refuse(
-                            id,
-                            &[b],
-                            "an input or exogenous input in a denominator".into(),
-                        ));
+                        return Err(self.refuse(id, &[b], NotAffineReason::Denominator));
                     }
                 }
             }

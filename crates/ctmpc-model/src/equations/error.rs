@@ -180,16 +180,18 @@ pub enum EquationError {
         variables: Vec<String>,
         /// The term as written.
         term: String,
-        /// Why (`a product of inputs`, `an input inside exp`, ...).
-        reason: String,
+        /// Why.
+        reason: NotAffineReason,
         /// The equation's text.
         text: String,
     },
     /// An operation that can leave its domain somewhere on the box (interval evaluation
     /// of the whole box, so no point of the box is missed).
     #[error(
-        "{equation}, column {column}: {what} `{term}` lies in [{lo:e}, {hi:e}] on the box, \
-         {requirement}; shrink the box or rewrite the expression\n{}",
+        "{equation}, column {column}: {} `{term}` lies in [{lo:e}, {hi:e}] on the box, \
+         {}; shrink the box or rewrite the expression\n{}",
+        .kind.what(),
+        .kind.requirement(),
         caret(.text, *.column)
     )]
     Domain {
@@ -197,16 +199,14 @@ pub enum EquationError {
         equation: String,
         /// The 1-based column of the argument.
         column: usize,
-        /// `the denominator`, `the argument of ln`, ...
-        what: &'static str,
+        /// Which operation and what it requires.
+        kind: DomainKind,
         /// The argument as written.
         term: String,
         /// Lower end of its enclosure on the box.
         lo: f64,
         /// Upper end of its enclosure on the box.
         hi: f64,
-        /// What it must satisfy.
-        requirement: &'static str,
         /// The equation's text.
         text: String,
     },
@@ -263,6 +263,75 @@ pub enum EquationError {
     /// The TOML text does not deserialise into an [`EquationSpec`](super::EquationSpec).
     #[error("equations table: {0}")]
     Toml(String),
+}
+
+/// Why a term is not control-affine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NotAffineReason {
+    /// A product of two factors that both hold inputs or exogenous inputs.
+    Product,
+    /// An input or exogenous input inside `exp`, `ln`, `sqrt`, `sin`, `cos` or `tanh`.
+    InsideFunction,
+    /// An integer power (other than 0 and 1) of an expression holding one.
+    Power,
+    /// One in a denominator.
+    Denominator,
+}
+
+impl std::fmt::Display for NotAffineReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Product => "a product of inputs or exogenous inputs",
+            Self::InsideFunction => "an input or exogenous input inside a function",
+            Self::Power => "a power of an input or exogenous input",
+            Self::Denominator => "an input or exogenous input in a denominator",
+        })
+    }
+}
+
+/// Which domain requirement an argument can break on the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum DomainKind {
+    /// A denominator whose enclosure contains 0.
+    Denominator,
+    /// The base of a negative integer power, containing 0.
+    NegativePower,
+    /// The argument of `ln`, reaching `<= 0`.
+    Ln,
+    /// The base of a real power `a^b = exp(b ln a)`, reaching `<= 0`.
+    RealPower,
+    /// The argument of `sqrt`, reaching `<= 0`.
+    Sqrt,
+    /// A value whose enclosure is not finite (it can overflow).
+    Overflow,
+}
+
+impl DomainKind {
+    /// What the argument is (`the denominator`, ...).
+    pub fn what(self) -> &'static str {
+        match self {
+            Self::Denominator => "the denominator",
+            Self::NegativePower => "the base of a negative power",
+            Self::Ln => "the argument of ln",
+            Self::RealPower => "the base of a real power",
+            Self::Sqrt => "the argument of sqrt",
+            Self::Overflow => "the value of",
+        }
+    }
+
+    /// What it must satisfy.
+    pub fn requirement(self) -> &'static str {
+        match self {
+            Self::Denominator => "which contains 0",
+            Self::NegativePower => "which contains 0 (a division by 0)",
+            Self::Ln => "but ln needs an argument > 0",
+            Self::RealPower => "but a^b with an exponent that is not an integer literal is exp(b ln a) and needs a > 0 (write an integer literal such as x^2 for an integer power)",
+            Self::Sqrt => "but sqrt needs an argument > 0 (at 0 its derivative, which the Jacobians and the proof need, is unbounded)",
+            Self::Overflow => "which can overflow or is not a number",
+        }
+    }
 }
 
 fn nearest_hint(nearest: &Option<String>) -> String {

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 
 use num_dual::DualNum;
 
-use super::error::EquationError;
+use super::error::{DomainKind, EquationError};
 use super::parse::{BinOp, Func};
 use crate::Interval;
 
@@ -71,21 +71,6 @@ pub(crate) struct Graph {
     map: HashMap<Key, NodeId>,
 }
 
-/// What an operation requires of an argument, for the domain errors.
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum Need {
-    /// A denominator: its enclosure must not contain 0.
-    NonZero,
-    /// The argument of `ln`.
-    LnPositive,
-    /// The base of a real power `a^b = exp(b ln a)`.
-    PowPositive,
-    /// The argument of `sqrt`.
-    SqrtPositive,
-    /// A negative integer power: the base must not contain 0.
-    PowINonZero,
-}
-
 impl Graph {
     /// A graph over variables with the given boxes.
     pub(crate) fn new(var_box: Vec<Interval>, equations: Vec<Equation>) -> Self {
@@ -132,13 +117,8 @@ impl Graph {
         if let Some(&id) = self.map.get(&key) {
             return Ok(id);
         }
-        if !(enclosure.is_finite() && !enclosure.is_nai()) {
-            return Err(self.domain_error(
-                origin,
-                "the value of",
-                enclosure,
-                "which can overflow or is not a number",
-            ));
+        if !enclosure.is_finite() || enclosure.is_nai() {
+            return Err(self.domain_error(origin, DomainKind::Overflow, enclosure));
         }
         let id = NodeId::try_from(self.nodes.len()).map_err(|_| EquationError::TooLarge {
             needed: self.nodes.len(),
@@ -151,49 +131,34 @@ impl Graph {
         Ok(id)
     }
 
-    fn domain_error(
-        &self,
-        o: Origin,
-        what: &'static str,
-        e: Interval,
-        requirement: &'static str,
-    ) -> EquationError {
+    fn domain_error(&self, o: Origin, kind: DomainKind, e: Interval) -> EquationError {
         let eq = &self.equations[o.eq];
         EquationError::Domain {
             equation: eq.label.clone(),
             column: o.start + 1,
-            what,
+            kind,
             term: self.term(o),
             lo: e.lo(),
             hi: e.hi(),
-            requirement,
             text: eq.text.clone(),
         }
     }
 
-    /// Check `need` of the argument `a` (written at `o`) on the box.
-    fn require(&self, a: NodeId, need: Need, o: Origin) -> Result<(), EquationError> {
+    /// Check the requirement `kind` of the argument `a` (written at `o`) on the box.
+    fn require(&self, a: NodeId, kind: DomainKind, o: Origin) -> Result<(), EquationError> {
         let e = self.enclosure[a as usize];
         let constant = self.constant(a).is_some();
-        let (ok, what, requirement) = match need {
-            Need::NonZero => (!e.contains(0.0), "the denominator", "which contains 0"),
-            Need::PowINonZero => (!e.contains(0.0), "the base of a negative power", "which contains 0 (a division by 0)"),
-            Need::LnPositive => (e.lo() > 0.0, "the argument of ln", "but ln needs an argument > 0"),
-            Need::PowPositive => (
-                e.lo() > 0.0,
-                "the base of a real power",
-                "but a^b with an exponent that is not an integer literal is exp(b ln a) and needs a > 0 (write an integer literal such as x^2 for an integer power)",
-            ),
-            Need::SqrtPositive => (
-                e.lo() > 0.0 || (constant && e.lo() >= 0.0),
-                "the argument of sqrt",
-                "but sqrt needs an argument > 0 (at 0 its derivative, which the Jacobians and the proof need, is unbounded)",
-            ),
+        let ok = match kind {
+            DomainKind::Denominator | DomainKind::NegativePower => !e.contains(0.0),
+            DomainKind::Ln | DomainKind::RealPower => e.lo() > 0.0,
+            // A constant's derivative is not needed: sqrt(0) is fine there.
+            DomainKind::Sqrt => e.lo() > 0.0 || (constant && e.lo() >= 0.0),
+            DomainKind::Overflow => e.is_finite() && !e.is_nai(),
         };
         if ok {
             Ok(())
         } else {
-            Err(self.domain_error(o, what, e, requirement))
+            Err(self.domain_error(o, kind, e))
         }
     }
 
@@ -215,8 +180,8 @@ impl Graph {
         arg: Origin,
     ) -> Result<NodeId, EquationError> {
         match op {
-            UnOp::F(Func::Ln) => self.require(a, Need::LnPositive, arg)?,
-            UnOp::F(Func::Sqrt) => self.require(a, Need::SqrtPositive, arg)?,
+            UnOp::F(Func::Ln) => self.require(a, DomainKind::Ln, arg)?,
+            UnOp::F(Func::Sqrt) => self.require(a, DomainKind::Sqrt, arg)?,
             _ => {}
         }
         if let Some(c) = self.constant(a) {
@@ -236,7 +201,7 @@ impl Graph {
         o: Origin,
         base: Origin,
     ) -> Result<NodeId, EquationError> {
-        self.require(a, Need::PowPositive, base)?;
+        self.require(a, DomainKind::RealPower, base)?;
         self.un(UnOp::F(Func::Ln), a, o, base)
     }
 
@@ -250,22 +215,21 @@ impl Graph {
         den: Origin,
     ) -> Result<NodeId, EquationError> {
         if op == BinOp::Div {
-            self.require(b, Need::NonZero, den)?;
+            self.require(b, DomainKind::Denominator, den)?;
         }
         let (ca, cb) = (self.constant(a), self.constant(b));
         if let (Some(x), Some(y)) = (ca, cb) {
             return self.konst(apply_bin(op, x, y), o);
         }
         match (op, ca, cb) {
-            (BinOp::Add, Some(z), _) if z == 0.0 => return Ok(b),
-            (BinOp::Add | BinOp::Sub, _, Some(z)) if z == 0.0 => return Ok(a),
-            (BinOp::Sub, None, None) if a == b => return self.konst(0.0, o),
-            (BinOp::Mul, Some(z), _) | (BinOp::Mul, _, Some(z)) if z == 0.0 => {
-                return self.konst(0.0, o)
+            (BinOp::Add, Some(0.0), _) | (BinOp::Mul, Some(1.0), _) => return Ok(b),
+            (BinOp::Add | BinOp::Sub, _, Some(0.0)) | (BinOp::Mul | BinOp::Div, _, Some(1.0)) => {
+                return Ok(a)
             }
-            (BinOp::Mul, Some(one), _) if one == 1.0 => return Ok(b),
-            (BinOp::Mul | BinOp::Div, _, Some(one)) if one == 1.0 => return Ok(a),
-            (BinOp::Div, Some(z), _) if z == 0.0 => return self.konst(0.0, o),
+            (BinOp::Sub, None, None) if a == b => return self.konst(0.0, o),
+            (BinOp::Mul, Some(0.0), _)
+            | (BinOp::Mul, _, Some(0.0))
+            | (BinOp::Div, Some(0.0), _) => return self.konst(0.0, o),
             _ => {}
         }
         // Commutative operations in a canonical order, so `a*b` and `b*a` are one node.
@@ -287,7 +251,7 @@ impl Graph {
         base: Origin,
     ) -> Result<NodeId, EquationError> {
         if k < 0 {
-            self.require(a, Need::PowINonZero, base)?;
+            self.require(a, DomainKind::NegativePower, base)?;
         }
         if let Some(c) = self.constant(a) {
             return self.konst(c.powi(k), o);

@@ -79,7 +79,7 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-pub use error::EquationError;
+pub use error::{DomainKind, EquationError, NotAffineReason};
 pub use plant::EquationPlant;
 pub use tape::MAX_SLOTS;
 

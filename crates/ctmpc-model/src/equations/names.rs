@@ -110,11 +110,14 @@ fn distance(a: &str, b: &str) -> usize {
 }
 
 /// The known name nearest to `name` (smallest edit distance, the first on a tie).
+///
+/// A name equal but for case counts as nearer than any other at the same distance.
 pub(crate) fn nearest<'a>(name: &str, known: impl Iterator<Item = &'a str>) -> Option<String> {
+    let lower = name.to_lowercase();
     known
-        .map(|k| (distance(name, k), k))
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, k)| k.to_string())
+        .map(|k| (distance(name, k), k.to_lowercase() != lower, k))
+        .min_by_key(|(d, case, _)| (*d, *case))
+        .map(|(_, _, k)| k.to_string())
 }
 
 /// Lowers parsed equations into the graph, resolving names.

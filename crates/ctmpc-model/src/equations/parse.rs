@@ -61,18 +61,6 @@ impl Func {
             _ => return None,
         })
     }
-
-    /// The name as written in the language.
-    pub(crate) fn name(self) -> &'static str {
-        match self {
-            Self::Exp => "exp",
-            Self::Ln => "ln",
-            Self::Sqrt => "sqrt",
-            Self::Sin => "sin",
-            Self::Cos => "cos",
-            Self::Tanh => "tanh",
-        }
-    }
 }
 
 /// A binary arithmetic operator.
