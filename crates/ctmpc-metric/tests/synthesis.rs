@@ -646,3 +646,63 @@ fn json_with_an_inconsistent_basis_is_rejected() {
     v["l"]["basis"]["exponents"][1] = serde_json::json!([1]);
     assert!(Metric::<2, 1>::from_json(&v.to_string()).is_err());
 }
+
+/// The relative difference of two coefficient lists, checked to `tol`.
+fn coefficients_agree(a: &Metric<2, 1>, b: &Metric<2, 1>, tol: f64) -> f64 {
+    let flat = |m: &Metric<2, 1>| -> Vec<f64> {
+        let w = m.w.coeffs().iter().flat_map(|c| c.iter().copied());
+        w.chain(m.l.coeffs().iter().flat_map(|c| c.iter().copied()))
+            .collect()
+    };
+    let (fa, fb) = (flat(a), flat(b));
+    assert_eq!(fa.len(), fb.len());
+    let scale = fa.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    let worst = fa
+        .iter()
+        .zip(&fb)
+        .fold(0.0f64, |s, (x, y)| s.max((x - y).abs() / scale));
+    assert!(
+        worst <= tol,
+        "coefficients differ by {worst:e} (relative to the largest)"
+    );
+    worst
+}
+
+/// The Lotka-Volterra and CSTR plants written as equations synthesise the built-ins'
+/// metrics (coefficients to 1e-9 relative to the largest), and the equation plant's
+/// metric is proven on the whole box.
+#[test]
+fn equation_twins_synthesise_the_built_in_metrics() {
+    use ctmpc_model::{Cstr, EquationPlant};
+    let lv: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../../ctmpc-model/tests/data/equations/lotka_volterra.toml"
+    ))
+    .unwrap();
+    let preset = SynthesisSettings::lotka_volterra();
+    let eq_metric = synthesize(&lv, &preset).unwrap();
+    let worst = coefficients_agree(lv_metric(), &eq_metric, 1e-9);
+    eprintln!("LV metric: largest coefficient difference {worst:e}");
+    let out = prove(&lv, &eq_metric, &ProofSettings::default()).unwrap();
+    assert!(matches!(out, ProofOutcome::Proven(_)), "{out:?}");
+
+    let settings = SynthesisSettings {
+        beta: 0.05,
+        ..SynthesisSettings::default()
+    };
+    let built_in = synthesize(&Cstr::default(), &settings).unwrap();
+    let cstr: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../../ctmpc-model/tests/data/equations/cstr.toml"
+    ))
+    .unwrap();
+    let worst = coefficients_agree(&built_in, &synthesize(&cstr, &settings).unwrap(), 1e-9);
+    eprintln!("CSTR metric: largest coefficient difference {worst:e}");
+    // The textbook form (integrator = "euler") differs from the built-in by ~1e-15 in
+    // the step; the SDP amplifies that (reported, not required).
+    let euler: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../../ctmpc-model/tests/data/equations/cstr_euler.toml"
+    ))
+    .unwrap();
+    let euler_metric = synthesize(&euler, &settings).unwrap();
+    let worst = coefficients_agree(&built_in, &euler_metric, 1e-4);
+    eprintln!("CSTR metric, textbook Euler form: largest coefficient difference {worst:e}");
+}

@@ -61,9 +61,9 @@ fn the_counter_counts() {
 
 #[test]
 fn evaluations_do_not_allocate() {
-    let cstr: EquationPlant<2, 1, 1> = EquationPlant::from_toml(&load("cstr.toml")).unwrap();
+    let cstr: EquationPlant<2, 1, 1> = EquationPlant::from_toml(&load("cstr_euler.toml")).unwrap();
     let tank: EquationPlant<4, 2, 1> =
-        EquationPlant::from_toml(&load("quadruple_tank.toml")).unwrap();
+        EquationPlant::from_toml(&load("quadruple_tank_euler.toml")).unwrap();
     let (_, n) = counted(|| {
         let mut acc = 0.0;
         for k in 0..200 {
@@ -96,7 +96,7 @@ fn evaluations_do_not_allocate() {
 
 #[test]
 fn the_shape_agnostic_evaluation_does_not_allocate() {
-    let model = EquationModel::from_toml(&load("quadruple_tank.toml")).unwrap();
+    let model = EquationModel::from_toml(&load("quadruple_tank_euler.toml")).unwrap();
     let (mut f, mut bu, mut bnu) = ([0.0; 4], [0.0; 8], [0.0; 4]);
     let (r, n) = counted(|| model.evaluate(&[2.0, 3.0, 4.0, 5.0], &mut f, &mut bu, &mut bnu));
     r.unwrap();

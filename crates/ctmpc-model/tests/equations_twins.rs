@@ -1,6 +1,8 @@
 //! The built-in plants written as equations (tests/data/equations/*.toml) match the
 //! built-in `Plant` impls: step, `f`, `B_u`, `B_nu` and the Jacobians at random points of
-//! the box, to 1e-12 relative; and their interval enclosures agree on the box.
+//! the box, to 1e-12 relative (the textbook forms with `integrator = "euler"`) and bit for
+//! bit (the twins written in the built-ins' order of operations); and their interval
+//! enclosures agree on the box.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -114,27 +116,34 @@ fn twin<const N: usize, const M: usize, const P: usize>(
 }
 
 #[test]
-fn lotka_volterra_twin_matches_the_built_in() {
+fn lotka_volterra_twin_is_bit_identical() {
     let worst = twin(
         &LotkaVolterra::default(),
         &load::<2, 1, 1>("lotka_volterra.toml"),
     );
-    eprintln!("Lotka-Volterra: largest relative difference {worst:e}");
+    assert_eq!(worst, 0.0);
 }
 
 #[test]
-fn cstr_twin_matches_the_built_in() {
+fn cstr_twins_match_the_built_in() {
     let worst = twin(&Cstr::default(), &load::<2, 1, 1>("cstr.toml"));
-    eprintln!("CSTR: largest relative difference {worst:e}");
+    assert_eq!(worst, 0.0, "the twin in the built-in's order of operations");
+    let worst = twin(&Cstr::default(), &load::<2, 1, 1>("cstr_euler.toml"));
+    eprintln!("CSTR, textbook form with integrator = euler: largest relative difference {worst:e}");
 }
 
 #[test]
-fn quadruple_tank_twin_matches_the_built_in() {
+fn quadruple_tank_twins_match_the_built_in() {
     let worst = twin(
         &QuadrupleTank::minimum_phase(),
         &load::<4, 2, 1>("quadruple_tank.toml"),
     );
-    eprintln!("quadruple tank: largest relative difference {worst:e}");
+    assert_eq!(worst, 0.0, "the twin in the built-in's order of operations");
+    let worst = twin(
+        &QuadrupleTank::minimum_phase(),
+        &load::<4, 2, 1>("quadruple_tank_euler.toml"),
+    );
+    eprintln!("quadruple tank, textbook form with integrator = euler: largest relative difference {worst:e}");
 }
 
 #[test]

@@ -196,6 +196,9 @@ impl Program {
                                 // c - b = -(b - c) exactly in IEEE 754 (and as sets).
                                 BinOp::Sub => -(b - c),
                                 BinOp::Mul => b * c,
+                                // 1/b as the reciprocal (as hand-written plants
+                                // write it; equal in f64 and in intervals).
+                                BinOp::Div if c == 1.0 => b.recip(),
                                 BinOp::Div => T::from(c) / b,
                             }
                         }
