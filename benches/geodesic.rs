@@ -1,7 +1,8 @@
 //! Geodesic solve timings (criterion): `geodesic/lv/{cold,cold_far,warm}/dD` for the synthesised
 //! Lotka-Volterra metric (the JSON fixture written by `ctmpc_metric::synthesize_lotka_volterra`,
 //! stored in `crates/ctmpc-geodesic/tests/data/lv_metric.json`), a synthetic `n = 6` metric,
-//! the contracting feedback, and `geodesic/quadruple_tank/{warm,cold}/d10` (n = 4).
+//! `geodesic/lv_equations/warm/d10` for the metric synthesised on the LV plant written as
+//! equations, the contracting feedback, and `geodesic/quadruple_tank/{warm,cold}/d10` (n = 4).
 //!
 //! `cargo bench --bench geodesic -- --warm-up-time 1 --measurement-time 3`
 
@@ -10,8 +11,8 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::{ContractingFeedback, GeodesicSettings, GeodesicSolver, WarmStart};
-use ctmpc::metric::{Metric, MetricBounds, RiemannianMetric};
-use ctmpc::model::BoxSet;
+use ctmpc::metric::{synthesize, Metric, MetricBounds, RiemannianMetric, SynthesisSettings};
+use ctmpc::model::{BoxSet, EquationPlant};
 use nalgebra::{vector, SMatrix, SVector};
 
 fn lv_metric() -> Metric<2, 1> {
@@ -132,6 +133,29 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // The metric synthesised on the Lotka-Volterra plant written as equations (issue 22),
+    // the same warm sequence at degree 10. A geodesic solve evaluates the metric only, so
+    // the plant enters through the synthesis: this times the metric the equation plant
+    // gives (its coefficients equal the built-in's, see ctmpc-metric's synthesis tests).
+    let lv_equations: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../crates/ctmpc-model/tests/data/equations/lotka_volterra.toml"
+    ))
+    .expect("LV equations");
+    let eq_metric =
+        synthesize(&lv_equations, &SynthesisSettings::lotka_volterra()).expect("synthesis");
+    let mut solver = GeodesicSolver::<2>::new(GeodesicSettings::with_degree(10)).expect("settings");
+    let mut k = 0;
+    c.bench_function("geodesic/lv_equations/warm/d10", |b| {
+        b.iter(|| {
+            let j = k % x_path.len();
+            k += 1;
+            black_box(
+                solver
+                    .solve(&eq_metric, &x_star_path[j], &x_path[j], WarmStart::Previous)
+                    .expect("solve"),
+            )
+        })
+    });
     let settings = GeodesicSettings::default();
     let mut feedback = ContractingFeedback::<2, 1>::new(settings).expect("settings");
     let u_box = BoxSet::cube("U", -1.0, 1.0).expect("box");

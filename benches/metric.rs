@@ -4,10 +4,11 @@
 //!   (condition-number objective, 12 x 12 grid, verification and cutting planes included;
 //!   called through `synthesize`, since the preset function caches its result);
 //! - `metric/lv/synthesis_l2`: the same with the L2-gain objective (eq. LMI_dd);
-//! - `metric/lv/proof`, `metric/cstr/proof`: the proof on the whole box
+//! - `metric/lv/proof`, `metric/lv_equations/proof`, `metric/cstr/proof`: the proof on the whole box
 //!   ([`ctmpc::metric::prove`]: eq. tractable_con, the bounds of `W`, eq. LMI_dd at the
 //!   metric's `alpha`) of the synthesised LV metric and of the CSTR metric of
-//!   `examples/scenarios/cstr.toml` (`beta = 0.05`, default settings);
+//!   `examples/scenarios/cstr.toml` (`beta = 0.05`, default settings); `lv_equations` is
+//!   the LV proof on the plant written as equations (the tape of `EquationPlant`);
 //! - `metric/lv/w`, `metric/lv/dw`, `metric/lv/gain`: one evaluation of `W(x)`, `dW/dx_2`
 //!   and `K(x) = L(x) W(x)^{-1}` (the calls of the geodesic and MPC inner loops).
 //!
@@ -26,7 +27,7 @@ use ctmpc::metric::{
     prove, synthesize, synthesize_lotka_volterra, ContractionMetric, ProofOutcome, ProofSettings,
     RiemannianMetric, SynthesisSettings,
 };
-use ctmpc::model::{Cstr, LotkaVolterra, QuadrupleTank};
+use ctmpc::model::{Cstr, EquationPlant, LotkaVolterra, QuadrupleTank};
 use nalgebra::vector;
 
 fn synthesis(c: &mut Criterion) {
@@ -54,6 +55,17 @@ fn proof(c: &mut Criterion) {
     g.bench_function("lv/proof", |b| {
         b.iter(|| {
             let out = prove(&lv, black_box(&metric), &settings).expect("LV proof");
+            assert!(matches!(out, ProofOutcome::Proven(_)));
+        })
+    });
+    // The same proof on the Lotka-Volterra plant written as equations (issue 22).
+    let lv_equations: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../crates/ctmpc-model/tests/data/equations/lotka_volterra.toml"
+    ))
+    .expect("LV equations");
+    g.bench_function("lv_equations/proof", |b| {
+        b.iter(|| {
+            let out = prove(&lv_equations, black_box(&metric), &settings).expect("LV proof");
             assert!(matches!(out, ProofOutcome::Proven(_)));
         })
     });

@@ -5,6 +5,9 @@
 //! warm-start feedback).
 //!
 //! - `mpc/lv/step/N{5,10,20,40}`: default geodesic settings (degree 10), no verification;
+//! - `mpc/lv_equations/step/N5`: the same at `N = 5` on the Lotka-Volterra plant written
+//!   as equations (`crates/ctmpc-model/tests/data/equations/lotka_volterra.toml`, the
+//!   tape of `EquationPlant` instead of the hand-written plant);
 //! - `mpc/lv/step_verified/N5`: plus the cold verification solves of the report;
 //! - `mpc/lv/step_d6/N5`: geodesic degree 6;
 //! - `mpc/lv/step_{condensed,riccati}/N5`: `N = 5` with each QP formulation
@@ -23,8 +26,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use ctmpc::geodesic::GeodesicSettings;
 use ctmpc::metric::{synthesize_lotka_volterra, Metric};
 use ctmpc::model::{
-    Disturbance, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank, Realisation,
-    Trajectory,
+    Disturbance, EquationPlant, Forecast, ForecastModel, LotkaVolterra, Plant, QuadrupleTank,
+    Realisation, Trajectory,
 };
 use ctmpc::mpc::{
     CcMpc, Ccmpc, InputEnergy, MpcSettings, QpFormulation, QpSettings, Status, StepInput,
@@ -32,14 +35,12 @@ use ctmpc::mpc::{
 };
 use nalgebra::{vector, SVector};
 
-type Lv = Ccmpc<LotkaVolterra, 2, 1, 1>;
-
 /// Steps per closed-loop episode; each episode restarts from the offset state.
 const EPISODE: usize = 60;
 
-struct Loop {
-    mpc: Lv,
-    plant: LotkaVolterra,
+struct Loop<Pl: Plant<2, 1, 1>> {
+    mpc: Ccmpc<Pl, 2, 1, 1>,
+    plant: Pl,
     reference: Vec<SVector<f64, 2>>,
     realisation: Realisation<1>,
     forecast: Forecast<1>,
@@ -48,15 +49,15 @@ struct Loop {
     x: SVector<f64, 2>,
 }
 
-impl Loop {
+impl<Pl: Plant<2, 1, 1> + Clone> Loop<Pl> {
     fn new(
+        plant: Pl,
         metric: &Metric<2, 1>,
         h: usize,
         degree: usize,
         verify: bool,
         formulation: QpFormulation,
     ) -> Self {
-        let plant = LotkaVolterra::default();
         let settings = MpcSettings {
             horizon: h,
             time_budget: None,
@@ -68,7 +69,8 @@ impl Loop {
             },
             ..MpcSettings::default()
         };
-        let mpc = CcMpc::with_geodesics(plant, metric.clone(), InputEnergy, settings).unwrap();
+        let mpc =
+            CcMpc::with_geodesics(plant.clone(), metric.clone(), InputEnergy, settings).unwrap();
         let len = EPISODE + h + 2;
         let reference = Trajectory::generate(
             &plant,
@@ -121,8 +123,10 @@ impl Loop {
     }
 }
 
-fn run(
+#[allow(clippy::too_many_arguments)]
+fn run<Pl: Plant<2, 1, 1> + Clone>(
     c: &mut Criterion,
+    plant: &Pl,
     metric: &Metric<2, 1>,
     name: &str,
     h: usize,
@@ -130,10 +134,10 @@ fn run(
     verify: bool,
     formulation: QpFormulation,
 ) {
-    let mut lp = Loop::new(metric, h, degree, verify, formulation);
+    let mut lp = Loop::new(plant.clone(), metric, h, degree, verify, formulation);
     lp.step(); // past the cold first step
     c.bench_function(name, |b| b.iter(|| lp.step()));
-    let mut rec = Loop::new(metric, h, degree, verify, formulation);
+    let mut rec = Loop::new(plant.clone(), metric, h, degree, verify, formulation);
     let (mut iters, mut solved, mut time) = (0usize, 0usize, 0.0f64);
     let mut other = Vec::new();
     for _ in 0..EPISODE {
@@ -155,6 +159,12 @@ fn run(
 
 fn bench_step(c: &mut Criterion) {
     let metric = synthesize_lotka_volterra().unwrap();
+    let lv = LotkaVolterra::default();
+    // The same plant written as equations (issue 22), bit-identical to the built-in.
+    let lv_equations: EquationPlant<2, 1, 1> = EquationPlant::from_toml(include_str!(
+        "../crates/ctmpc-model/tests/data/equations/lotka_volterra.toml"
+    ))
+    .unwrap();
     // The default geodesic degree, as the docs above say (the first version of this
     // bench used 8 by mistake).
     let d = GeodesicSettings::default().degree;
@@ -162,6 +172,7 @@ fn bench_step(c: &mut Criterion) {
     for h in [5usize, 10, 20, 40] {
         run(
             c,
+            &lv,
             &metric,
             &format!("mpc/lv/step/N{h}"),
             h,
@@ -169,15 +180,37 @@ fn bench_step(c: &mut Criterion) {
             false,
             default,
         );
+        if h == 5 {
+            run(
+                c,
+                &lv_equations,
+                &metric,
+                "mpc/lv_equations/step/N5",
+                h,
+                d,
+                false,
+                default,
+            );
+        }
     }
-    run(c, &metric, "mpc/lv/step_verified/N5", 5, d, true, default);
-    run(c, &metric, "mpc/lv/step_d6/N5", 5, 6, false, default);
+    run(
+        c,
+        &lv,
+        &metric,
+        "mpc/lv/step_verified/N5",
+        5,
+        d,
+        true,
+        default,
+    );
+    run(c, &lv, &metric, "mpc/lv/step_d6/N5", 5, 6, false, default);
     for (name, f) in [
         ("condensed", QpFormulation::Condensed),
         ("riccati", QpFormulation::Riccati),
     ] {
         run(
             c,
+            &lv,
             &metric,
             &format!("mpc/lv/step_{name}/N5"),
             5,
