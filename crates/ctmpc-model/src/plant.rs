@@ -110,18 +110,13 @@ pub trait Plant<const N: usize, const M: usize, const P: usize>: Send + Sync {
         u: &SVector<T, M>,
         nu: &SVector<T, P>,
     ) -> SVector<T, N> {
-        let mut next = self.drift(x);
-        let bu = self.input_matrix(x);
-        let bnu = self.exogenous_matrix(x);
-        for i in 0..N {
-            for j in 0..M {
-                next[i] += bu[(i, j)] * u[j];
-            }
-            for j in 0..P {
-                next[i] += bnu[(i, j)] * nu[j];
-            }
-        }
-        next
+        affine_step(
+            self.drift(x),
+            &self.input_matrix(x),
+            &self.exogenous_matrix(x),
+            u,
+            nu,
+        )
     }
 
     /// One step of eq. sys_dist_nom without any check (hot loops, after the caller has
@@ -185,6 +180,31 @@ pub trait Plant<const N: usize, const M: usize, const P: usize>: Send + Sync {
             b_nu: self.exogenous_matrix(x),
         }
     }
+}
+
+/// `f + B_u u + B_nu nu` (eq. sys_dist_nom) from the parts, in the one order of
+/// operations every plant uses (row by row: `f_i`, then the inputs, then the exogenous
+/// inputs), over any scalars that multiply.
+pub(crate) fn affine_step<T, U, const N: usize, const M: usize, const P: usize>(
+    mut next: SVector<T, N>,
+    bu: &SMatrix<T, N, M>,
+    bnu: &SMatrix<T, N, P>,
+    u: &SVector<U, M>,
+    nu: &SVector<U, P>,
+) -> SVector<T, N>
+where
+    T: Real + std::ops::Mul<U, Output = T>,
+    U: Copy,
+{
+    for i in 0..N {
+        for j in 0..M {
+            next[i] += bu[(i, j)] * u[j];
+        }
+        for j in 0..P {
+            next[i] += bnu[(i, j)] * nu[j];
+        }
+    }
+    next
 }
 
 /// The Jacobian `d g / d x` of a map `g: R^N -> R^K` at `x` by forward-mode automatic

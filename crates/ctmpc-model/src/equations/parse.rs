@@ -10,8 +10,7 @@
 //! expr       := term (("+" | "-") term)*
 //! term       := unary (("*" | "/") unary)*
 //! unary      := "-" unary | power
-//! power      := atom ("^" exponent)?
-//! exponent   := "-" exponent | power
+//! power      := atom ("^" unary)?
 //! atom       := number | name | function "(" expr ")" | "(" expr ")"
 //! ```
 
@@ -306,27 +305,14 @@ impl<'a> Parser<'a> {
         if !self.eat('^') {
             return Ok(base);
         }
-        let exponent = self.exponent(self.deeper(depth)?)?;
+        // The exponent is a `unary`: `x^-2` and `2^3^2 = 2^(3^2)`.
+        let exponent = self.unary(self.deeper(depth)?)?;
         let (start, end) = (base.start, exponent.end);
         Ok(Expr {
             kind: ExprKind::Pow(Box::new(base), Box::new(exponent)),
             start,
             end,
         })
-    }
-
-    fn exponent(&mut self, depth: usize) -> Result<Expr, EquationError> {
-        let start = self.col();
-        if self.eat('-') {
-            let inner = self.exponent(self.deeper(depth)?)?;
-            let end = inner.end;
-            return Ok(Expr {
-                kind: ExprKind::Neg(Box::new(inner)),
-                start,
-                end,
-            });
-        }
-        self.power(depth)
     }
 
     fn atom(&mut self, depth: usize) -> Result<Expr, EquationError> {

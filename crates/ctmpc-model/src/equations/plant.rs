@@ -6,6 +6,7 @@ use nalgebra::{SMatrix, SVector};
 use num_dual::DualSVec64;
 
 use super::{EquationError, EquationModel};
+use crate::plant::affine_step;
 use crate::{BoxSet, Jacobians, Plant, Real};
 
 /// A plant written as equations, with the shape `(N, M, P)` checked against the file
@@ -143,16 +144,8 @@ impl<const N: usize, const M: usize, const P: usize> Plant<N, M, P> for Equation
         u: &SVector<T, M>,
         nu: &SVector<T, P>,
     ) -> SVector<T, N> {
-        let (mut next, bu, bnu) = self.parts(x);
-        for i in 0..N {
-            for j in 0..M {
-                next[i] += bu[(i, j)] * u[j];
-            }
-            for j in 0..P {
-                next[i] += bnu[(i, j)] * nu[j];
-            }
-        }
-        next
+        let (f, bu, bnu) = self.parts(x);
+        affine_step(f, &bu, &bnu, u, nu)
     }
 
     fn jacobians(
@@ -164,16 +157,13 @@ impl<const N: usize, const M: usize, const P: usize> Plant<N, M, P> for Equation
         let xd: SVector<DualSVec64<N>, N> =
             SVector::from_fn(|i, _| DualSVec64::<N>::from_re(x[i]).derivative(i));
         let (f, bu, bnu) = self.parts(&xd);
+        // d/dx of f + B_u u + B_nu nu with u and nu held as plain numbers.
+        let next = affine_step(f, &bu, &bnu, u, nu);
         let mut a = SMatrix::<f64, N, N>::zeros();
         for i in 0..N {
-            let mut next = f[i];
-            for j in 0..M {
-                next += bu[(i, j)] * u[j];
-            }
-            for j in 0..P {
-                next += bnu[(i, j)] * nu[j];
-            }
-            let row = next.eps.unwrap_generic(nalgebra::Const::<N>, nalgebra::U1);
+            let row = next[i]
+                .eps
+                .unwrap_generic(nalgebra::Const::<N>, nalgebra::U1);
             for c in 0..N {
                 a[(i, c)] = row[c];
             }

@@ -296,7 +296,10 @@ proptest! {
                 prop_assert!(drift[i].contains(f[i]));
                 let eps = dd[i].eps.unwrap_generic(nalgebra::Const::<2>, nalgebra::U1);
                 for c in 0..2 {
-                    prop_assert!(eps[c].contains(jf[(i, c)]), "df{i}/dx{c} = {} not in {}", jf[(i, c)], eps[c]);
+                    // num-dual's formulas over intervals (tanh as sinh/cosh, negative
+                    // powers by products) can overflow to NaI on wide boxes: no enclosure,
+                    // which the proof treats as a failure. Where there is one, it holds.
+                    prop_assert!(eps[c].is_nai() || eps[c].contains(jf[(i, c)]), "df{i}/dx{c} = {} not in {}", jf[(i, c)], eps[c]);
                 }
             }
         }
