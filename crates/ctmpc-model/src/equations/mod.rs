@@ -39,7 +39,7 @@
 //!    sys_dist_nom, derived symbolically from the graph (never sampled, never typed by the
 //!    user; a term that is not affine is refused);
 //! 4. tapes (straight-line code) for `(f, B_u, B_nu)` together and for each alone, run
-//!    over any [`Real`](crate::Real) scalar with a fixed-capacity stack scratch (no heap
+//!    over any [`Real`] scalar with a fixed-capacity stack scratch (no heap
 //!    allocation per evaluation).
 //!
 //! [`EquationPlant<N, M, P>`] is the checked conversion to a [`Plant`](crate::Plant) of
