@@ -112,6 +112,19 @@ pub enum MetricError {
         /// What to change.
         advice: &'static str,
     },
+    /// A search for the largest provable `beta` found none down to `beta_min`.
+    #[error("no beta down to beta_min = {beta_min:e} gives a proven metric with these settings ({} attempts, the last: {}); {advice}", attempts.len(), attempts.last().map_or_else(|| "none".to_string(), |a| a.to_string()))]
+    NothingProven {
+        /// The smallest `beta` tried.
+        beta_min: f64,
+        /// Every attempt.
+        attempts: Vec<crate::BetaAttempt>,
+        /// What to change (the changes that can help here, in order).
+        advice: String,
+    },
+    /// A synthesis at a fixed `beta` that did not prove, with what would help.
+    #[error("{0}")]
+    Diagnosed(Box<crate::Diagnosis>),
     /// A metric file without a valid proof, loaded with a function that requires one.
     #[error("the metric file is not proven for use: {reason}; re-run `ctmpc synthesize`, or load it explicitly as unproven (Metric::from_json_unproven, --allow-unproven-metric / metric.allow_unproven = true)")]
     Unproven {

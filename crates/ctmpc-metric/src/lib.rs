@@ -47,6 +47,15 @@
 //!   [`ctmpc_model::Plant`]; [`synthesize_lotka_volterra`]`()` for the paper's example;
 //!   settings presets [`SynthesisSettings::lotka_volterra`] and
 //!   [`SynthesisSettings::with_l2_gain`].
+//! - [`synthesize_search`]`(&plant, &settings, &search, usable, &progress)` around it
+//!   ([`BetaSearch`]): `beta = max` (the largest `beta` whose metric is *proven*, by a
+//!   bracketing search; [`synthesize_max_beta`] for short), the degree ladder of `W`, the
+//!   usable `beta` on a reference region ([`UsableRegion`], [`input_demand`]), and for a
+//!   fixed `beta` that does not prove one [`MetricError::Diagnosed`] ([`Diagnosis`]: a
+//!   proven smaller `beta`, the binding point, the advice that can help). Every attempt
+//!   is in [`SynthesisReport::search`].
+//! - Progress: [`synthesize_with_progress`], [`prove_with_progress`] and the search call a
+//!   [`Progress`] with [`ProgressEvent`]s (rounds, proof cells, attempts).
 //! - [`Metric::to_json`] / [`Metric::from_json`] to store and load the artifact;
 //!   `metric.report` ([`SynthesisReport`]) holds `w_lo, w_hi, condition_number, alpha,
 //!   margin, rounds, ...`.
@@ -83,11 +92,13 @@
 use ctmpc_lapack as _;
 
 mod basis;
+mod diagnosis;
 mod error;
 mod field;
 mod grid;
 mod metric;
 mod poly;
+mod progress;
 mod proof;
 mod report;
 #[cfg(feature = "synthesis")]
@@ -102,16 +113,26 @@ mod verify;
 mod tests;
 
 pub use basis::{Monomials, MAX_BASIS_LEN};
+pub use diagnosis::{Advice, BindingPoint, Diagnosis, Uncontrollable};
 pub use error::{BoundVerdict, MetricError};
 pub use field::{ConstantMetric, ContractionMetric, MetricBounds, RiemannianMetric};
 pub use grid::{random_points, tensor_grid, Sample};
 pub use metric::{Metric, METRIC_FORMAT_VERSION};
 pub use poly::PolyMatrix;
+pub use progress::{NoProgress, Progress, ProgressEvent};
 pub use proof::{
-    plant_fingerprint, prove, ProofFailure, ProofOutcome, ProofPart, ProofReport, ProofSettings,
+    plant_fingerprint, prove, prove_with_progress, ProofFailure, ProofOutcome, ProofPart,
+    ProofReport, ProofSettings,
 };
-pub use report::{RoundReport, SolveStatus, SynthesisReport};
-pub use settings::{Objective, SolverSettings, SynthesisSettings};
+pub use report::{
+    AttemptOutcome, BetaAttempt, RoundReport, SearchReport, SolveStatus, SynthesisReport,
+};
+pub use settings::{
+    BetaSearch, BetaTarget, Objective, SolverSettings, SynthesisSettings, UsableRegion,
+};
 #[cfg(feature = "synthesis")]
-pub use synth::{synthesize, synthesize_lotka_volterra};
+pub use synth::{
+    input_demand, synthesize, synthesize_lotka_volterra, synthesize_max_beta, synthesize_search,
+    synthesize_with_progress,
+};
 pub use verify::{sample_margin, SampledMargin};

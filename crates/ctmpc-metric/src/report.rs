@@ -110,6 +110,147 @@ pub struct SynthesisReport {
     pub total_time_s: f64,
     /// The status of the last solve.
     pub status: SolveStatus,
+    /// The search that chose `beta` and the basis of `W` ([`crate::synthesize_search`]);
+    /// `None` for a single synthesis (and in files written before searches existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<SearchReport>,
+}
+
+/// What a search over `beta` and the basis of `W` tried and found
+/// ([`crate::synthesize_search`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SearchReport {
+    /// The `beta` of the returned metric.
+    pub chosen_beta: f64,
+    /// The largest `beta` whose metric was proven (on the whole box), over all bases tried.
+    pub proven_beta: f64,
+    /// The smallest `beta` above `proven_beta` that was tried and not proven, with the same
+    /// basis (`None` when none was tried above it, e.g. a fixed `beta` or `beta = 1`
+    /// proven): the search's bracket is `[proven_beta, refuted_beta]`.
+    pub refuted_beta: Option<f64>,
+    /// The largest `beta` whose metric was proven and passed the usability check (inputs
+    /// inside `U` on the reference region); `None` when no check was asked for or none
+    /// passed.
+    pub usable_beta: Option<f64>,
+    /// The relative precision of the bracket that was asked for.
+    pub beta_tolerance: f64,
+    /// Every synthesis the search ran, in order.
+    pub attempts: Vec<BetaAttempt>,
+}
+
+/// One synthesis of a search: its settings that the search varies, what came of it, and
+/// its wall time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BetaAttempt {
+    /// Contraction rate tried.
+    pub beta: f64,
+    /// Degree of `W` tried.
+    pub w_degree: u32,
+    /// The states `W` could depend on (`None`: those the input does not act on).
+    pub w_states: Option<Vec<usize>>,
+    /// Points per axis of the input grid.
+    pub input_grid_per_dim: usize,
+    /// What came of it.
+    pub outcome: AttemptOutcome,
+    /// The status of the last SDP solve, where one is known (clarabel's words).
+    pub sdp_status: Option<String>,
+    /// Wall time of the attempt (s).
+    pub time_s: f64,
+}
+
+/// The result of one [`BetaAttempt`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum AttemptOutcome {
+    /// Proven on the whole box with this margin (the smallest eigenvalue of
+    /// eq. tractable_con, a proven lower bound).
+    Proven {
+        /// The proven margin.
+        margin: f64,
+        /// Whether the usability check passed (`None`: not checked).
+        usable: Option<bool>,
+        /// The worst input demand relative to the input box (`<= 1` inside `U`), when
+        /// checked.
+        input_demand: Option<f64>,
+    },
+    /// The SDP is infeasible at the synthesis points.
+    Infeasible,
+    /// The solved metric fails the sampled check at `point`.
+    NotCertified {
+        /// The smallest eigenvalue found.
+        margin: f64,
+        /// Where.
+        point: Vec<f64>,
+    },
+    /// The proof failed: a violated or undecided cell.
+    NotProven {
+        /// The inequality that failed.
+        what: String,
+        /// The worst witness `(x, u, nu)`.
+        witness: Vec<f64>,
+        /// Whether a cell centre violates it (a counterexample).
+        counterexample: bool,
+    },
+}
+
+impl AttemptOutcome {
+    /// Whether the attempt proved a metric.
+    pub fn is_proven(&self) -> bool {
+        matches!(self, AttemptOutcome::Proven { .. })
+    }
+}
+
+impl std::fmt::Display for BetaAttempt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "beta = {:.4e}, W of degree {} on ",
+            self.beta, self.w_degree
+        )?;
+        match &self.w_states {
+            Some(s) => write!(f, "states {s:?}")?,
+            None => write!(f, "the states the input does not act on")?,
+        }
+        write!(f, ": ")?;
+        match &self.outcome {
+            AttemptOutcome::Proven {
+                margin,
+                usable,
+                input_demand,
+            } => {
+                write!(f, "proven, margin {margin:.3e}")?;
+                match (usable, input_demand) {
+                    (Some(true), Some(d)) => write!(f, ", usable (input demand {d:.3})")?,
+                    (Some(false), Some(d)) => {
+                        write!(f, ", not usable (input demand {d:.3} of the input box)")?
+                    }
+                    _ => {}
+                }
+            }
+            AttemptOutcome::Infeasible => write!(f, "SDP infeasible")?,
+            AttemptOutcome::NotCertified { margin, point } => {
+                write!(f, "not certified, eigenvalue {margin:.3e} at x = {point:?}")?
+            }
+            AttemptOutcome::NotProven {
+                what,
+                witness,
+                counterexample,
+            } => write!(
+                f,
+                "{what} {} at (x, u, nu) = {witness:?}",
+                if *counterexample {
+                    "violated"
+                } else {
+                    "undecided"
+                }
+            )?,
+        }
+        if let Some(s) = &self.sdp_status {
+            write!(f, " (SDP {s})")?;
+        }
+        write!(f, ", {:.2} s", self.time_s)
+    }
 }
 
 /// The outcome of one SDP solve, mapped from clarabel's status.

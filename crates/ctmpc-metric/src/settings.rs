@@ -325,3 +325,98 @@ impl SynthesisSettings {
         Ok(())
     }
 }
+
+/// Which `beta` a search looks for ([`BetaSearch::beta`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BetaTarget {
+    /// The settings' own `beta` ([`SynthesisSettings::beta`]); a failure is diagnosed.
+    #[default]
+    Fixed,
+    /// The largest `beta` that proves (and, with a [`UsableRegion`], the largest usable
+    /// one), starting from the settings' `beta`.
+    Max,
+}
+
+/// A search over `beta` and the basis of `W` around [`crate::synthesize`]
+/// ([`crate::synthesize_search`]). Plain data: `Default`, [`BetaSearch::validate`], serde.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BetaSearch {
+    /// The settings' `beta`, or the largest that proves.
+    pub beta: BetaTarget,
+    /// Relative precision of the bracket `[proven, refuted]`: the search stops once
+    /// `refuted <= proven * (1 + beta_tolerance)`.
+    pub beta_tolerance: f64,
+    /// The smallest `beta` tried: when nothing down to it proves, the search ends with
+    /// [`MetricError::NothingProven`].
+    pub beta_min: f64,
+    /// Try `W` of degree 2, 4 and 6 instead of the settings' `w_degree`.
+    pub w_degree_auto: bool,
+    /// Try `W` on the states the input does not act on and on all states (with a gridded
+    /// input box) instead of the settings' `w_states`.
+    pub w_states_auto: bool,
+    /// When a fixed `beta` fails: search for the largest `beta` that proves with the same
+    /// settings, to name it in the error (`false` skips it: a faster, less helpful error).
+    pub diagnose_search: bool,
+}
+
+impl Default for BetaSearch {
+    fn default() -> Self {
+        Self {
+            beta: BetaTarget::Fixed,
+            beta_tolerance: 0.05,
+            beta_min: 1e-4,
+            w_degree_auto: false,
+            w_states_auto: false,
+            diagnose_search: true,
+        }
+    }
+}
+
+impl BetaSearch {
+    /// The search for the largest provable `beta` with the defaults otherwise.
+    pub fn max() -> Self {
+        Self {
+            beta: BetaTarget::Max,
+            ..Self::default()
+        }
+    }
+
+    /// Check the settings.
+    ///
+    /// # Errors
+    /// [`MetricError::InvalidSettings`] naming the field.
+    pub fn validate(&self) -> Result<(), MetricError> {
+        let bad = |m: String| Err(MetricError::InvalidSettings(m));
+        if !(self.beta_tolerance > 0.0 && self.beta_tolerance <= 1.0) {
+            return bad(format!(
+                "beta_tolerance = {} must lie in (0, 1] (a relative precision, 0.05 = 5%)",
+                self.beta_tolerance
+            ));
+        }
+        if !(self.beta_min > 0.0 && self.beta_min < 1.0) {
+            return bad(format!("beta_min = {} must lie in (0, 1)", self.beta_min));
+        }
+        Ok(())
+    }
+}
+
+/// Where the contracting feedback must stay inside the input box for a `beta` to be
+/// *usable*: reference states with their inputs, and a neighbourhood of each.
+///
+/// The check ([`crate::input_demand`]) integrates the differential feedback along the
+/// straight line from the reference state `x_r` to each corner `x` of the neighbourhood
+/// `x_r + [-radius, radius]` (clipped to the state box): `u = u_r + int_0^1 K(x_r + s (x -
+/// x_r)) (x - x_r) ds` (Simpson's rule), and compares `u` with `U`. It samples: a `beta`
+/// that passes is usable at the checked points, not proven usable everywhere.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UsableRegion {
+    /// Reference states (each of the plant's state dimension).
+    pub states: Vec<Vec<f64>>,
+    /// The reference input at each state (each of the plant's input dimension).
+    pub inputs: Vec<Vec<f64>>,
+    /// Half-width of the neighbourhood per state (non-negative).
+    pub radius: Vec<f64>,
+}

@@ -116,7 +116,15 @@ fn decide<const N: usize, const M: usize>(
         initial_per_dim: 8,
         max_counterexamples: 1,
     };
-    let run: PartRun = run_part(&NoPlant::<N, M>, metric, form, "W bound", &boxes, &limits)?;
+    let run: PartRun = run_part(
+        &NoPlant::<N, M>,
+        metric,
+        form,
+        "W bound",
+        &boxes,
+        &limits,
+        &crate::NoProgress,
+    )?;
     if run.out.proven {
         return Ok(Decision::Proven);
     }

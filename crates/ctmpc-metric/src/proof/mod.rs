@@ -34,7 +34,7 @@ use std::time::{Duration, Instant};
 use ctmpc_model::{BoxSet, Plant};
 use serde::{Deserialize, Serialize};
 
-use crate::{Metric, MetricError};
+use crate::{Metric, MetricError, NoProgress, Progress, ProgressEvent};
 pub(crate) use claims::check_w_claims;
 use enclose::{Coord, Form, LmiFunction};
 pub(crate) use search::Witness;
@@ -438,6 +438,7 @@ fn run_part<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     what: &'static str,
     boxes: &Boxes,
     limits: &Limits,
+    progress: &dyn Progress,
 ) -> Result<PartRun, MetricError> {
     let t0 = Instant::now();
     let names = coord_names(N, M, P);
@@ -506,7 +507,7 @@ fn run_part<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
         _ => None,
     };
     let o = oracle(&f, dims, scale).ok_or_else(|| too_many(what, d))?;
-    let out = search(o.as_ref(), &lo, &hi, limits);
+    let out = search(o.as_ref(), &lo, &hi, limits, progress, what);
     let varying = if d == 0 {
         vec!["(none)".into()]
     } else {
@@ -567,6 +568,40 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
     plant: &Pl,
     metric: &Metric<N, M>,
     settings: &ProofSettings,
+) -> Result<ProofOutcome, MetricError> {
+    prove_with_progress(plant, metric, settings, &NoProgress)
+}
+
+/// [`prove`], reporting each batch of cells ([`ProgressEvent::ProofCells`]) and the end
+/// ([`ProgressEvent::ProofDone`]) to `progress`.
+///
+/// # Errors
+/// As [`prove`].
+pub fn prove_with_progress<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    settings: &ProofSettings,
+    progress: &dyn Progress,
+) -> Result<ProofOutcome, MetricError> {
+    let outcome = prove_parts(plant, metric, settings, progress)?;
+    let (proven, cells, time_s) = match &outcome {
+        ProofOutcome::Proven(r) => (true, r.cells, r.time_s),
+        ProofOutcome::NotProven(f) => (false, f.cells, f.time_s),
+    };
+    progress.event(&ProgressEvent::ProofDone {
+        proven,
+        cells,
+        time_s,
+    });
+    Ok(outcome)
+}
+
+/// The body of [`prove_with_progress`].
+fn prove_parts<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    metric: &Metric<N, M>,
+    settings: &ProofSettings,
+    progress: &dyn Progress,
 ) -> Result<ProofOutcome, MetricError> {
     settings.validate()?;
     let start = Instant::now();
@@ -632,6 +667,7 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         "tractable_con",
         &boxes,
         &limits,
+        progress,
     )?;
     if !contraction.out.proven {
         return Ok(ProofOutcome::NotProven(contraction.failure()));
@@ -651,6 +687,7 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
         "W lower bound",
         &boxes,
         &bound_limits,
+        progress,
     )?;
     if !lower.out.proven {
         return Ok(ProofOutcome::NotProven(lower.failure()));
@@ -658,7 +695,7 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
     let w_lo = lower.out.min_bound;
     parts.push(lower.summary());
     // Upper bound: lambda_min(-W) < 0, so bound lambda_min(w_ref I - W) > 0 instead.
-    let w_hi = match upper_bound_w(plant, metric, &boxes, &bound_limits)? {
+    let w_hi = match upper_bound_w(plant, metric, &boxes, &bound_limits, progress)? {
         Ok((w_hi, upper)) => {
             parts.push(upper.summary());
             w_hi
@@ -708,6 +745,7 @@ pub fn prove<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>
                 "LMI_dd",
                 &boxes,
                 &l2_limits,
+                progress,
             )?;
             if l2.out.proven {
                 // Rounded up: any alpha with alpha^2 >= gamma is certified.
@@ -757,6 +795,7 @@ fn upper_bound_w<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: us
     metric: &Metric<N, M>,
     boxes: &Boxes,
     limits: &Limits,
+    progress: &dyn Progress,
 ) -> Result<Result<(f64, PartRun), PartRun>, MetricError> {
     let mut w_ref = if metric.w_hi.is_finite() && metric.w_hi > 0.0 {
         metric.w_hi
@@ -766,7 +805,15 @@ fn upper_bound_w<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: us
     let mut attempt = 0;
     loop {
         let form = Form::WUpper { shift: w_ref };
-        let run = run_part(plant, metric, form, "W upper bound", boxes, limits)?;
+        let run = run_part(
+            plant,
+            metric,
+            form,
+            "W upper bound",
+            boxes,
+            limits,
+            progress,
+        )?;
         if run.out.proven {
             // lambda_max(W) = w_ref - lambda_min(w_ref I - W) <= w_ref - bound.
             let w_hi = ctmpc_model::Interval::add_up(w_ref, -run.out.min_bound);

@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use super::enclose::LmiFunction;
 use super::psd::{lambda_min_estimate, lambda_min_lower};
+use crate::{Progress, ProgressEvent};
 
 /// Value, gradient and Hessian enclosures of a matrix function on cells, for a fixed number
 /// of varying coordinates.
@@ -315,7 +316,17 @@ pub(crate) struct Outcome {
 
 /// Branch and bound of `lambda_min(G) > 0` over the box `[lo, hi]` (the oracle's
 /// coordinates).
-pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &Limits) -> Outcome {
+///
+/// After every batch of cells, `progress` hears of the cells so far and the share proven
+/// ([`ProgressEvent::ProofCells`] for the inequality `what`).
+pub(crate) fn search(
+    oracle: &dyn CellOracle,
+    lo: &[f64],
+    hi: &[f64],
+    limits: &Limits,
+    progress: &dyn Progress,
+    what: &'static str,
+) -> Outcome {
     let d = oracle.dims();
     let width: Vec<f64> = (0..d).map(|i| hi[i] - lo[i]).collect();
     let inv_width: Vec<f64> = width
@@ -444,6 +455,11 @@ pub(crate) fn search(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], limits: &L
             heap.push(left);
             heap.push(right);
         }
+        progress.event(&ProgressEvent::ProofCells {
+            what,
+            cells: out.cells,
+            proven_share: out.proven_share,
+        });
         if out.counterexamples.len() >= limits.max_counterexamples.max(1) {
             out.stopped_by = Some("counterexample");
             break;

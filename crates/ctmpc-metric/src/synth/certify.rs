@@ -13,7 +13,7 @@ use crate::error::{PROOF_ADVICE, RELAX_ADVICE};
 use crate::grid::Sample;
 use crate::report::SynthesisReport;
 use crate::verify::{best_alpha, nan_as_neg_inf, SampleCheck};
-use crate::{prove, Metric, MetricError, ProofFailure, ProofOutcome, ProofReport};
+use crate::{prove_with_progress, Metric, MetricError, ProofFailure, ProofOutcome, ProofReport};
 
 /// A metric certified on the checked samples, not yet proven.
 #[derive(Debug, Clone)]
@@ -205,6 +205,7 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>
             round_reports: rounds.clone(),
             total_time_s: self.start.elapsed().as_secs_f64(),
             status: sdp.outcome.status,
+            search: None,
         }
     }
 
@@ -222,7 +223,8 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>
         let SampledMetric { mut metric, margin } = sampled;
         let proof_round = self.progress.proof_rounds;
         let t_proof = Instant::now();
-        let outcome = prove(self.plant, &metric, &self.settings.proof)?;
+        let outcome =
+            prove_with_progress(self.plant, &metric, &self.settings.proof, self.observer)?;
         self.progress.proof_time_s += t_proof.elapsed().as_secs_f64();
         match outcome {
             ProofOutcome::Proven(proof) => {

@@ -8,8 +8,12 @@
 //!   cells become cutting planes.
 
 mod certify;
+mod diagnose;
 mod plan;
 mod round;
+mod search;
+
+pub use search::{input_demand, synthesize_max_beta, synthesize_search};
 
 use std::sync::OnceLock;
 use std::time::Instant;
@@ -17,7 +21,7 @@ use std::time::Instant;
 use ctmpc_model::{LotkaVolterra, Plant};
 
 use crate::report::RoundReport;
-use crate::{Metric, MetricError, SynthesisSettings};
+use crate::{Metric, MetricError, NoProgress, SynthesisSettings};
 use plan::{Plan, PointSet};
 
 /// Synthesise a discrete-time control contraction metric `W(x) = M(x)^{-1}` and gain
@@ -67,9 +71,27 @@ pub fn synthesize<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M
     plant: &Pl,
     settings: &SynthesisSettings,
 ) -> Result<Metric<N, M>, MetricError> {
+    synthesize_with_progress(plant, settings, &NoProgress)
+}
+
+/// [`synthesize`], reporting every SDP round ([`ProgressEvent::Round`](crate::ProgressEvent))
+/// and the proof's cells to `progress`.
+///
+/// # Errors
+/// As [`synthesize`].
+pub fn synthesize_with_progress<
+    const N: usize,
+    const M: usize,
+    const P: usize,
+    Pl: Plant<N, M, P>,
+>(
+    plant: &Pl,
+    settings: &SynthesisSettings,
+    progress: &dyn crate::Progress,
+) -> Result<Metric<N, M>, MetricError> {
     let start = Instant::now();
     settings.validate()?;
-    let mut synthesis = Synthesis::plan(plant, settings, start)?;
+    let mut synthesis = Synthesis::plan(plant, settings, start, progress)?;
     loop {
         let last_round = synthesis.cutting_plane_rounds()?;
         let sampled = synthesis.sampled_metric(last_round)?;
@@ -99,6 +121,8 @@ struct Synthesis<'a, const N: usize, const M: usize, const P: usize, Pl: Plant<N
     verification: PointSet<N, M, P>,
     /// The rounds so far.
     progress: Progress,
+    /// Who hears of each round and proof.
+    observer: &'a dyn crate::Progress,
 }
 
 /// The rounds of a synthesis so far.

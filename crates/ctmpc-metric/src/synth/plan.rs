@@ -151,6 +151,7 @@ impl<'a, const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>
         plant: &'a Pl,
         settings: &'a SynthesisSettings,
         start: Instant,
+        observer: &'a dyn crate::Progress,
     ) -> Result<Self, MetricError> {
         let x_box = plant.state_box();
         let u_box = plant.input_box();
@@ -190,6 +191,7 @@ impl<'a, const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>
             synthesis,
             verification,
             progress: Progress::default(),
+            observer,
         })
     }
 }
@@ -335,4 +337,27 @@ fn assembly_data(settings: &SynthesisSettings) -> AssemblyData {
             Objective::L2Gain { w_hi_weight } => w_hi_weight / settings.w_lo,
         },
     }
+}
+
+/// The states the input acts on (a nonzero row of `B_u` at some point of the synthesis
+/// grid): what the default `w_states` leaves out.
+///
+/// # Errors
+/// [`MetricError::InvalidSettings`] for a bad state box or grid.
+pub(super) fn input_driven_states<
+    const N: usize,
+    const M: usize,
+    const P: usize,
+    Pl: Plant<N, M, P>,
+>(
+    plant: &Pl,
+    settings: &SynthesisSettings,
+) -> Result<Vec<bool>, MetricError> {
+    let x_box = plant.state_box();
+    check_box(&x_box, "state box")?;
+    let points = synthesis_points(&x_box, settings)?;
+    Ok(driven_states(&points, |x, i| {
+        let b = plant.input_matrix(x);
+        (0..M).any(|j| b[(i, j)] != 0.0)
+    }))
 }

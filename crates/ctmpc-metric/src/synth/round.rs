@@ -270,6 +270,14 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>
             verified_margin,
             cuts_added: cuts,
         });
+        self.observer.event(&crate::ProgressEvent::Round {
+            round,
+            samples: self.synthesis.samples.len(),
+            status: out.status,
+            verified_margin,
+            cuts,
+            elapsed_s: self.start.elapsed().as_secs_f64(),
+        });
         log::debug!(
             "metric synthesis round {round}: {} samples, status {}, {} iterations, margin {verified_margin:e}, {} cuts",
             self.synthesis.samples.len(),
