@@ -39,7 +39,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // the text is an error naming the equation and the column.
     let plant: EquationPlant<2, 1, 1> = EquationPlant::from_toml(&text)?;
     let (instructions, slots) = plant.model().tape_size();
-    println!("{}: tape of {instructions} instructions, {slots} slots", plant.name());
+    println!(
+        "{}: tape of {instructions} instructions, {slots} slots",
+        plant.name()
+    );
     // From here on exactly as own_plant.rs: the metric (the synthesis ends with a proof of
     // eq. tractable_con on the whole box), then the closed loop.
     let settings = SynthesisSettings {
@@ -48,8 +51,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..Default::default()
     };
     let metric = synthesize(&plant, &settings)?;
-    let mut mpc: Ccmpc<EquationPlant<2, 1, 1>, 2, 1, 1> =
-        CcMpc::with_geodesics(plant.clone(), metric.clone(), InputEnergy, MpcSettings::default())?;
+    let mut mpc: Ccmpc<EquationPlant<2, 1, 1>, 2, 1, 1> = CcMpc::with_geodesics(
+        plant.clone(),
+        metric.clone(),
+        InputEnergy,
+        MpcSettings::default(),
+    )?;
     let experiment = Tracking {
         plant: &plant,
         x0: vector![0.6, -0.4],
