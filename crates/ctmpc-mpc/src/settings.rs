@@ -46,10 +46,15 @@ pub struct MpcSettings {
     pub kkt_tolerance: f64,
     /// SQP iteration cap. Default 25 (warm steps need about 5).
     pub max_iterations: usize,
-    /// Wall-clock budget of one step's NLP solve in seconds (`None`: unlimited),
-    /// checked before each SQP iteration and before each trial point of its line search,
-    /// so a step overruns it by at most one QP solve and one trial point (rollout and
-    /// geodesics). Default `Some(0.05)`.
+    /// Opt-in wall-clock deadline of one step's NLP solve in seconds (`None`: no deadline,
+    /// the default), checked before each SQP iteration and before each trial point of its
+    /// line search, so a step overruns it by at most one QP solve and one trial point
+    /// (rollout and geodesics). A step that hits it ends with [`crate::Status::TimeBudget`]
+    /// (the best verified plan, else the fallback).
+    ///
+    /// Default `None`: the iteration limits alone end a step, so a simulation gives the
+    /// same record on an idle laptop, a loaded CI machine and a cluster node. A deadline
+    /// makes the result depend on the machine's load; set it for real-time use only.
     pub time_budget: Option<f64>,
     /// Floor on the squared initial distance `E_0 = d(x_k, x*_k)^2`: at or below it the
     /// state is taken to be on the reference, the feasible set of eq. cc_predH collapses
@@ -94,7 +99,7 @@ impl Default for MpcSettings {
             forecast_use: ForecastUse::Forecast,
             kkt_tolerance: 1e-6,
             max_iterations: 25,
-            time_budget: Some(0.05),
+            time_budget: None,
             e0_floor: 1e-8,
             verify: true,
             band: 0.0,
