@@ -91,6 +91,16 @@ pub enum SimError {
         /// Why, and what to use instead.
         reason: String,
     },
+    /// Another live run is writing into the output folder.
+    #[error("{} is in use by process {pid} (`{command}`); wait for it to finish (or pass `--wait`), or write elsewhere with `--out`", .dir.display())]
+    Locked {
+        /// The output folder.
+        dir: PathBuf,
+        /// The process that holds it.
+        pid: u32,
+        /// Its command line.
+        command: String,
+    },
     /// A plot could not be drawn.
     #[error("plot `{path}`: {message}")]
     Plot {

@@ -6,6 +6,7 @@ mod distance;
 pub mod files;
 mod generated;
 mod inject;
+pub mod own;
 mod record;
 mod sink;
 pub mod stream;
