@@ -24,7 +24,7 @@ struct Cli {
     #[arg(long, global = true)]
     out: Option<PathBuf>,
     /// Override the number of steps T.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_parser = at_least_one)]
     steps: Option<usize>,
     /// Use this metric JSON file (from `ctmpc synthesize`) instead of synthesising.
     #[arg(long, global = true)]
@@ -42,8 +42,12 @@ struct Cli {
     strict: bool,
     /// Worker threads for Monte Carlo runs (default: one per core). `--threads 1` gives
     /// step times without contention between runs.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_parser = at_least_one)]
     threads: Option<usize>,
+    /// Wait for another run that writes into the same output folder instead of refusing
+    /// to start.
+    #[arg(long, global = true)]
+    wait: bool,
     /// More log messages on standard error (-v: info, -vv: debug; default: warnings).
     #[arg(long, short, global = true, action = clap::ArgAction::Count)]
     verbose: u8,
@@ -91,7 +95,7 @@ enum Command {
         #[arg(long, value_enum)]
         controller: Option<Kind>,
         /// Monte Carlo over this many noise realisations (seeds from the scenario's on).
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, value_parser = at_least_one)]
         seeds: usize,
     },
     /// Run the baseline set on each scenario and print the comparison table.
@@ -100,7 +104,7 @@ enum Command {
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
         /// Monte Carlo over this many noise realisations (mean and std).
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, value_parser = at_least_one)]
         seeds: usize,
         /// The controllers to compare (default: all five).
         #[arg(long, value_enum, value_delimiter = ',')]
@@ -118,7 +122,7 @@ enum Command {
         #[arg(long, value_delimiter = ',', required = true)]
         band: Vec<f64>,
         /// Noise realisations per band (mean and std).
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, value_parser = at_least_one)]
         seeds: usize,
         /// Also write the sweep's table as Markdown to this file.
         #[arg(long)]
@@ -139,6 +143,7 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
         quiet: cli.quiet,
         strict: cli.strict,
         command,
+        wait: cli.wait,
     };
     match cli.command {
         Command::Synthesize { scenario } => {
@@ -210,6 +215,15 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
     Ok(())
 }
 
+/// A count of 1 or more (`--seeds`, `--threads`, `--steps`): 0 is refused, not run as 1.
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{e}: give a whole number of at least 1")),
+    }
+}
+
 /// A tiny logger: `level: message` on standard error.
 struct StderrLogger;
 
@@ -249,7 +263,22 @@ fn main() -> ExitCode {
             _ => log::LevelFilter::Debug,
         });
     }
-    match run(cli) {
+    ctmpc_sim::run::own::Interrupt::install();
+    let result = run(cli);
+    if ctmpc_sim::run::own::Interrupt::requested() {
+        // The closed loops stopped at a step boundary and their files are complete,
+        // written as `*.interrupted.*` beside the previous results.
+        match &result {
+            Ok(()) => eprintln!(
+                "ctmpc: interrupted at step {}: the steps run so far are written as *.interrupted.csv / .json and summary.interrupted.json; previous results untouched",
+                ctmpc_sim::run::own::Interrupt::stopped_at()
+                    .map_or_else(|| "-".to_string(), |k| k.to_string())
+            ),
+            Err(e) => eprintln!("ctmpc: interrupted: {e}"),
+        }
+        return ExitCode::from(130);
+    }
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::options::CommonOptions;
+use super::options::{lock_outputs, CommonOptions};
 use super::scenario_run::{write_summary, ScenarioRun};
 use crate::report::ResultsFile;
 use crate::run::files::write_text;
@@ -26,11 +26,14 @@ pub fn compare_command(
 ) -> Result<(String, ResultsFile), SimError> {
     let mut report = String::new();
     let n = seeds.max(1);
+    let _locks = lock_outputs(scenarios, opts)?;
     let mut data = ResultsFile {
         command: opts.command.clone(),
         seeds: n,
         threads: rayon::current_num_threads(),
         scenarios: Vec::new(),
+        outcome: None,
+        interrupted_at: None,
     };
     for scenario in scenarios {
         let out = scenario.dispatch(ScenarioRun {
@@ -42,12 +45,13 @@ pub fn compare_command(
         report.push_str(&out.report);
         data.scenarios.push(out.results);
     }
+    data.mark_interrupts();
     report.push('\n');
     report.push_str(&data.text_table());
     if let Some(first) = scenarios.first() {
         write_summary(&first.output.dir, &data)?;
     }
-    if let Some(path) = results {
+    if let Some(path) = results.filter(|_| data.outcome.is_none()) {
         let first_seed = scenarios.first().map_or(0, |s| s.disturbance.seed);
         write_text(path, &data.markdown(first_seed))?;
         let _ = writeln!(report, "wrote {}", path.display());

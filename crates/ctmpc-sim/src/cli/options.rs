@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::run::own::FolderLock;
 use crate::scenario::Scenario;
 use crate::SimError;
 
@@ -23,6 +24,30 @@ pub struct CommonOptions {
     pub strict: bool,
     /// The command line, recorded in `summary.json` and the results page.
     pub command: String,
+    /// Wait for another run that writes into the same output folder (`--wait`) instead of
+    /// refusing to start.
+    pub wait: bool,
+}
+
+/// Take the lock of every distinct output folder of `scenarios` (before any work): a
+/// second run into a folder that a live run writes into is refused (or waits, with
+/// `opts.wait`); see [`FolderLock`].
+///
+/// # Errors
+/// [`SimError::Locked`], [`SimError::Io`].
+pub fn lock_outputs<'a>(
+    scenarios: impl IntoIterator<Item = &'a Scenario>,
+    opts: &CommonOptions,
+) -> Result<Vec<FolderLock>, SimError> {
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    for s in scenarios {
+        if !dirs.contains(&s.output.dir) {
+            dirs.push(s.output.dir.clone());
+        }
+    }
+    dirs.iter()
+        .map(|d| FolderLock::acquire(d, opts.wait))
+        .collect()
 }
 
 /// Load a scenario and apply the command-line overrides.

@@ -183,9 +183,13 @@ impl PlantRunner for ScenarioRun<'_> {
     }
 }
 
-/// Write `summary.json` into `dir`; returns its path.
+/// Write `summary.json` into `dir` (`summary.interrupted.json` when an interrupt stopped
+/// a run, so the previous complete summary stays); returns its path.
 pub(crate) fn write_summary(dir: &Path, results: &ResultsFile) -> Result<PathBuf, SimError> {
-    let path = dir.join("summary.json");
+    let path = dir.join(match results.outcome {
+        Some(_) => "summary.interrupted.json",
+        None => "summary.json",
+    });
     let json = serde_json::to_string_pretty(results).map_err(|source| SimError::Json {
         path: path.clone(),
         source,

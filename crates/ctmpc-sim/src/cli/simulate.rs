@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use super::options::CommonOptions;
+use super::options::{lock_outputs, CommonOptions};
 use super::scenario_run::{write_summary, ScenarioRun};
 use crate::report::ResultsFile;
 use crate::scenario::{ControllerKind, Scenario};
@@ -23,6 +23,7 @@ pub fn simulate_command(
 ) -> Result<(String, ResultsFile), SimError> {
     let kind = kind.unwrap_or(scenario.controller.kind);
     let n = seeds.max(1);
+    let _locks = lock_outputs([scenario], opts)?;
     let out = scenario.dispatch(ScenarioRun {
         kinds: &[kind],
         seeds: n,
@@ -30,12 +31,15 @@ pub fn simulate_command(
         metric_optional: true,
     })?;
     let mut report = out.report;
-    let results = ResultsFile {
+    let mut results = ResultsFile {
         command: opts.command.clone(),
         seeds: n,
         threads: rayon::current_num_threads(),
         scenarios: vec![out.results],
+        outcome: None,
+        interrupted_at: None,
     };
+    results.mark_interrupts();
     if n > 1 {
         let _ = writeln!(
             report,

@@ -42,6 +42,7 @@ pub fn sweep_command(
             format!("= {b} is not a Riemannian radius; bands must be finite and nonnegative"),
         ));
     }
+    let _locks = super::options::lock_outputs([scenario], opts)?;
     scenario.dispatch(SweepRun {
         bands,
         seeds: seeds.max(1),

@@ -22,6 +22,7 @@ pub fn synthesize_command(
     scenario: &Scenario,
     opts: &CommonOptions,
 ) -> Result<(String, PathBuf), SimError> {
+    let _locks = super::options::lock_outputs([scenario], opts)?;
     scenario.dispatch(SynthesizeCommand { opts })
 }
 

@@ -23,6 +23,33 @@ pub struct ResultsFile {
     pub threads: usize,
     /// One entry per scenario.
     pub scenarios: Vec<ScenarioResults>,
+    /// `"interrupted"` when an interrupt stopped a run (absent when every run ended by
+    /// itself); such a file is written as `summary.interrupted.json`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<String>,
+    /// The step at which the first interrupted run stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interrupted_at: Option<usize>,
+}
+
+impl ResultsFile {
+    /// The step at which the first interrupted run stopped, if an interrupt stopped one.
+    pub fn first_interrupt(&self) -> Option<usize> {
+        self.scenarios
+            .iter()
+            .flat_map(|s| s.rows.iter())
+            .flat_map(|r| r.values.iter())
+            .find_map(|v| match v.outcome {
+                crate::run::Outcome::Interrupted { step } => Some(step),
+                _ => None,
+            })
+    }
+
+    /// Mark the file interrupted when a run was ([`ResultsFile::first_interrupt`]).
+    pub fn mark_interrupts(&mut self) {
+        self.interrupted_at = self.first_interrupt();
+        self.outcome = self.interrupted_at.map(|_| "interrupted".to_string());
+    }
 }
 
 /// The results of one scenario: its plant, its metric and one row per controller.

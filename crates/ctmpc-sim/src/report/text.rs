@@ -147,8 +147,17 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
             result.run.steps.len()
         );
     }
-    if let crate::run::Outcome::Stopped { message, .. } = &result.run.outcome {
-        let _ = writeln!(out, "  stopped: {message}");
+    match &result.run.outcome {
+        crate::run::Outcome::Stopped { message, .. } => {
+            let _ = writeln!(out, "  stopped: {message}");
+        }
+        crate::run::Outcome::Interrupted { step } => {
+            let _ = writeln!(
+                out,
+                "  INTERRUPTED at step {step}: the record holds steps 0..{step} only"
+            );
+        }
+        crate::run::Outcome::Completed => {}
     }
     if let Some(t) = &result.theory {
         for line in t.report().lines() {

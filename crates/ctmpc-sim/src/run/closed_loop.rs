@@ -418,7 +418,13 @@ where
     let corrupts = spec.injection.corrupts_forecast();
     let mut corrupted = Forecast::<P>::with_capacity(if corrupts { h } else { 0 });
     let vb = plant.exogenous_box();
+    let _loop = super::own::Interrupt::loop_running();
     for k in 0..t {
+        if super::own::Interrupt::requested() {
+            outcome = Outcome::Interrupted { step: k };
+            super::own::Interrupt::note_stop(k);
+            break;
+        }
         inputs.reach(k, h)?;
         spec.forecast_model.forecast_from(
             k,
@@ -531,7 +537,7 @@ where
             }
         }
     }
-    if let (Some(p), Outcome::Stopped { .. }) = (progress, &outcome) {
+    if let (Some(p), Outcome::Stopped { .. } | Outcome::Interrupted { .. }) = (progress, &outcome) {
         // Complete the bar's share of this run.
         p.inc(t.saturating_sub(ran) as u64);
     }

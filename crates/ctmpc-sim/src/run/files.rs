@@ -1,12 +1,12 @@
 //! Writing a run as CSV and JSON (streamed to the files).
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use nalgebra::SVector;
 
-use super::record::{Run, StepRecord};
+use super::own::{write_atomic, Staged};
+use super::record::{Outcome, Run, StepRecord};
 use crate::SimError;
 
 /// The run as CSV text: one header line, one line per step ([`write_csv`] into a string).
@@ -118,32 +118,38 @@ pub fn write_csv_row<const N: usize, const M: usize, const P: usize, W: Write>(
     writeln!(w)
 }
 
-/// A buffered writer of a new file at `path` (its folder created).
-pub(crate) fn create(path: &Path) -> Result<BufWriter<File>, SimError> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;
-        }
-    }
-    File::create(path)
-        .map(BufWriter::new)
-        .map_err(|e| SimError::io("write", path, e))
-}
-
-/// Write `text` to `path`, creating the folder.
+/// Write `text` to `path` (its folder created), complete or not at all: through a
+/// temporary file renamed into place ([`Staged`]).
 ///
 /// # Errors
 /// [`SimError::Io`].
 pub fn write_text(path: &Path, text: &str) -> Result<(), SimError> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| SimError::io("create directory", dir, e))?;
-        }
-    }
-    std::fs::write(path, text).map_err(|e| SimError::io("write", path, e))
+    write_atomic(path, text.as_bytes()).map(|_| ())
 }
 
-/// Write `{dir}/{prefix}.csv` and/or `{dir}/{prefix}.json`; returns the files written.
+/// `{prefix}` for a run that ended by itself, `{prefix}.interrupted` for one that an
+/// interrupt stopped (so the previous complete results under `{prefix}` stay).
+pub fn outcome_prefix(prefix: &str, outcome: &Outcome) -> String {
+    if outcome.is_interrupted() {
+        format!("{prefix}.interrupted")
+    } else {
+        prefix.to_string()
+    }
+}
+
+/// The CSV comment line that marks an interrupted record (after its last step).
+pub(crate) fn interrupted_mark(outcome: &Outcome) -> Option<String> {
+    match outcome {
+        Outcome::Interrupted { step } => Some(format!(
+            "# interrupted at step {step}: the steps 0..{step} that ran are above\n"
+        )),
+        _ => None,
+    }
+}
+
+/// Write `{dir}/{prefix}.csv` and/or `{dir}/{prefix}.json` (`{prefix}.interrupted.*` for
+/// an interrupted run, [`outcome_prefix`]), each complete or not at all; returns the files
+/// written.
 ///
 /// # Errors
 /// [`SimError::Io`], [`SimError::Json`].
@@ -156,24 +162,33 @@ pub fn write_run<const N: usize, const M: usize, const P: usize>(
 ) -> Result<Vec<PathBuf>, SimError> {
     // Streamed to the files: no copy of the record as text in memory (a JSON string of
     // a 1e5-step run is about 100 MB).
+    let prefix = outcome_prefix(prefix, &run.outcome);
     let mut out = Vec::new();
     if csv {
         let p = dir.join(format!("{prefix}.csv"));
-        let mut w = create(&p)?;
+        let staged = Staged::new(&p)?;
+        let mut w = staged.writer()?;
         write_csv(run, &mut w)
+            .and_then(|()| match interrupted_mark(&run.outcome) {
+                Some(mark) => w.write_all(mark.as_bytes()),
+                None => Ok(()),
+            })
             .and_then(|()| w.flush())
             .map_err(|e| SimError::io("write", &p, e))?;
-        out.push(p);
+        drop(w);
+        out.push(staged.commit()?);
     }
     if json {
         let p = dir.join(format!("{prefix}.json"));
-        let mut w = create(&p)?;
+        let staged = Staged::new(&p)?;
+        let mut w = staged.writer()?;
         serde_json::to_writer_pretty(&mut w, run).map_err(|source| SimError::Json {
             path: p.clone(),
             source,
         })?;
         w.flush().map_err(|e| SimError::io("write", &p, e))?;
-        out.push(p);
+        drop(w);
+        out.push(staged.commit()?);
     }
     Ok(out)
 }

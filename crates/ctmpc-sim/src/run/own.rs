@@ -20,7 +20,7 @@
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
@@ -106,7 +106,8 @@ impl Owner {
         format!(
             "pid {}\nstart {}\ncommand {}\n",
             self.pid,
-            self.start.map_or_else(|| "-".to_string(), |s| s.to_string()),
+            self.start
+                .map_or_else(|| "-".to_string(), |s| s.to_string()),
             self.command
         )
     }
@@ -321,15 +322,26 @@ impl Staged {
     ///
     /// # Errors
     /// [`SimError::Io`] when the rename fails (the temporary file is then removed).
-    pub fn commit(mut self) -> Result<PathBuf, SimError> {
-        let r = std::fs::rename(&self.part, &self.path);
+    pub fn commit(self) -> Result<PathBuf, SimError> {
+        let path = self.path.clone();
+        self.commit_as(&path)
+    }
+
+    /// As [`Staged::commit`], into `path` instead of the staged name (an interrupted
+    /// run's `.interrupted` files). `path` should be in the same folder: a rename across
+    /// file systems fails.
+    ///
+    /// # Errors
+    /// As [`Staged::commit`].
+    pub fn commit_as(mut self, path: &Path) -> Result<PathBuf, SimError> {
+        let r = std::fs::rename(&self.part, path);
         untrack(&self.part);
         self.committed = true;
         match r {
-            Ok(()) => Ok(self.path.clone()),
+            Ok(()) => Ok(path.to_path_buf()),
             Err(e) => {
                 let _ = std::fs::remove_file(&self.part);
-                Err(SimError::io("move into place", &self.path, e))
+                Err(SimError::io("move into place", path, e))
             }
         }
     }
@@ -364,6 +376,23 @@ pub struct Interrupt;
 
 static REQUESTED: AtomicBool = AtomicBool::new(false);
 
+/// Closed loops running in this process: outside one (synthesis, plots) an interrupt has
+/// no step boundary to wait for and exits at once.
+static LOOPS: AtomicUsize = AtomicUsize::new(0);
+
+/// The first step boundary at which an interrupt stopped a loop (`usize::MAX`: none).
+static STOPPED_AT: AtomicUsize = AtomicUsize::new(usize::MAX);
+
+/// Counts a running closed loop while it lives ([`Interrupt::loop_running`]).
+#[derive(Debug)]
+pub struct LoopGuard(());
+
+impl Drop for LoopGuard {
+    fn drop(&mut self) {
+        LOOPS.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
 impl Interrupt {
     /// Install the handler (once per process; later calls do nothing). The first signal
     /// sets [`Interrupt::requested`] and prints that the run stops at the next step; the
@@ -372,9 +401,17 @@ impl Interrupt {
         static INSTALLED: OnceLock<()> = OnceLock::new();
         INSTALLED.get_or_init(|| {
             let result = ctrlc::set_handler(|| {
-                if REQUESTED.swap(true, Ordering::SeqCst) {
+                let again = REQUESTED.swap(true, Ordering::SeqCst);
+                if again || LOOPS.load(Ordering::SeqCst) == 0 {
                     remove_live();
-                    eprintln!("ctmpc: interrupted again: exiting at once (previous results untouched)");
+                    eprintln!(
+                        "ctmpc: interrupted{}: exiting at once (previous results untouched)",
+                        if again {
+                            " again"
+                        } else {
+                            " outside the closed loop"
+                        }
+                    );
                     std::process::exit(130);
                 }
                 eprintln!(
@@ -383,9 +420,30 @@ impl Interrupt {
                 );
             });
             if let Err(e) = result {
-                log::warn!("cannot install the interrupt handler: {e}; Ctrl-C ends the run at once");
+                log::warn!(
+                    "cannot install the interrupt handler: {e}; Ctrl-C ends the run at once"
+                );
             }
         });
+    }
+
+    /// Mark a closed loop as running while the guard lives: an interrupt then waits for
+    /// the loop's next step boundary instead of exiting at once.
+    pub fn loop_running() -> LoopGuard {
+        LOOPS.fetch_add(1, Ordering::SeqCst);
+        LoopGuard(())
+    }
+
+    /// Record that a loop stopped at the boundary of step `k` ([`Interrupt::stopped_at`]
+    /// keeps the least).
+    pub fn note_stop(k: usize) {
+        STOPPED_AT.fetch_min(k, Ordering::SeqCst);
+    }
+
+    /// The least step boundary at which an interrupt stopped a loop of this process.
+    pub fn stopped_at() -> Option<usize> {
+        let k = STOPPED_AT.load(Ordering::SeqCst);
+        (k != usize::MAX).then_some(k)
     }
 
     /// Whether an interrupt asked the run to stop.
@@ -433,7 +491,11 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         drop(s);
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
-        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "no temp file left");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            1,
+            "no temp file left"
+        );
         write_atomic(&p, b"new").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"new");
         assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);

@@ -89,6 +89,19 @@ pub enum Outcome {
         /// Why.
         message: String,
     },
+    /// An interrupt (SIGINT, SIGTERM, SIGHUP; [`crate::run::own::Interrupt`]) stopped the
+    /// run at the boundary of `step`: steps `0..step` ran and are recorded.
+    Interrupted {
+        /// The first step that did not run.
+        step: usize,
+    },
+}
+
+impl Outcome {
+    /// Whether an interrupt ended the run.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, Outcome::Interrupted { .. })
+    }
 }
 
 /// The record of a closed-loop run.

@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::SVector;
 use serde::Serialize;
 
-use super::files::{create, write_csv_header, write_csv_row};
+use super::files::{interrupted_mark, outcome_prefix, write_csv_header, write_csv_row};
+use super::own::Staged;
 use super::record::{Outcome, Run, RunEnd, RunHeader, StepRecord};
 use super::sink::RecordSink;
 use crate::SimError;
@@ -266,19 +267,31 @@ struct JsonTail<'a, const N: usize> {
     outcome: &'a Outcome,
 }
 
-/// A file being written, with its path for errors.
+/// A file being written under its temporary name ([`Staged`]), with its final path for
+/// errors; dropped without [`Out::commit`], the temporary file goes.
 #[derive(Debug)]
 struct Out {
     path: PathBuf,
     w: BufWriter<File>,
+    staged: Staged,
 }
 
 impl Out {
     fn create(path: PathBuf) -> Result<Self, SimError> {
+        let staged = Staged::new(&path)?;
         Ok(Self {
-            w: create(&path)?,
+            w: staged.writer()?,
+            staged,
             path,
         })
+    }
+
+    /// Flush and rename into place as `{dir}/{prefix}.{ext}` (`prefix` as
+    /// [`outcome_prefix`] gives it).
+    fn commit(mut self, dir: &Path, prefix: &str, ext: &str) -> Result<PathBuf, SimError> {
+        self.w.flush().map_err(|e| self.io(e))?;
+        drop(self.w);
+        self.staged.commit_as(&dir.join(format!("{prefix}.{ext}")))
     }
 
     fn io(&self, e: std::io::Error) -> SimError {
@@ -355,18 +368,10 @@ impl<const N: usize, const M: usize, const P: usize> StreamSink<N, M, P> {
         ))
     }
 
-    fn spool(&self, what: &str) -> PathBuf {
-        self.dir.join(format!(".{}.{what}.part", self.prefix))
-    }
-}
-
-impl<const N: usize, const M: usize, const P: usize> Drop for StreamSink<N, M, P> {
-    fn drop(&mut self) {
-        // The spool files of a run that ended with an error (removed already otherwise).
-        if self.json_wanted {
-            let _ = std::fs::remove_file(self.spool("measured"));
-            let _ = std::fs::remove_file(self.spool("forecasts"));
-        }
+    /// A spool file beside the JSON document (a temporary file, never committed: it goes
+    /// when dropped).
+    fn spool(&self, what: &str) -> Result<Out, SimError> {
+        Out::create(self.dir.join(format!("{}.{what}", self.prefix)))
     }
 }
 
@@ -400,8 +405,8 @@ impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Str
             file.bytes(b",\"steps\":[")?;
             self.json = Some(JsonStream {
                 file,
-                measured: Out::create(self.spool("measured"))?,
-                forecasts: Out::create(self.spool("forecasts"))?,
+                measured: self.spool("measured")?,
+                forecasts: self.spool("forecasts")?,
                 steps: 0,
                 measured_count: 0,
                 forecast_count: 0,
@@ -456,18 +461,21 @@ impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Str
 
     fn end(&mut self, end: &RunEnd<N>) -> Result<(), SimError> {
         self.end = Some(end.clone());
+        let prefix = outcome_prefix(&self.prefix, &end.outcome);
         if let Some(mut out) = self.csv.take() {
-            out.w.flush().map_err(|e| out.io(e))?;
-            self.files.push(out.path);
+            if let Some(mark) = interrupted_mark(&end.outcome) {
+                out.bytes(mark.as_bytes())?;
+            }
+            self.files.push(out.commit(&self.dir, &prefix, "csv")?);
         }
         if let Some(mut j) = self.json.take() {
             j.file.bytes(b"],\"measured\":[")?;
             for spool in [&mut j.measured, &mut j.forecasts] {
                 spool.w.flush().map_err(|e| spool.io(e))?;
             }
-            copy_spool(&j.measured.path, &mut j.file)?;
+            copy_spool(j.measured.staged.part(), &mut j.file)?;
             j.file.bytes(b"],\"forecasts\":[")?;
-            copy_spool(&j.forecasts.path, &mut j.file)?;
+            copy_spool(j.forecasts.staged.part(), &mut j.file)?;
             j.file.bytes(b"],")?;
             let tail = serde_json::to_vec(&JsonTail {
                 final_state: &end.final_state,
@@ -482,11 +490,7 @@ impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Str
             })?;
             // `{...}` without its opening brace closes the document.
             j.file.bytes(tail.get(1..).unwrap_or_default())?;
-            j.file.w.flush().map_err(|e| j.file.io(e))?;
-            for spool in [&j.measured.path, &j.forecasts.path] {
-                let _ = std::fs::remove_file(spool);
-            }
-            self.files.push(j.file.path.clone());
+            self.files.push(j.file.commit(&self.dir, &prefix, "json")?);
         }
         Ok(())
     }

@@ -160,6 +160,7 @@ impl Row {
             inputs_in_box: values.iter().all(|v| v.summary.inputs_in_box),
             stop_message: values.iter().find_map(|v| match &v.outcome {
                 Outcome::Stopped { message, .. } => Some(message.clone()),
+                Outcome::Interrupted { step } => Some(format!("interrupted at step {step}")),
                 Outcome::Completed => None,
             }),
             stopped_at: (!stopped.is_empty()).then(|| {
