@@ -390,7 +390,7 @@ fn divergence_stops_the_run_with_a_message() {
             assert!(message.contains("plant step"), "{message}");
             assert_eq!(r.run.steps.len(), step + 1);
         }
-        Outcome::Completed => panic!("expected divergence"),
+        other => panic!("expected divergence, got {other:?}"),
     }
     assert!(!r.summary.states_in_box);
     let last = r.run.steps.last().unwrap();

@@ -205,7 +205,7 @@ fn a_second_run_into_a_busy_folder_is_refused_or_waits_and_both_results_are_whol
     assert!(
         !names(&out)
             .iter()
-            .any(|n| n.ends_with(".part") || n == ".ctmpc.lock"),
+            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
         "{:?}",
         names(&out)
     );
@@ -234,7 +234,7 @@ fn start_long_run(metric: &Path, scenario: &Path, out: &Path) -> std::process::C
     let t0 = Instant::now();
     loop {
         let grown = names(out).iter().any(|n| {
-            n.ends_with(".part") && std::fs::metadata(out.join(n)).map_or(0, |m| m.len()) > 100_000
+            n.contains(".part.") && std::fs::metadata(out.join(n)).map_or(0, |m| m.len()) > 100_000
         });
         if grown || t0.elapsed() > Duration::from_secs(60) {
             break;
@@ -324,7 +324,7 @@ fn an_interrupt_writes_the_steps_run_so_far_marked_and_keeps_the_previous_result
     assert!(
         !names(&out)
             .iter()
-            .any(|n| n.ends_with(".part") || n == ".ctmpc.lock"),
+            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
         "{:?}",
         names(&out)
     );
@@ -371,7 +371,7 @@ fn a_kill_keeps_the_previous_results_and_the_next_run_cleans_up() {
     assert!(
         !names(&out)
             .iter()
-            .any(|n| n.ends_with(".part") || n == ".ctmpc.lock"),
+            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
         "{:?}",
         names(&out)
     );

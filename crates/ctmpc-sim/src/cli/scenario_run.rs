@@ -9,11 +9,11 @@ use ctmpc_model::Plant;
 use super::options::CommonOptions;
 use super::progress::{progress_bar, spinner};
 use crate::plot::{write_comparison, write_plots, PlotOptions};
-use crate::prepare::{obtain_metric, Prepared};
+use crate::prepare::{metric_diameter, obtain_metric, Prepared};
 use crate::report::{
     metric_report, run_report, MetricInfo, PlantInfo, ResultsFile, ScenarioResults,
 };
-use crate::run::files::{check_writable, write_run, write_text};
+use crate::run::files::{check_writable, outcome_prefix, write_run, write_text};
 use crate::run::Run;
 use crate::scenario::{ControllerKind, PlantRunner, Scenario};
 use crate::study::compare;
@@ -32,6 +32,9 @@ pub fn write_result<const N: usize, const M: usize, const P: usize>(
 ) -> Result<Vec<PathBuf>, SimError> {
     let o = &scenario.output;
     let prefix = scenario.run_prefix(result.kind);
+    // An interrupted run's plots go beside its `.interrupted` record, not over the
+    // previous complete run's.
+    let plot_prefix = outcome_prefix(&prefix, &result.run.outcome);
     // A streamed record is in its files already ([`RunResult::written`]).
     let mut files = match &result.written {
         Some(written) => written.clone(),
@@ -42,7 +45,7 @@ pub fn write_result<const N: usize, const M: usize, const P: usize>(
             &result.run,
             &PlotOptions {
                 dir: o.dir.clone(),
-                prefix,
+                prefix: plot_prefix,
                 svg: o.svg,
                 png: o.png,
                 beta,
@@ -118,6 +121,17 @@ impl PlantRunner for ScenarioRun<'_> {
         };
         let beta = metric.as_ref().map(|m| m.beta);
         prepared.metric = metric;
+        let band = scenario.controller.band;
+        if band > 0.0 {
+            if let Some(m) = &prepared.metric {
+                let diameter = metric_diameter(m, &plant.state_box())?;
+                if band > diameter {
+                    log::warn!(
+                        "controller.band = {band} exceeds the metric diameter {diameter:.4} of the state box: the band constrains nothing (every state is within it); give a band below {diameter:.4}"
+                    );
+                }
+            }
+        }
         let n = self.seeds.max(1);
         // `ccmpc_band` runs only where the scenario gives a band (else it is `ccmpc`).
         let kinds: Vec<ControllerKind> = self
@@ -157,11 +171,16 @@ impl PlantRunner for ScenarioRun<'_> {
         // `compare` draws every controller of a scenario into one overview.
         if !self.metric_optional && (o.svg || o.png) {
             let runs: Vec<&Run<N, M, P>> = firsts.iter().map(|f| &f.run).collect();
+            let interrupted = firsts.iter().any(|f| f.run.outcome.is_interrupted());
             write_comparison(
                 &runs,
                 &PlotOptions {
                     dir: o.dir.clone(),
-                    prefix: scenario.name.clone(),
+                    prefix: if interrupted {
+                        format!("{}.interrupted", scenario.name)
+                    } else {
+                        scenario.name.clone()
+                    },
                     svg: o.svg,
                     png: o.png,
                     beta,

@@ -139,21 +139,25 @@ pub fn write_comparison<const N: usize, const M: usize, const P: usize>(
     std::fs::create_dir_all(&opts.dir)
         .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let size = (opts.size.0, opts.size.1 * 2);
-    let mut written = Vec::new();
     let stem = format!("{}_compare", opts.prefix);
-    if opts.svg {
-        let path = opts.dir.join(format!("{stem}.svg"));
-        comparison_on(SVGBackend::new(&path, size).into_drawing_area(), runs)
-            .map_err(|m| plot_err(&path, m))?;
-        written.push(path);
+    write_figure(
+        &ComparisonFigure(runs),
+        &opts.dir,
+        &stem,
+        (opts.svg, opts.png),
+        size,
+    )
+}
+
+/// The runs of one scenario side by side, as a [`Figure`].
+struct ComparisonFigure<'a, 'b, const N: usize, const M: usize, const P: usize>(
+    &'a [&'b Run<N, M, P>],
+);
+
+impl<const N: usize, const M: usize, const P: usize> Figure for ComparisonFigure<'_, '_, N, M, P> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> Result<(), String> {
+        comparison_on(area, self.0)
     }
-    if opts.png {
-        let path = opts.dir.join(format!("{stem}.png"));
-        comparison_on(BitMapBackend::new(&path, size).into_drawing_area(), runs)
-            .map_err(|m| plot_err(&path, m))?;
-        written.push(path);
-    }
-    Ok(written)
 }
 
 pub(crate) fn comparison_on<DB: DrawingBackend, const N: usize, const M: usize, const P: usize>(

@@ -1,6 +1,6 @@
 //! The plots of one run.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -182,6 +182,11 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
     let bound = RGBColor(120, 120, 120);
     for (j, (l, h)) in run.input_lo.iter().zip(run.input_hi.iter()).enumerate() {
         for (v, first) in [(*l, true), (*h, false)] {
+            // A side left out of the axis range (|v| > BOX_SIDE_LIMIT, an "unbounded"
+            // input) is not drawn either: its pixel would overflow the backend's integers.
+            if !(v.abs() <= BOX_SIDE_LIMIT) {
+                continue;
+            }
             let s = chart
                 .draw_series(DashedLineSeries::new(
                     [(span.0, v), (span.1, v)],
@@ -467,35 +472,30 @@ pub fn write_plots<const N: usize, const M: usize, const P: usize>(
     let mut written = Vec::new();
     for (name, which, size) in jobs {
         let stem = format!("{}_{name}", opts.prefix);
-        if opts.svg {
-            let path = opts.dir.join(format!("{stem}.svg"));
-            draw_on(
-                SVGBackend::new(&path, size).into_drawing_area(),
+        written.extend(write_figure(
+            &RunFigure {
                 which,
                 run,
-                opts.beta,
-            )
-            .map_err(|message| plot_err(&path, message))?;
-            written.push(path);
-        }
-        if opts.png {
-            let path = opts.dir.join(format!("{stem}.png"));
-            draw_on(
-                BitMapBackend::new(&path, size).into_drawing_area(),
-                which,
-                run,
-                opts.beta,
-            )
-            .map_err(|message| plot_err(&path, message))?;
-            written.push(path);
-        }
+                beta: opts.beta,
+            },
+            &opts.dir,
+            &stem,
+            (opts.svg, opts.png),
+            size,
+        )?);
     }
     Ok(written)
 }
 
-pub(crate) fn plot_err(path: &Path, message: String) -> SimError {
-    SimError::Plot {
-        path: path.to_path_buf(),
-        message,
+/// One panel (or the overview) of a run, as a [`Figure`].
+struct RunFigure<'a, const N: usize, const M: usize, const P: usize> {
+    which: Which,
+    run: &'a Run<N, M, P>,
+    beta: Option<f64>,
+}
+
+impl<const N: usize, const M: usize, const P: usize> Figure for RunFigure<'_, N, M, P> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_on(area, self.which, self.run, self.beta)
     }
 }

@@ -1,12 +1,15 @@
 //! Fonts, colours, ranges and text styles of the plots.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
+use crate::run::own::Staged;
 use crate::run::Run;
+use crate::SimError;
 
 pub(crate) static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub(crate) static REGISTER: Once = Once::new();
@@ -132,4 +135,47 @@ pub(crate) fn time_span<const N: usize, const M: usize, const P: usize>(
 /// The `x` range of a chart over steps `x0..x1` (at least one step wide).
 pub(crate) fn step_range((x0, x1): (f64, f64)) -> std::ops::Range<f64> {
     x0..x1.max(x0 + 1.0)
+}
+
+/// A figure that can be drawn on any plotters backend (SVG and bitmap alike).
+pub(crate) trait Figure {
+    /// Draw the whole figure on `area` and present it.
+    ///
+    /// # Errors
+    /// The backend's message.
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Write `{dir}/{stem}.svg` and/or `{dir}/{stem}.png` of `figure` at `size`, each through
+/// a temporary file renamed into place when complete ([`Staged`]); returns the files.
+/// The one writer of every figure (run plots, comparisons, sweeps).
+///
+/// # Errors
+/// [`SimError::Io`], [`SimError::Plot`].
+pub(crate) fn write_figure(
+    figure: &impl Figure,
+    dir: &Path,
+    stem: &str,
+    (svg, png): (bool, bool),
+    size: (u32, u32),
+) -> Result<Vec<PathBuf>, SimError> {
+    let mut written = Vec::new();
+    for (ext, wanted) in [("svg", svg), ("png", png)] {
+        if !wanted {
+            continue;
+        }
+        let path = dir.join(format!("{stem}.{ext}"));
+        let staged = Staged::new(&path)?;
+        let drawn = if ext == "svg" {
+            figure.draw(SVGBackend::new(staged.part(), size).into_drawing_area())
+        } else {
+            figure.draw(BitMapBackend::new(staged.part(), size).into_drawing_area())
+        };
+        drawn.map_err(|message| SimError::Plot {
+            path: path.clone(),
+            message,
+        })?;
+        written.push(staged.commit()?);
+    }
+    Ok(written)
 }

@@ -136,20 +136,22 @@ pub fn write_sweep(sweep: &Sweep, opts: &PlotOptions) -> Result<Vec<PathBuf>, Si
         .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let size = (opts.size.0 * 2, opts.size.1);
     let stem = format!("{}_band_sweep", opts.prefix);
-    let mut written = Vec::new();
-    if opts.svg {
-        let path = opts.dir.join(format!("{stem}.svg"));
-        sweep_on(SVGBackend::new(&path, size).into_drawing_area(), sweep)
-            .map_err(|m| plot_err(&path, m))?;
-        written.push(path);
+    write_figure(
+        &SweepFigure(sweep),
+        &opts.dir,
+        &stem,
+        (opts.svg, opts.png),
+        size,
+    )
+}
+
+/// The band sweep as a [`Figure`].
+struct SweepFigure<'a>(&'a Sweep);
+
+impl Figure for SweepFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: DrawingArea<DB, Shift>) -> Result<(), String> {
+        sweep_on(area, self.0)
     }
-    if opts.png {
-        let path = opts.dir.join(format!("{stem}.png"));
-        sweep_on(BitMapBackend::new(&path, size).into_drawing_area(), sweep)
-            .map_err(|m| plot_err(&path, m))?;
-        written.push(path);
-    }
-    Ok(written)
 }
 
 pub(crate) fn sweep_on<DB: DrawingBackend>(

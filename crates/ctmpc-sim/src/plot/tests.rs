@@ -233,3 +233,16 @@ pub(crate) fn axis_ranges_ignore_unbounded_box_sides() {
     let (_, hi) = range_with_headroom([0.5, 1e300].into_iter(), 0.2);
     assert!(hi >= 1e300);
 }
+
+#[test]
+pub(crate) fn huge_input_bounds_are_drawn_without_overflow() {
+    // `u_max = 1e308` reached plotters' pixel arithmetic through the dashed bound lines
+    // and overflowed (a panic with overflow checks); every finite bound must plot.
+    for side in [1e12, 1e13, 1e300, 1e308, f64::MAX] {
+        let mut run = run_at(0..50);
+        run.input_lo = SVector::from([-side]);
+        run.input_hi = SVector::from([side]);
+        let texts = svgs(&run);
+        assert!(texts.iter().all(|t| t.contains("<svg")), "side {side}");
+    }
+}

@@ -6,9 +6,22 @@ use crate::scenario::ControllerKind;
 use crate::study::{Row, Stat};
 use crate::tally::FaultCounts;
 
-pub(crate) fn fmt_stat(s: Stat, runs: usize, digits: usize) -> String {
+/// `n/a` for a mean that is not a number, `diverged` for one (or a spread) that is
+/// infinite: the figures of a run whose plant diverged are not printed as numbers (the
+/// sum of a diverged cost is a 300-digit figure ± inf).
+pub(crate) fn not_a_figure(s: Stat) -> Option<String> {
     if s.mean.is_nan() {
-        return "n/a".into();
+        Some("n/a".into())
+    } else if !(s.mean.is_finite() && s.std.is_finite()) {
+        Some("diverged".into())
+    } else {
+        None
+    }
+}
+
+pub(crate) fn fmt_stat(s: Stat, runs: usize, digits: usize) -> String {
+    if let Some(t) = not_a_figure(s) {
+        return t;
     }
     if runs > 1 {
         format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std)
@@ -18,8 +31,8 @@ pub(crate) fn fmt_stat(s: Stat, runs: usize, digits: usize) -> String {
 }
 
 pub(crate) fn fmt_sci(s: Stat, runs: usize) -> String {
-    if s.mean.is_nan() {
-        return "n/a".into();
+    if let Some(t) = not_a_figure(s) {
+        return t;
     }
     if runs > 1 {
         format!("{:.1e} ± {:.1e}", s.mean, s.std)
@@ -45,8 +58,8 @@ pub(crate) fn stopped_note(r: &Row) -> String {
 }
 
 pub(crate) fn fmt_time(s: Stat, runs: usize) -> String {
-    if s.mean.is_nan() {
-        return "n/a".into();
+    if let Some(t) = not_a_figure(s) {
+        return t;
     }
     let us = |v: f64| v * 1e6;
     if runs > 1 {
@@ -112,8 +125,8 @@ pub fn markdown_table(rows: &[Row]) -> String {
 
 /// A cost with four significant digits (costs range from cents to 1e5).
 pub(crate) fn fmt_cost(s: Stat, runs: usize) -> String {
-    if s.mean.is_nan() {
-        return "n/a".into();
+    if let Some(t) = not_a_figure(s) {
+        return t;
     }
     let digits = |v: f64| {
         if v == 0.0 {
@@ -122,6 +135,9 @@ pub(crate) fn fmt_cost(s: Stat, runs: usize) -> String {
             (3 - v.abs().log10().floor() as i32).clamp(0, 8) as usize
         }
     };
+    if s.mean.abs() >= 1e9 {
+        return fmt_sci(s, runs);
+    }
     let d = digits(s.mean);
     if runs > 1 {
         format!("{:.*} ± {:.*}", d, s.mean, d, s.std)
@@ -357,4 +373,39 @@ pub fn findings(rows: &[Row]) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diverged_figures_are_words_not_numbers() {
+        let huge = Stat {
+            mean: 2.56e302,
+            std: f64::INFINITY,
+        };
+        assert_eq!(fmt_cost(huge, 100), "diverged");
+        assert_eq!(fmt_stat(huge, 100, 3), "diverged");
+        let inf = Stat {
+            mean: f64::INFINITY,
+            std: f64::NAN,
+        };
+        assert_eq!(fmt_cost(inf, 1), "diverged");
+        let nan = Stat {
+            mean: f64::NAN,
+            std: 0.0,
+        };
+        assert_eq!(fmt_cost(nan, 3), "n/a");
+        let big = Stat {
+            mean: 3.0e12,
+            std: 1.0e11,
+        };
+        assert_eq!(fmt_cost(big, 2), "3.0e12 ± 1.0e11");
+        let fine = Stat {
+            mean: 4.5171,
+            std: 0.01,
+        };
+        assert_eq!(fmt_cost(fine, 2), "4.517 ± 0.010");
+    }
 }

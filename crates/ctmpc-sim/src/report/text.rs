@@ -123,6 +123,13 @@ pub fn run_report<const N: usize, const M: usize, const P: usize>(
             ctmpc_model::ForecastModel::HoldLast => "hold the measurement nu_k",
         }
     );
+    if s.deadline_hits > 0 {
+        let _ = writeln!(
+            out,
+            "  DEADLINE hit at {} of {} steps (controller.deadline_us / time_budget): those steps depend on the machine's load",
+            s.deadline_hits, s.steps
+        );
+    }
     if s.degraded_steps > 0 {
         let _ = writeln!(
             out,

@@ -7,7 +7,7 @@
 //!   is refused with a message naming the owner ([`SimError::Locked`]) or, with `wait`,
 //!   waits for it. A lock whose owner is dead (killed, crashed) is recognised as stale,
 //!   removed together with the owner's temporary files, and reported.
-//! - [`Staged`]: a file is written to `{dir}/.{name}.ctmpc-{pid}.part` and renamed to
+//! - [`Staged`]: a file is written to `{dir}/.ctmpc-{pid}.part.{name}` and renamed to
 //!   `{dir}/{name}` by [`Staged::commit`] (rename within one folder is atomic on POSIX
 //!   file systems), so a reader never sees a half-written result and the previous
 //!   complete result stays in place until the new one is whole. Temporary files of a run
@@ -29,9 +29,10 @@ use crate::SimError;
 /// The lock file's name inside an output folder.
 pub const LOCK_NAME: &str = ".ctmpc.lock";
 
-/// The marker of a temporary file of this program: `.{name}.ctmpc-{pid}.part`.
+/// A temporary file of this program is `.ctmpc-{pid}.part.{name}`: the final name last,
+/// so its extension stays the extension (plotters picks the bitmap format by it).
 const PART_MARK: &str = ".ctmpc-";
-const PART_SUFFIX: &str = ".part";
+const PART_SUFFIX: &str = ".part.";
 
 /// Files this process is writing (temporary names) and the locks it holds: removed by a
 /// second interrupt before the process exits.
@@ -236,10 +237,10 @@ impl Drop for FolderLock {
     }
 }
 
-/// Remove the temporary files (`.{name}.ctmpc-{pid}.part`) that process `pid` left in
+/// Remove the temporary files (`.ctmpc-{pid}.part.{name}`) that process `pid` left in
 /// `dir`; returns how many.
 fn remove_parts_of(dir: &Path, pid: u32) -> usize {
-    let tail = format!("{PART_MARK}{pid}{PART_SUFFIX}");
+    let head = format!("{PART_MARK}{pid}{PART_SUFFIX}");
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
@@ -247,8 +248,7 @@ fn remove_parts_of(dir: &Path, pid: u32) -> usize {
     for e in entries.flatten() {
         let name = e.file_name();
         let name = name.to_string_lossy();
-        if name.starts_with('.') && name.ends_with(&tail) && std::fs::remove_file(e.path()).is_ok()
-        {
+        if name.starts_with(&head) && std::fs::remove_file(e.path()).is_ok() {
             n += 1;
         }
     }
@@ -262,7 +262,7 @@ pub fn part_path(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     path.with_file_name(format!(
-        ".{name}{PART_MARK}{}{PART_SUFFIX}",
+        "{PART_MARK}{}{PART_SUFFIX}{name}",
         std::process::id()
     ))
 }
@@ -520,7 +520,7 @@ mod tests {
         };
         if Path::new("/proc/self/stat").exists() {
             std::fs::write(d.join(LOCK_NAME), dead.text()).unwrap();
-            let part = d.join(format!(".a.csv{PART_MARK}{}{PART_SUFFIX}", dead.pid));
+            let part = d.join(format!("{PART_MARK}{}{PART_SUFFIX}a.csv", dead.pid));
             std::fs::write(&part, b"half").unwrap();
             let lock = FolderLock::acquire(&d, false).unwrap();
             assert!(!part.exists(), "the dead run's part file is removed");

@@ -78,6 +78,7 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Outcome {
     /// All `T` steps ran.
     Completed,

@@ -208,10 +208,16 @@ pub struct ControllerSection {
     /// The NLP's iteration cap per step (default 25); [`MpcSettings::max_iterations`].
     #[serde(default = "defaults::max_iterations")]
     pub max_iterations: usize,
-    /// Wall-clock budget of one MPC step in seconds (default 0.05 s); past it the step
-    /// falls back to the contracting feedback. [`MpcSettings::time_budget`].
+    /// Opt-in wall-clock deadline of one MPC step in seconds (default: none, so that a
+    /// run's record does not depend on the machine's load); past it the step returns the
+    /// best verified plan or falls back to the contracting feedback, and the summary
+    /// counts the step (`deadline_hits`). [`MpcSettings::time_budget`].
     #[serde(default = "defaults::time_budget")]
     pub time_budget: Option<f64>,
+    /// The same deadline in microseconds (real-time use); give `deadline_us` or
+    /// `time_budget`, not both.
+    #[serde(default)]
+    pub deadline_us: Option<f64>,
     /// The on-reference floor of `E_0` (default `1e-8`); [`MpcSettings::e0_floor`].
     #[serde(default = "defaults::e0_floor")]
     pub e0_floor: f64,
@@ -297,7 +303,9 @@ impl ControllerSection {
             },
             kkt_tolerance: self.tolerance,
             max_iterations: self.max_iterations,
-            time_budget: self.time_budget,
+            time_budget: self
+                .deadline_us
+                .map_or(self.time_budget, |us| Some(us * 1e-6)),
             e0_floor: self.e0_floor,
             verify: self.verify,
             band: if kind == ControllerKind::CcmpcBand {

@@ -137,6 +137,37 @@ impl Scenario {
                 MpcError::Geodesic(_) => SimError::invalid("controller.geodesic", e.to_string()),
                 other => SimError::invalid("controller", other.to_string()),
             })?;
+        let c = &self.controller;
+        if !(c.band.is_finite() && c.band >= 0.0) {
+            return Err(SimError::invalid(
+                "controller.band",
+                format!(
+                    "= {} must be a finite Riemannian radius >= 0 (0: the paper's CCMPC)",
+                    c.band
+                ),
+            ));
+        }
+        if c.has_band() && c.kind != ControllerKind::CcmpcBand {
+            log::warn!(
+                "controller.{} applies to kind = \"ccmpc_band\" only: kind = \"{}\" runs without it (compare and sweep use it for their ccmpc_band runs)",
+                if c.band_fraction.is_some() { "band_fraction" } else { "band" },
+                c.kind.as_str()
+            );
+        }
+        if let Some(us) = c.deadline_us {
+            if c.time_budget.is_some() {
+                return Err(SimError::invalid(
+                    "controller.deadline_us",
+                    "and controller.time_budget are both given; give the deadline once (deadline_us in microseconds or time_budget in seconds)",
+                ));
+            }
+            if !(us.is_finite() && us > 0.0) {
+                return Err(SimError::invalid(
+                    "controller.deadline_us",
+                    format!("= {us} must be a positive number of microseconds (leave it out for no deadline)"),
+                ));
+            }
+        }
         if let Some(f) = self.controller.band_fraction {
             if self.controller.band != 0.0 {
                 return Err(SimError::invalid(

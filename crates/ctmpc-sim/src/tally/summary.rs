@@ -1,6 +1,6 @@
 //! What a run amounts to: the comparison-table columns and the checks of the theory.
 
-use ctmpc_mpc::{Fault, Faults};
+use ctmpc_mpc::{Fault, Faults, Status};
 use serde::{Deserialize, Serialize};
 
 use super::times::StepTimes;
@@ -66,6 +66,15 @@ pub struct Summary {
     /// Steps whose applied input lies outside the input box `U`.
     #[serde(default)]
     pub inputs_outside_box: usize,
+    /// Steps that hit the opt-in wall-clock deadline (`controller.deadline_us` /
+    /// `time_budget`; status `time_budget`): their result depends on the machine's load.
+    /// Absent from the JSON when 0 (always, without a deadline).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub deadline_hits: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// How many steps of a run had each [`Fault`].
@@ -172,6 +181,7 @@ pub struct SummaryBuilder {
     degraded: usize,
     faults: FaultCounts,
     nonfinite: usize,
+    deadline_hits: usize,
 }
 
 impl SummaryBuilder {
@@ -205,6 +215,7 @@ impl SummaryBuilder {
                 .max(r.contraction_residual),
         );
         self.degraded += usize::from(!r.faults.is_empty());
+        self.deadline_hits += usize::from(r.status == Status::TimeBudget);
         self.faults.add(r.faults);
         self.nonfinite += r
             .input
@@ -249,6 +260,7 @@ impl SummaryBuilder {
             nonfinite_values: self.nonfinite
                 + end.final_state.iter().filter(|v| !v.is_finite()).count(),
             inputs_outside_box: self.inputs_outside,
+            deadline_hits: self.deadline_hits,
         }
     }
 }

@@ -174,6 +174,10 @@ pub(crate) fn batch_summary<const N: usize, const M: usize, const P: usize>(
             .map(|r| r.contraction_residual)
             .fold(f64::NAN, f64::max),
         degraded_steps: s.iter().filter(|r| !r.faults.is_empty()).count(),
+        deadline_hits: s
+            .iter()
+            .filter(|r| r.status == ctmpc_mpc::Status::TimeBudget)
+            .count(),
         nonfinite_values: s
             .iter()
             .map(|r| {
@@ -222,7 +226,11 @@ pub(crate) fn record(
         error_norm: e,
         state_in_box: flags & 1 == 0,
         input_in_box: flags & 2 == 0,
-        status: Status::Solved,
+        status: if flags & 32 != 0 {
+            Status::TimeBudget
+        } else {
+            Status::Solved
+        },
         applied: Applied::Optimal,
         fallback: flags & 4 != 0,
         faults,
@@ -296,7 +304,7 @@ proptest! {
     #[test]
     fn builders_equal_the_batch_computations(
         steps in prop::collection::vec(
-            (value(), value(), 0u8..3, prop_oneof![1e-6..1e-3f64, Just(f64::NAN)], 0u8..32),
+            (value(), value(), 0u8..3, prop_oneof![1e-6..1e-3f64, Just(f64::NAN)], 0u8..64),
             0..60,
         ),
         completed in any::<bool>(),
