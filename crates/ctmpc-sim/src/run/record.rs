@@ -78,6 +78,7 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Outcome {
     /// All `T` steps ran.
     Completed,
@@ -89,6 +90,19 @@ pub enum Outcome {
         /// Why.
         message: String,
     },
+    /// An interrupt (SIGINT, SIGTERM, SIGHUP; [`crate::run::own::Interrupt`]) stopped the
+    /// run at the boundary of `step`: steps `0..step` ran and are recorded.
+    Interrupted {
+        /// The first step that did not run.
+        step: usize,
+    },
+}
+
+impl Outcome {
+    /// Whether an interrupt ended the run.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, Outcome::Interrupted { .. })
+    }
 }
 
 /// The record of a closed-loop run.
