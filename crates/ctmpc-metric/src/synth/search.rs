@@ -80,7 +80,7 @@ pub fn synthesize_max_beta<const N: usize, const M: usize, const P: usize, Pl: P
 /// - [`MetricError::NothingProven`] when no `beta` down to `beta_min` proves (or none is
 ///   usable);
 /// - [`MetricError::Diagnosed`] when a fixed `beta` does not prove with any candidate;
-/// - the errors of [`synthesize`] other than infeasible, not certified, not proven (a plant
+/// - the errors of [`synthesize`](crate::synthesize) other than infeasible, not certified, not proven (a plant
 ///   that is not finite, a solver failure), at once.
 pub fn synthesize_search<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>>(
     plant: &Pl,

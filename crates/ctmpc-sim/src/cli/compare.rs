@@ -16,7 +16,7 @@ use crate::SimError;
 /// there, headed by `opts.command` (the command that regenerates it).
 ///
 /// # Errors
-/// As [`simulate_command`].
+/// As [`simulate_command`](crate::cli::simulate_command).
 pub fn compare_command(
     scenarios: &[Scenario],
     kinds: &[ControllerKind],

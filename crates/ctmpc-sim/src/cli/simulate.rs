@@ -14,7 +14,7 @@ use crate::SimError;
 /// written for the scenario's own seed.
 ///
 /// # Errors
-/// As [`obtain_metric`], [`Prepared::run`], [`write_result`].
+/// As [`obtain_metric`](crate::prepare::obtain_metric), [`Prepared::run`](crate::prepare::Prepared::run), [`write_result`](crate::cli::write_result).
 pub fn simulate_command(
     scenario: &Scenario,
     kind: Option<ControllerKind>,

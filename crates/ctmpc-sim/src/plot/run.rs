@@ -184,7 +184,7 @@ pub fn draw_input<DB: DrawingBackend, const N: usize, const M: usize, const P: u
         for (v, first) in [(*l, true), (*h, false)] {
             // A side left out of the axis range (|v| > BOX_SIDE_LIMIT, an "unbounded"
             // input) is not drawn either: its pixel would overflow the backend's integers.
-            if !(v.abs() <= BOX_SIDE_LIMIT) {
+            if v.is_nan() || v.abs() > BOX_SIDE_LIMIT {
                 continue;
             }
             let s = chart

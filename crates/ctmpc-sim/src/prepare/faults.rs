@@ -75,7 +75,7 @@ pub struct Injection<const N: usize, const P: usize> {
     /// Probability that a step's forecast is lost.
     pub forecast_dropout: f64,
     /// Whether the simulated plant differs from the controllers' model (every step is
-    /// flagged [`Fault::Mismatch`]).
+    /// flagged [`Fault::Mismatch`](ctmpc_mpc::Fault::Mismatch)).
     pub model_mismatch: bool,
     /// The seed of the fault draws.
     pub seed: u64,

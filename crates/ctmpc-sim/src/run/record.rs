@@ -57,7 +57,7 @@ pub struct StepRecord<const N: usize, const M: usize, const P: usize> {
     /// Whether `u_k` was a fallback input (`applied == Applied::Fallback`).
     pub fallback: bool,
     /// What departed from the theory's assumptions at this step (empty on the normal
-    /// path; see [`Fault`]).
+    /// path; see [`Fault`](ctmpc_mpc::Fault)).
     pub faults: Faults,
     /// Solver iterations.
     pub iterations: usize,
@@ -221,8 +221,8 @@ impl<const N: usize, const M: usize, const P: usize> Run<N, M, P> {
     }
 }
 
-/// The parts of a run's record known before its first step (a [`RecordSink`]'s
-/// [`RecordSink::begin`]).
+/// The parts of a run's record known before its first step (a [`RecordSink`](crate::run::RecordSink)'s
+/// [`RecordSink::begin`](crate::run::RecordSink::begin)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunHeader<const N: usize, const M: usize> {
     /// The scenario's name.
@@ -250,7 +250,7 @@ pub struct RunHeader<const N: usize, const M: usize> {
     pub state_labels: Vec<String>,
 }
 
-/// The parts of a run's record known after its last step ([`RecordSink::end`]).
+/// The parts of a run's record known after its last step ([`RecordSink::end`](crate::run::RecordSink::end)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunEnd<const N: usize> {
     /// The steps that ran (`T` for a completed run).

@@ -5,9 +5,9 @@ use nalgebra::SVector;
 use super::record::{Run, RunEnd, RunHeader, StepRecord};
 use crate::SimError;
 
-/// Where the record of a run goes, step by step ([`simulate_into`]).
+/// Where the record of a run goes, step by step ([`simulate_into`](crate::run::simulate_into)).
 ///
-/// [`simulate`] collects the record into a [`Run`] ([`Collect`]); a sink that writes each
+/// [`simulate`](crate::run::simulate) collects the record into a [`Run`] ([`Collect`]); a sink that writes each
 /// step to disk and keeps only running figures ([`crate::stream::StreamSink`]) runs in
 /// memory that does not grow with `T`; [`Discard`] keeps nothing (a Monte Carlo run whose
 /// figures are tallied on the way, [`crate::Prepared::run_into`]).
@@ -61,7 +61,7 @@ impl<const N: usize, const M: usize, const P: usize> RecordSink<N, M, P> for Dis
     }
 }
 
-/// The sink of [`simulate`]: the whole record in memory, allocated at [`RecordSink::begin`]
+/// The sink of [`simulate`](crate::run::simulate): the whole record in memory, allocated at [`RecordSink::begin`]
 /// for `T` steps (so the loop does not allocate).
 #[derive(Debug, Clone)]
 pub struct Collect<const N: usize, const M: usize, const P: usize> {

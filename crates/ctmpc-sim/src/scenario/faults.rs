@@ -374,7 +374,7 @@ pub struct ForecastFaults {
     #[serde(default)]
     pub bias: Vec<f64>,
     /// The probability that a step's forecast is lost: the controller then gets the
-    /// measurement held over the horizon (flagged [`Fault::Forecast`]), in `[0, 1]`.
+    /// measurement held over the horizon (flagged [`Fault::Forecast`](ctmpc_mpc::Fault::Forecast)), in `[0, 1]`.
     #[serde(default)]
     pub dropout: f64,
 }

@@ -184,15 +184,6 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Check every value that parsed but may not work: positive `steps` and `horizon`,
-    /// `beta` in `(0, 1]`, dimensions of the states and of the signal lists, plant
-    /// parameters, the true plant of `[faults.plant]` ([`crate::scenario::true_plant`]),
-    /// exactly one of `signal`/`csv` per channel, finite noise levels.
-    /// Recorded series are read and checked for length in [`Scenario::realise`].
-    ///
-    /// # Errors
-    /// [`SimError::Invalid`] or [`SimError::Dimension`] naming the key,
-
     /// The Lotka-Volterra plant of a `plant.kind = "lotka_volterra"` scenario, with its
     /// parameters checked.
     ///

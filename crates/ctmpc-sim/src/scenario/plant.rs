@@ -10,11 +10,11 @@ use crate::SimError;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PlantKind {
-    /// The paper's Lotka-Volterra model ([`LotkaVolterra`]).
+    /// The paper's Lotka-Volterra model ([`LotkaVolterra`](ctmpc_model::LotkaVolterra)).
     LotkaVolterra,
-    /// The non-isothermal CSTR ([`Cstr`]).
+    /// The non-isothermal CSTR ([`Cstr`](ctmpc_model::Cstr)).
     Cstr,
-    /// The quadruple-tank process ([`QuadrupleTank`], 4 states, 2 inputs).
+    /// The quadruple-tank process ([`QuadrupleTank`](ctmpc_model::QuadrupleTank), 4 states, 2 inputs).
     QuadrupleTank,
 }
 

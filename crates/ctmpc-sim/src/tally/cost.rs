@@ -11,7 +11,7 @@ impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
 where
     Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
 {
-    /// The scenario's realised cost of a run (see [`Summary::cost`]): for an economic cost
+    /// The scenario's realised cost of a run (see [`Summary::cost`](crate::tally::Summary::cost)): for an economic cost
     /// `sum_k price_k (c^T u_k + d^T x_k + e)` at the actual prices, otherwise
     /// `sum_k l(x_k, u_k)` with the reference `x*_k` and the feedforward `u*_k` under the
     /// actual `nu_k` (what the controller's `u*_0` is at that step). The record is
@@ -88,7 +88,7 @@ where
         self.total += self.prepared.cost.eval(&x, &u, &stage);
     }
 
-    /// The cost, once the run has ended (`final_reference`: [`RunEnd::final_reference`]).
+    /// The cost, once the run has ended (`final_reference`: [`RunEnd::final_reference`](crate::run::RunEnd::final_reference)).
     pub fn finish(mut self, final_reference: &SVector<f64, N>) -> f64 {
         self.settle(final_reference);
         self.total + 0.0

@@ -42,7 +42,7 @@ where
     }
 
     /// [`Prepared::run`] with the record streamed to the files of `[output]` during the
-    /// run ([`StreamSink`], prefix [`Scenario::run_prefix`]): the result's `run` holds the
+    /// run ([`StreamSink`], prefix [`Scenario::run_prefix`](crate::scenario::Scenario::run_prefix)): the result's `run` holds the
     /// steps kept for the plots and [`RunResult::written`] names the files.
     ///
     /// # Errors

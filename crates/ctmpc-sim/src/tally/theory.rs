@@ -48,7 +48,7 @@ pub struct TheoryCheck {
     /// or 1: nothing was checked). With faults, only the steps that follow a chain of
     /// fault-free steps are checked, against the chain's first value.
     pub checked_steps: usize,
-    /// Steps with a fault that breaks the theory's assumptions ([`Fault::breaks_theory`]):
+    /// Steps with a fault that breaks the theory's assumptions ([`Fault::breaks_theory`](ctmpc_mpc::Fault::breaks_theory)):
     /// the bounds are not checked at the step after each, and the L2 ratio leaves them
     /// out.
     #[serde(default)]
@@ -255,7 +255,7 @@ pub(crate) struct Chain {
 /// replays a record through it), in memory that does not grow with the run.
 ///
 /// The values `|x_m - x*_m|` and `d_m` at `m >= 1` are checked when step `m - 1` had no
-/// theory-breaking fault ([`Fault::breaks_theory`]), against the first value of the chain
+/// theory-breaking fault ([`Fault::breaks_theory`](ctmpc_mpc::Fault::breaks_theory)), against the first value of the chain
 /// of fault-free steps that step belongs to; a faulty step ends its chain and the next
 /// fault-free step starts a new one.
 #[derive(Debug, Clone)]

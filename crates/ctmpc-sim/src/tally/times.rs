@@ -81,7 +81,7 @@ impl StepTimes {
     }
 
     /// The `q`-quantile (`0 <= q <= 1`) by linear interpolation between order
-    /// statistics, as [`quantile`]; `NaN` without times. Exact while at most
+    /// statistics, as [`quantile`](crate::tally::quantile); `NaN` without times. Exact while at most
     /// [`StepTimes::EXACT`] times were added; otherwise from the bins' centres, kept
     /// within the least and the largest time.
     pub fn quantile(&self, q: f64) -> f64 {
