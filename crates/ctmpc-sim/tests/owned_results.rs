@@ -211,6 +211,18 @@ fn a_second_run_into_a_busy_folder_is_refused_or_waits_and_both_results_are_whol
     );
 }
 
+/// A complete 50-step run of `scenario` (its previous results for the tests that follow).
+fn short_run(metric: &Path, scenario: &Path) -> std::process::Output {
+    let o = ctmpc()
+        .args(["simulate", "-q", "--steps", "50", "--metric"])
+        .arg(metric)
+        .arg(scenario)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
 /// Send `signal` (`-INT`, `-KILL`) to a process through the system's `kill`.
 fn kill(pid: u32, signal: &str) {
     let ok = Command::new("kill")
@@ -250,17 +262,7 @@ fn an_interrupt_writes_the_steps_run_so_far_marked_and_keeps_the_previous_result
     let metric = lv_metric(&dir);
     let out = dir.join("out");
     let scenario = lv_offset_in(&dir, &out, "");
-    let done = ctmpc()
-        .args(["simulate", "-q", "--steps", "50", "--metric"])
-        .arg(&metric)
-        .arg(&scenario)
-        .output()
-        .unwrap();
-    assert!(
-        done.status.success(),
-        "{}",
-        String::from_utf8_lossy(&done.stderr)
-    );
+    short_run(&metric, &scenario);
     let before_csv = std::fs::read(out.join("lotka_volterra_offset_ccmpc.csv")).unwrap();
     let before_summary = std::fs::read(out.join("summary.json")).unwrap();
 
@@ -336,13 +338,7 @@ fn a_kill_keeps_the_previous_results_and_the_next_run_cleans_up() {
     let metric = lv_metric(&dir);
     let out = dir.join("out");
     let scenario = lv_offset_in(&dir, &out, "");
-    let done = ctmpc()
-        .args(["simulate", "-q", "--steps", "50", "--metric"])
-        .arg(&metric)
-        .arg(&scenario)
-        .output()
-        .unwrap();
-    assert!(done.status.success());
+    short_run(&metric, &scenario);
     let before = std::fs::read(out.join("lotka_volterra_offset_ccmpc.csv")).unwrap();
     let mut child = start_long_run(&metric, &scenario, &out);
     kill(child.id(), "-KILL");
@@ -355,17 +351,7 @@ fn a_kill_keeps_the_previous_results_and_the_next_run_cleans_up() {
         out.join(".ctmpc.lock").exists(),
         "the killed run's lock stays behind"
     );
-    let again = ctmpc()
-        .args(["simulate", "-q", "--steps", "50", "--metric"])
-        .arg(&metric)
-        .arg(&scenario)
-        .output()
-        .unwrap();
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
+    let again = short_run(&metric, &scenario);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(err.contains("no longer running"), "{err}");
     assert!(
