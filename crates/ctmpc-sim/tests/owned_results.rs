@@ -68,6 +68,17 @@ fn names(dir: &Path) -> Vec<String> {
     v
 }
 
+/// No temporary file (`.ctmpc-{pid}.part.*`) and no lock left in `out`.
+fn assert_nothing_left(out: &Path) {
+    let left = names(out);
+    assert!(
+        !left
+            .iter()
+            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
+        "{left:?}"
+    );
+}
+
 /// A CSV without its `step_time_s` column (the one column that may differ between runs).
 fn without_step_time(csv: &str) -> Vec<Vec<String>> {
     let mut lines = csv.lines();
@@ -202,13 +213,7 @@ fn a_second_run_into_a_busy_folder_is_refused_or_waits_and_both_results_are_whol
     serde_json::from_str::<serde_json::Value>(&json).unwrap();
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
     serde_json::from_str::<serde_json::Value>(&summary).unwrap();
-    assert!(
-        !names(&out)
-            .iter()
-            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
-        "{:?}",
-        names(&out)
-    );
+    assert_nothing_left(&out);
 }
 
 /// A complete 50-step run of `scenario` (its previous results for the tests that follow).
@@ -323,13 +328,7 @@ fn an_interrupt_writes_the_steps_run_so_far_marked_and_keeps_the_previous_result
     )
     .unwrap();
     assert_eq!(summary["outcome"], "interrupted", "{summary}");
-    assert!(
-        !names(&out)
-            .iter()
-            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
-        "{:?}",
-        names(&out)
-    );
+    assert_nothing_left(&out);
 }
 
 #[test]
@@ -354,11 +353,5 @@ fn a_kill_keeps_the_previous_results_and_the_next_run_cleans_up() {
     let again = short_run(&metric, &scenario);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(err.contains("no longer running"), "{err}");
-    assert!(
-        !names(&out)
-            .iter()
-            .any(|n| n.contains(".part.") || n == ".ctmpc.lock"),
-        "{:?}",
-        names(&out)
-    );
+    assert_nothing_left(&out);
 }

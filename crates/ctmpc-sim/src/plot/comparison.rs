@@ -135,9 +135,6 @@ pub fn write_comparison<const N: usize, const M: usize, const P: usize>(
     runs: &[&Run<N, M, P>],
     opts: &PlotOptions,
 ) -> Result<Vec<PathBuf>, SimError> {
-    register_fonts();
-    std::fs::create_dir_all(&opts.dir)
-        .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let size = (opts.size.0, opts.size.1 * 2);
     let stem = format!("{}_compare", opts.prefix);
     write_figure(

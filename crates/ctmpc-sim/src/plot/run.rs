@@ -450,9 +450,6 @@ pub fn write_plots<const N: usize, const M: usize, const P: usize>(
     run: &Run<N, M, P>,
     opts: &PlotOptions,
 ) -> Result<Vec<PathBuf>, SimError> {
-    register_fonts();
-    std::fs::create_dir_all(&opts.dir)
-        .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let (w, h) = opts.size;
     let jobs = [
         ("states", Which::States, (w, h * N as u32 * 3 / 5 + h / 5)),

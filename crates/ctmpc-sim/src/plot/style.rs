@@ -147,8 +147,9 @@ pub(crate) trait Figure {
 }
 
 /// Write `{dir}/{stem}.svg` and/or `{dir}/{stem}.png` of `figure` at `size`, each through
-/// a temporary file renamed into place when complete ([`Staged`]); returns the files.
-/// The one writer of every figure (run plots, comparisons, sweeps).
+/// a temporary file renamed into place when complete ([`Staged`], which creates the
+/// folder); returns the files. The one writer of every figure (run plots, comparisons,
+/// sweeps); it registers the fonts.
 ///
 /// # Errors
 /// [`SimError::Io`], [`SimError::Plot`].
@@ -159,6 +160,7 @@ pub(crate) fn write_figure(
     (svg, png): (bool, bool),
     size: (u32, u32),
 ) -> Result<Vec<PathBuf>, SimError> {
+    register_fonts();
     let mut written = Vec::new();
     for (ext, wanted) in [("svg", svg), ("png", png)] {
         if !wanted {

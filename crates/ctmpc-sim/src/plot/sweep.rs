@@ -131,9 +131,6 @@ pub fn draw_sweep<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, sweep: &Swe
 /// # Errors
 /// [`SimError::Io`], [`SimError::Plot`].
 pub fn write_sweep(sweep: &Sweep, opts: &PlotOptions) -> Result<Vec<PathBuf>, SimError> {
-    register_fonts();
-    std::fs::create_dir_all(&opts.dir)
-        .map_err(|e| SimError::io("create directory", &opts.dir, e))?;
     let size = (opts.size.0 * 2, opts.size.1);
     let stem = format!("{}_band_sweep", opts.prefix);
     write_figure(

@@ -32,26 +32,6 @@ pub struct ResultsFile {
     pub interrupted_at: Option<usize>,
 }
 
-impl ResultsFile {
-    /// The step at which the first interrupted run stopped, if an interrupt stopped one.
-    pub fn first_interrupt(&self) -> Option<usize> {
-        self.scenarios
-            .iter()
-            .flat_map(|s| s.rows.iter())
-            .flat_map(|r| r.values.iter())
-            .find_map(|v| match v.outcome {
-                crate::run::Outcome::Interrupted { step } => Some(step),
-                _ => None,
-            })
-    }
-
-    /// Mark the file interrupted when a run was ([`ResultsFile::first_interrupt`]).
-    pub fn mark_interrupts(&mut self) {
-        self.interrupted_at = self.first_interrupt();
-        self.outcome = self.interrupted_at.map(|_| "interrupted".to_string());
-    }
-}
-
 /// The results of one scenario: its plant, its metric and one row per controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioResults {
@@ -152,6 +132,24 @@ impl MetricInfo {
 }
 
 impl ResultsFile {
+    /// The step at which the first interrupted run stopped, if an interrupt stopped one.
+    pub fn first_interrupt(&self) -> Option<usize> {
+        self.scenarios
+            .iter()
+            .flat_map(|s| s.rows.iter())
+            .flat_map(|r| r.values.iter())
+            .find_map(|v| match v.outcome {
+                crate::run::Outcome::Interrupted { step } => Some(step),
+                _ => None,
+            })
+    }
+
+    /// Mark the file interrupted when a run was ([`ResultsFile::first_interrupt`]).
+    pub fn mark_interrupts(&mut self) {
+        self.interrupted_at = self.first_interrupt();
+        self.outcome = self.interrupted_at.map(|_| "interrupted".to_string());
+    }
+
     /// All rows, scenario after scenario.
     pub fn rows(&self) -> Vec<Row> {
         self.scenarios
