@@ -82,9 +82,37 @@ impl Signal {
     ///
     /// # Errors
     /// [`ModelError::TooShort`] when a recorded series (also one inside a sum) ends
-    /// before `k`; [`ModelError::InvalidSignal`] when the parts of a sum add up beyond
-    /// the range of `f64` (finite parts of `1e308` each).
+    /// before `k`; [`ModelError::InvalidSignal`] when the value is not a finite number:
+    /// the parts of a sum add up beyond the range of `f64` (finite parts of `1e308`
+    /// each), or finite parameters give an infinite or undefined value at step `k`
+    /// (`frequency = -1e308`: `frequency * k` overflows and its sine is undefined; a ramp
+    /// whose `slope * (k - start)` overflows).
     pub fn value(&self, k: usize) -> Result<f64, ModelError> {
+        let v = self.raw_value(k)?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(ModelError::InvalidSignal {
+                path: String::new(),
+                reason: format!(
+                    "is {v} at step {k} (its parameters are finite but the value leaves the range of a number); use smaller parameters (a frequency, slope or amplitude of a size the run can reach)"
+                ),
+            })
+        }
+    }
+
+    /// The first step `k < len` at which [`Signal::value`] fails, with its error: a
+    /// signal checked over a run before the run (`Ok(())`: defined and finite at every
+    /// step `0..len`).
+    ///
+    /// # Errors
+    /// As [`Signal::value`], for the first such step.
+    pub fn check_over(&self, len: usize) -> Result<(), ModelError> {
+        (0..len).try_for_each(|k| self.value(k).map(|_| ()))
+    }
+
+    /// [`Signal::value`] without the finiteness check of the result.
+    fn raw_value(&self, k: usize) -> Result<f64, ModelError> {
         let kf = k as f64;
         Ok(match self {
             Signal::Zero => 0.0,

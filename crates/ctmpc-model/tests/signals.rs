@@ -253,3 +253,36 @@ fn sums_read_from_text_and_refuse_unknown_keys() {
         serde_json::from_str::<Signal>(r#"{ "kind": "sum", "parts": [], "part": 1 }"#).unwrap_err();
     assert!(e.to_string().contains("unknown field `part`"), "{e}");
 }
+
+#[test]
+fn a_value_that_is_not_finite_is_an_error_naming_the_step() {
+    // Finite parameters, valid signal: sin(-1e308 k) is defined at k = 0 and 1 only
+    // (-1e308 * 2 overflows to -inf, whose sine is NaN).
+    let s = Signal::Sine {
+        amplitude: 1.0,
+        frequency: -1e308,
+        phase: 0.0,
+        offset: 0.0,
+    };
+    s.validate().unwrap();
+    assert!(s.value(1).unwrap().is_finite());
+    let e = s.value(2).unwrap_err().to_string();
+    assert!(e.contains("NaN at step 2"), "{e}");
+    assert!(s.check_over(2).is_ok());
+    let e = s.check_over(3).unwrap_err().to_string();
+    assert!(e.contains("step 2"), "{e}");
+    // A ramp whose slope * (k - start) overflows.
+    let r = Signal::Ramp {
+        start: 0,
+        initial: 0.0,
+        slope: 1e308,
+    };
+    assert!(r.value(1).is_ok());
+    assert!(r
+        .value(2)
+        .unwrap_err()
+        .to_string()
+        .contains("inf at step 2"));
+    // Signals that stay finite pass over any length.
+    assert!(Signal::Constant { value: 1e308 }.check_over(10_000).is_ok());
+}

@@ -65,12 +65,15 @@ pub enum SimError {
         reason: String,
     },
     /// A recorded series or a forecast is shorter than the run needs.
-    #[error("{what} holds {got} values but the run needs {needed} (T + N = steps + horizon); supply a longer series or reduce `steps` or `controller.horizon`")]
+    #[error("{what} holds {got} values but the run needs {needed} ({formula}); supply a longer series or reduce `steps` or `controller.horizon`")]
     TooShort {
         /// Which series.
         what: String,
         /// The number of values needed.
         needed: usize,
+        /// How `needed` follows from the run (`T + N + 1 = 200 + 10 + 1`: the price of
+        /// steps `0..=T+N`).
+        formula: String,
         /// The number available.
         got: usize,
     },

@@ -563,7 +563,19 @@ fn run_validated(
     };
     match simulate_command(&s, None, 1, &opts) {
         Ok((report, _)) if report.trim().is_empty() => Err("an empty report".into()),
-        Ok(_) => Ok(Verdict::Ran),
+        // A run that ends well has figures: no NaN in its summary or its report.
+        Ok((report, results)) => {
+            let json = serde_json::to_string(&results).unwrap_or_default();
+            if report.contains("NaN") || results.text_table().contains("NaN") {
+                Err(format!(
+                    "NaN in the report of a run that exited 0:\n{report}"
+                ))
+            } else if json.contains("NaN") {
+                Err(format!("NaN in the summary of a run that exited 0: {json}"))
+            } else {
+                Ok(Verdict::Ran)
+            }
+        }
         Err(e) => rejected(&e),
     }
 }
@@ -582,6 +594,104 @@ fn scenario_case(bytes: &[u8], dir: &Path, plots: bool) -> Result<Verdict, Strin
         Err(e) => rejected(&e),
         Ok(s) => run_validated(s, None, dir, plots),
     }
+}
+
+/// A line of a recorded series file: a number, an extreme one, text, several columns, a
+/// comment or nothing.
+fn series_line(r: &mut Rng) -> String {
+    match r.below(10) {
+        0 => r.pick(NUMBERS).to_string(),
+        1 => "# a comment".into(),
+        2 => String::new(),
+        3 => format!("{}, {}", r.below(100), r.pick(NUMBERS)),
+        4 => "abc".into(),
+        _ => format!("{:.3}", (r.below(2001) as f64 - 1000.0) / 1000.0),
+    }
+}
+
+/// A signal for a disturbance channel, a price or a reference input: a recorded series in
+/// a CSV file written into `dir` (of a random length around the run's `T + N`, with
+/// random lines), a signal with extreme parameters, or a sum of both.
+fn series_signal(r: &mut Rng, dir: &Path, tag: usize) -> String {
+    let csv = |r: &mut Rng| {
+        let len = match r.below(4) {
+            0 => r.below(5),
+            1 => 200 + r.below(20),
+            _ => r.below(400),
+        };
+        let mut text: String = (0..len).map(|_| series_line(r) + "\n").collect();
+        if r.below(4) == 0 {
+            text = format!("k,nu\n{text}");
+        }
+        let path = dir.join(format!("series{tag}.csv"));
+        std::fs::write(&path, text).unwrap();
+        let column = if r.below(3) == 0 { ", column = 1" } else { "" };
+        let header = if r.below(3) == 0 {
+            ", header = true"
+        } else {
+            ""
+        };
+        format!(
+            "csv = {{ path = {:?}{column}{header} }}",
+            path.display().to_string()
+        )
+    };
+    let number = |r: &mut Rng| -> String {
+        if r.below(2) == 0 {
+            r.pick(NUMBERS).to_string()
+        } else {
+            format!("{}", r.below(10))
+        }
+    };
+    match r.below(3) {
+        0 => csv(r),
+        1 => format!(
+            "signal = {{ kind = \"sine\", amplitude = {}, frequency = {}, offset = {} }}",
+            number(r),
+            number(r),
+            number(r)
+        ),
+        _ => format!(
+            "signal = {{ kind = \"ramp\", start = {}, initial = {}, slope = {} }}",
+            r.below(300),
+            number(r),
+            number(r)
+        ),
+    }
+}
+
+/// A shipped scenario whose disturbance channels, price or reference signals are replaced
+/// by recorded series and extreme signals ([`series_signal`]), through the whole path.
+fn series_case(r: &mut Rng, text: &str, dir: &Path) -> Result<Verdict, String> {
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim_start();
+        let replaced = if t.starts_with("signal =") || t.starts_with("csv =") {
+            (r.below(2) == 0).then(|| series_signal(r, dir, i))
+        } else if t.starts_with("input = [") || t.starts_with("exogenous = [") {
+            (r.below(3) == 0).then(|| {
+                let key = if t.starts_with("input") {
+                    "input"
+                } else {
+                    "exogenous"
+                };
+                // A reference signal is an inline table: the same signal without `signal =`.
+                let sig = series_signal(r, dir, i);
+                match sig.strip_prefix("signal = ") {
+                    Some(table) => format!("{key} = [{table}]"),
+                    None => format!(
+                        "{key} = [{{ kind = \"series\", values = [{}] }}]",
+                        "0.0, ".repeat(r.below(300)) + "0.0"
+                    ),
+                }
+            })
+        } else {
+            None
+        };
+        out.push_str(replaced.as_deref().unwrap_or(line));
+        out.push('\n');
+    }
+    scenario_case(out.as_bytes(), dir, false)
 }
 
 /// A metric file's bytes: loaded directly (for its own plant and another's), then by a
@@ -634,6 +744,8 @@ struct Stats {
     cases: usize,
     rejected: usize,
     ran: usize,
+    /// Cases of [`series_case`] among them.
+    series: usize,
     defects: Vec<String>,
     /// Rejections by the start of their message (digits dropped): what the cases reach.
     kinds: std::collections::BTreeMap<String, usize>,
@@ -657,7 +769,26 @@ fn fuzz(seed: u64, cases: usize, until: Option<Instant>) -> Stats {
         stats.cases += 1;
         let case_seed = rng.next();
         let mut r = Rng(case_seed);
-        // Three in four cases mutate a scenario file, one in four the metric file.
+        // One in eight cases gives a shipped scenario recorded series and extreme
+        // signals; of the others, three in four mutate a scenario file, one in four the
+        // metric file.
+        if r.below(8) == 0 {
+            let (name, text) = r.pick(&files);
+            let (name, text) = (name.clone(), text.clone());
+            let dir = scratch(&format!("{seed}-{k}"));
+            let d = dir.clone();
+            let out = guarded(CASE_LIMIT, move || series_case(&mut r, &text, &d));
+            let _ = std::fs::remove_dir_all(&dir);
+            match out {
+                Ok(Verdict::Rejected(_)) => stats.rejected += 1,
+                Ok(Verdict::Ran) => stats.ran += 1,
+                Err(defect) => stats.defects.push(format!(
+                    "series case {k} (seed {case_seed:#x}) from {name}: {defect}"
+                )),
+            }
+            stats.series += 1;
+            continue;
+        }
         let (origin, bytes, ops, is_metric) = if r.below(4) != 0 {
             let (name, text) = r.pick(&files);
             let (bytes, ops) = mutate(&mut r, text, &pool);
@@ -712,8 +843,9 @@ fn report(stats: &Stats, t0: Instant) {
         println!("{n:>7}  {kind}");
     }
     println!(
-        "fuzz: {} cases in {:.1} s: {} rejected with a message, {} ran, {} defects",
+        "fuzz: {} cases ({} with recorded series and extreme signals) in {:.1} s: {} rejected with a message, {} ran, {} defects",
         stats.cases,
+        stats.series,
         t0.elapsed().as_secs_f64(),
         stats.rejected,
         stats.ran,
@@ -733,8 +865,9 @@ fn fuzz_shipped_files() {
     let t0 = Instant::now();
     let stats = fuzz(14, 1500, None);
     report(&stats, t0);
-    // The fuzzer reaches both ends: refusals and runs.
+    // The fuzzer reaches both ends: refusals and runs, also with recorded series.
     assert!(stats.rejected > 50 && stats.ran > 20, "{stats:?}");
+    assert!(stats.series > 100, "{stats:?}");
 }
 
 /// Ten minutes (or `CTMPC_FUZZ_SECONDS`) from `CTMPC_FUZZ_SEED`.

@@ -355,3 +355,155 @@ fn a_kill_keeps_the_previous_results_and_the_next_run_cleans_up() {
     assert!(err.contains("no longer running"), "{err}");
     assert_nothing_left(&out);
 }
+
+/// `cstr_economic.toml` (a priced scenario whose metric takes seconds to synthesise) with
+/// the name `name`, its output in `out`, and each `(from, to)` edit applied (each must
+/// apply), written into `dir`.
+fn cstr_economic_in(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(scenarios().join("cstr_economic.toml"))
+        .unwrap()
+        .replace("name = \"cstr_economic\"", &format!("name = \"{name}\""));
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from}");
+        text = text.replace(from, to);
+    }
+    let path = dir.join(format!("{}.toml", &name[..name.len().min(40)]));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `ctmpc simulate` of `scenario` into `out` (plus `extra` arguments) that must fail
+/// before any work: at once (the metric's synthesis alone takes seconds, more under
+/// load; 5 s is far above a refusal's few milliseconds), with `expect` in its message,
+/// no file in `out`.
+fn assert_refused_before_any_work(args: &[&str], scenario: &Path, out: &Path, expect: &[&str]) {
+    let t0 = Instant::now();
+    let o = ctmpc()
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .arg(scenario)
+        .output()
+        .unwrap();
+    let took = t0.elapsed();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    for e in expect {
+        assert!(err.contains(e), "`{e}` not in: {err}");
+    }
+    assert!(
+        took < Duration::from_secs(5),
+        "refused after {took:?}: {err}"
+    );
+    let left: Vec<String> = names(out)
+        .into_iter()
+        .filter(|n| n != ".ctmpc.lock")
+        .collect();
+    assert!(left.is_empty(), "files written: {left:?}");
+    assert_nothing_left(out);
+}
+
+#[test]
+fn price_and_series_files_names_and_paths_are_checked_before_any_work() {
+    let dir = temp_dir("late-checks");
+    let out = dir.join("out");
+    let price_sine =
+        "signal = { kind = \"sine\", amplitude = 0.15, frequency = 0.0628319, offset = 0.30 }";
+    let simulate = ["simulate", "-q"];
+    // A missing price file.
+    let s = cstr_economic_in(
+        &dir,
+        "missing",
+        &[(price_sine, "csv = { path = \"nope.csv\" }")],
+    );
+    assert_refused_before_any_work(&simulate, &s, &out, &["nope.csv"]);
+    // A short one: 100 values where T + N + 1 = 200 + 10 + 1 = 211 are read.
+    std::fs::write(dir.join("short.csv"), "0.3\n".repeat(100)).unwrap();
+    let s = cstr_economic_in(
+        &dir,
+        "short",
+        &[(price_sine, "csv = { path = \"short.csv\" }")],
+    );
+    assert_refused_before_any_work(
+        &simulate,
+        &s,
+        &out,
+        &["holds 100 values", "needs 211 (T + N + 1 = 200 + 10 + 1"],
+    );
+    // One with a value that is not a number.
+    std::fs::write(
+        dir.join("nan.csv"),
+        "0.3\n".repeat(150) + "NaN\n" + &"0.3\n".repeat(100),
+    )
+    .unwrap();
+    let s = cstr_economic_in(&dir, "nan", &[(price_sine, "csv = { path = \"nan.csv\" }")]);
+    assert_refused_before_any_work(&simulate, &s, &out, &["nan.csv:151", "not a finite number"]);
+    // A disturbance series too short for the run: T + N = 200 + 10.
+    std::fs::write(dir.join("nu.csv"), "0.0\n".repeat(50)).unwrap();
+    let s = cstr_economic_in(
+        &dir,
+        "short_nu",
+        &[(
+            "signal = { kind = \"sine\", amplitude = 2.0, frequency = 0.05 }",
+            "csv = { path = \"nu.csv\" }",
+        )],
+    );
+    assert_refused_before_any_work(
+        &simulate,
+        &s,
+        &out,
+        &["disturbance.channels[0]", "needs 210 (T + N = 200 + 10"],
+    );
+    // Finite parameters whose value is not finite over the run: sin(-1e308 k) from k = 2.
+    let s = cstr_economic_in(
+        &dir,
+        "frequency",
+        &[("frequency = 0.0628319", "frequency = -1e308")],
+    );
+    assert_refused_before_any_work(&simulate, &s, &out, &["cost.price", "NaN at step 2"]);
+    // A name too long for a file name.
+    let long = "a".repeat(300);
+    let s = cstr_economic_in(&dir, &long, &[]);
+    assert_refused_before_any_work(&simulate, &s, &out, &["`name`", "300 characters"]);
+    // A results page under a regular file.
+    let file = dir.join("regular_file");
+    std::fs::write(&file, "x").unwrap();
+    let s = cstr_economic_in(&dir, "results", &[]);
+    let results = file.join("results.md");
+    assert_refused_before_any_work(
+        &["compare", "-q", "--results", results.to_str().unwrap()],
+        &s,
+        &out,
+        &["regular_file"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn two_scenarios_into_one_folder_keep_both_summaries() {
+    let dir = temp_dir("two-scenarios");
+    let out = dir.join("out");
+    let metric = lv_metric(&dir);
+    let a = lv_offset_in(&dir, &out, "");
+    let b_text = std::fs::read_to_string(&a)
+        .unwrap()
+        .replace("name = \"lotka_volterra_offset\"", "name = \"second\"");
+    let b = dir.join("second.toml");
+    std::fs::write(&b, b_text).unwrap();
+    short_run(&metric, &a);
+    short_run(&metric, &b);
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(name)).unwrap()).unwrap()
+    };
+    let scenario_of = |v: &serde_json::Value| v["scenarios"][0]["scenario"].clone();
+    assert_eq!(scenario_of(&read("summary.json")), "second");
+    assert_eq!(
+        scenario_of(&read("lotka_volterra_offset.summary.json")),
+        "lotka_volterra_offset"
+    );
+    assert_eq!(scenario_of(&read("second.summary.json")), "second");
+    // The last command's summary and its scenario's own file hold the same figures.
+    assert_eq!(read("summary.json"), read("second.summary.json"));
+    assert_nothing_left(&out);
+    let _ = std::fs::remove_dir_all(&dir);
+}

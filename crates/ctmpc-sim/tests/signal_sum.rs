@@ -64,7 +64,9 @@ fn a_recorded_series_inside_a_sum_must_cover_the_run() {
     ));
     let s = parse(&text).unwrap();
     match s.realise::<1>(305, None) {
-        Err(SimError::TooShort { what, needed, got }) => {
+        Err(SimError::TooShort {
+            what, needed, got, ..
+        }) => {
             assert!(what.contains("disturbance.channels[0]"), "{what}");
             assert_eq!((needed, got), (305, 12));
         }

@@ -198,6 +198,9 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
             results,
         } => {
             let s = load_scenario(&scenario, &opts)?;
+            if let Some(path) = &results {
+                ctmpc_sim::output::check_file_writable(path)?;
+            }
             let (report, sweep) = ctmpc_sim::sweep::sweep_command(&s, &band, seeds, &opts)?;
             print!("{report}");
             if let Some(path) = results {

@@ -4,9 +4,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::options::{lock_outputs, CommonOptions};
-use super::scenario_run::{write_summary, ScenarioRun};
+use super::scenario_run::{write_summary, Preflight, ScenarioRun};
 use crate::report::ResultsFile;
-use crate::run::files::write_text;
+use crate::run::files::{check_file_writable, write_text};
 use crate::scenario::{ControllerKind, Scenario};
 use crate::SimError;
 
@@ -26,7 +26,17 @@ pub fn compare_command(
 ) -> Result<(String, ResultsFile), SimError> {
     let mut report = String::new();
     let n = seeds.max(1);
+    // Everything checked before any work: the results page's path, then every scenario's
+    // inputs (series, signals, reference, output folder), not only the first's.
+    if let Some(path) = results {
+        check_file_writable(path)?;
+    }
     let _locks = lock_outputs(scenarios, opts)?;
+    if scenarios.len() > 1 {
+        for scenario in scenarios {
+            scenario.dispatch(Preflight)?;
+        }
+    }
     let mut data = ResultsFile {
         command: opts.command.clone(),
         seeds: n,

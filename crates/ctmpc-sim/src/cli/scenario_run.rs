@@ -66,6 +66,26 @@ pub(crate) struct ScenarioRun<'a> {
     pub(crate) metric_optional: bool,
 }
 
+/// The checks of [`ScenarioRun`] before its metric, without the run: a command over
+/// several scenarios checks them all before the first one's work.
+pub(crate) struct Preflight;
+
+impl PlantRunner for Preflight {
+    type Output = ();
+
+    fn run<Pl, const N: usize, const M: usize, const P: usize>(
+        self,
+        scenario: &Scenario,
+        plant: Pl,
+    ) -> Result<(), SimError>
+    where
+        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
+    {
+        Prepared::new(scenario.clone(), plant, None)?;
+        check_writable(&scenario.output.dir)
+    }
+}
+
 /// What [`ScenarioRun`] returns.
 pub(crate) struct ScenarioOutput {
     pub(crate) report: String,
@@ -203,16 +223,34 @@ impl PlantRunner for ScenarioRun<'_> {
 }
 
 /// Write `summary.json` into `dir` (`summary.interrupted.json` when an interrupt stopped
-/// a run, so the previous complete summary stays); returns its path.
-pub(crate) fn write_summary(dir: &Path, results: &ResultsFile) -> Result<PathBuf, SimError> {
-    let path = dir.join(match results.outcome {
+/// a run, so the previous complete summary stays), and beside it one
+/// `{scenario}.summary.json` (`.summary.interrupted.json`) per scenario of `results`,
+/// holding that scenario alone: `summary.json` is the last command's, a scenario's own
+/// file stays when another scenario's run writes into the same folder. Returns the
+/// paths, `summary.json` first.
+pub(crate) fn write_summary(dir: &Path, results: &ResultsFile) -> Result<Vec<PathBuf>, SimError> {
+    let suffix = match results.outcome {
         Some(_) => "summary.interrupted.json",
         None => "summary.json",
-    });
-    let json = serde_json::to_string_pretty(results).map_err(|source| SimError::Json {
-        path: path.clone(),
-        source,
-    })?;
-    write_text(&path, &json)?;
-    Ok(path)
+    };
+    let write = |path: PathBuf, results: &ResultsFile| -> Result<PathBuf, SimError> {
+        let json = serde_json::to_string_pretty(results).map_err(|source| SimError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        write_text(&path, &json)?;
+        Ok(path)
+    };
+    let mut paths = vec![write(dir.join(suffix), results)?];
+    for scenario in &results.scenarios {
+        let own = ResultsFile {
+            scenarios: vec![scenario.clone()],
+            ..results.clone()
+        };
+        paths.push(write(
+            dir.join(format!("{}.{suffix}", scenario.scenario)),
+            &own,
+        )?);
+    }
+    Ok(paths)
 }

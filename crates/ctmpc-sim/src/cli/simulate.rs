@@ -47,11 +47,11 @@ pub fn simulate_command(
         );
         report.push_str(&results.text_table());
     }
-    write_summary(&scenario.output.dir, &results)?;
+    let summaries = write_summary(&scenario.output.dir, &results)?;
     let _ = writeln!(
         report,
         "wrote {} files to {}",
-        out.files + 1,
+        out.files + summaries.len(),
         scenario.output.dir.display()
     );
     Ok((report, results))

@@ -13,7 +13,7 @@ use nalgebra::SVector;
 pub use faults::Injection;
 pub use metric::{metric_diameter, obtain_metric, MetricOrigin};
 
-use crate::scenario::{ControllerKind, PlantMismatch, Scenario};
+use crate::scenario::{signal_error, ControllerKind, PlantMismatch, Scenario};
 use crate::SimError;
 
 /// A scenario made ready to run: plant, initial state, reference and metric, for a plant
@@ -66,6 +66,7 @@ where
             )
         })?;
         let len = scenario.data_steps();
+        check_signals(&scenario)?;
         // The reference over the whole run, checked without keeping it (each run
         // generates it again step by step: the memory of a run does not grow with T).
         let in_boxes = |e: SimError| {
@@ -178,6 +179,47 @@ where
             _ => Ok(0.0),
         }
     }
+}
+
+/// Every signal a run reads, checked over the whole run before any work (issue 25): the
+/// recorded disturbance and price series are read (the file exists and parses, every
+/// value finite) and cover the run (`T + N` disturbance values, `T + N + 1` prices, the
+/// count and its formula in the message), and every signal, recorded or not, is a finite
+/// number at every step the run reads (a sine with `frequency = -1e308` is not from
+/// step 2 on). The reference signals are checked the same way where they are defined
+/// over the run (a short recorded series is refused by the reference's own check).
+///
+/// # Errors
+/// [`SimError::Io`] / [`SimError::Csv`] reading a series, [`SimError::TooShort`] for a
+/// short one, [`SimError::Invalid`] naming the signal and the first step whose value is
+/// not finite.
+fn check_signals(scenario: &Scenario) -> Result<(), SimError> {
+    let len = scenario.data_steps();
+    let disturbance = scenario.checked_disturbance(len, None)?;
+    for (i, ch) in disturbance.channels.iter().enumerate() {
+        ch.signal
+            .check_over(len)
+            .map_err(|e| signal_error(&format!("disturbance.channels[{i}]"), e))?;
+    }
+    if let Some(price) = scenario.checked_prices(len + 1, None)? {
+        for ch in &price.channels {
+            ch.signal
+                .check_over(len + 1)
+                .map_err(|e| signal_error("cost.price", e))?;
+        }
+    }
+    for (key, list) in [
+        ("reference.input", &scenario.reference.input),
+        ("reference.exogenous", &scenario.reference.exogenous),
+    ] {
+        for (i, s) in list.iter().enumerate() {
+            if s.defined_steps().is_none_or(|d| d >= len) {
+                s.check_over(len)
+                    .map_err(|e| signal_error(&format!("{key}[{i}]"), e))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>

@@ -123,6 +123,7 @@ where
         return Err(SimError::TooShort {
             what: "reference trajectory".into(),
             needed: t + h + 1,
+            formula: format!("T + N + 1 = {t} + {h} + 1: states 0..=T+N"),
             got: setup.reference.states.len(),
         });
     }
@@ -131,6 +132,7 @@ where
         return Err(SimError::TooShort {
             what: "reference inputs / exogenous inputs".into(),
             needed: t + h,
+            formula: format!("T + N = {t} + {h}: steps 0..T+N-1"),
             got: r.inputs.len().min(r.exogenous.len()),
         });
     }
@@ -147,6 +149,14 @@ where
         return Err(SimError::TooShort {
             what: "disturbance realisation".into(),
             needed: needed.max(1),
+            formula: match setup.forecast_model {
+                ForecastModel::HoldLast => {
+                    format!("T = {t}: a hold-last forecast reads no step beyond the run")
+                }
+                _ => {
+                    format!("T + N - 1 = {t} + {h} - 1: the last forecast covers steps T-1..T+N-2")
+                }
+            },
             got,
         });
     }
@@ -160,6 +170,7 @@ where
             return Err(SimError::TooShort {
                 what: "price realisation".into(),
                 needed: t + h + 1,
+                formula: format!("T + N + 1 = {t} + {h} + 1: steps 0..=T+N"),
                 got,
             });
         }
@@ -343,9 +354,11 @@ pub(crate) fn price_forecast<I, const N: usize, const M: usize, const P: usize>(
 where
     I: RunInputs<N, M, P> + ?Sized,
 {
+    let len = out.len();
     let short = |needed: usize| SimError::TooShort {
         what: "price realisation".into(),
         needed,
+        formula: format!("the forecast of {len} prices from step k = {k}"),
         got: needed - 1,
     };
     let (now, _) = inputs.price(k).ok_or_else(|| short(k + 1))?;
@@ -386,6 +399,7 @@ where
     let missing = |what: &str, k: usize| SimError::TooShort {
         what: what.into(),
         needed: k + 1,
+        formula: format!("step k = {k} is read"),
         got: k,
     };
     controller.reset();

@@ -205,3 +205,33 @@ pub fn check_writable(dir: &Path) -> Result<(), SimError> {
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
+
+/// Check before any work that the file `path` (a `--results` page) can be written: its
+/// folder can be created (not under a regular file) and its temporary name, the longest
+/// name the write uses, can be created there (and is removed again).
+///
+/// # Errors
+/// [`SimError::Invalid`] for a path that is a folder or names no file, [`SimError::Io`]
+/// naming the path otherwise.
+pub fn check_file_writable(path: &Path) -> Result<(), SimError> {
+    if path.file_name().is_none() || path.is_dir() {
+        return Err(SimError::invalid(
+            path.display().to_string(),
+            "is a folder or names no file; give the path of a file, e.g. docs/results.md",
+        ));
+    }
+    if let Some(file) = path.ancestors().skip(1).find(|a| a.exists() && !a.is_dir()) {
+        return Err(SimError::invalid(
+            path.display().to_string(),
+            format!(
+                "lies under `{}`, which is a regular file, not a folder; give a path in a folder",
+                file.display()
+            ),
+        ));
+    }
+    let staged = Staged::new(path)?;
+    drop(staged.writer()?);
+    // Dropped without a commit: the probe is removed, `path` is left as it was.
+    drop(staged);
+    Ok(())
+}

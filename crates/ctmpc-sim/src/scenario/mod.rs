@@ -157,6 +157,12 @@ pub struct Scenario {
 /// 1 kB a step (the memory of a run does not grow with `T`, see [`RecordMode`]).
 pub const MAX_STEPS: usize = 1_000_000;
 
+/// The longest scenario `name` (in bytes) a scenario file may give: it names the output
+/// files (`{name}_{kind}.interrupted_states.png`, written under a temporary name
+/// `.ctmpc-{pid}.part.` longer still), which must fit the usual 255-byte limit of a file
+/// name.
+pub const MAX_NAME_LEN: usize = 128;
+
 impl Scenario {
     /// Read and validate a scenario file; relative paths inside it are resolved from the
     /// file's folder.
@@ -237,6 +243,20 @@ impl Scenario {
         self.steps + self.controller.horizon
     }
 
+    /// How a run's need of `len` values follows from `T` and `N`, for messages:
+    /// `T + N = 200 + 10` for [`Scenario::data_steps`], `T + N + 1 = 200 + 10 + 1` for the
+    /// price (read at steps `0..=T+N`), else `len` itself.
+    pub fn steps_formula(&self, len: usize) -> String {
+        let (t, n) = (self.steps, self.controller.horizon);
+        if len == t + n {
+            format!("T + N = {t} + {n}: steps 0..T+N-1")
+        } else if len == t + n + 1 {
+            format!("T + N + 1 = {t} + {n} + 1: steps 0..=T+N")
+        } else {
+            format!("{len} steps")
+        }
+    }
+
     /// The files of a run of controller `kind` are `{output.dir}/{prefix}.csv`, `.json`,
     /// `_states.svg`, ...: the prefix is `{name}_{kind}`.
     pub fn run_prefix(&self, kind: ControllerKind) -> String {
@@ -268,12 +288,14 @@ pub(crate) fn signal_error(key: &str, e: ModelError) -> SimError {
 pub(crate) fn covers(
     signal: &Signal,
     len: usize,
+    formula: &str,
     what: impl FnOnce() -> String,
 ) -> Result<(), SimError> {
     match signal.defined_steps() {
         Some(got) if got < len => Err(SimError::TooShort {
             what: what(),
             needed: len,
+            formula: formula.to_string(),
             got,
         }),
         _ => Ok(()),

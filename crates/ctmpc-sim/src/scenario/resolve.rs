@@ -98,7 +98,7 @@ impl Scenario {
             return Ok(None);
         };
         let channel = ch.channel("cost.price", &self.base_dir)?;
-        covers(&channel.signal, len, || {
+        covers(&channel.signal, len, &self.steps_formula(len), || {
             "recorded price series of cost.price".into()
         })?;
         Ok(Some(Disturbance {
@@ -173,7 +173,9 @@ impl Scenario {
         let exo = signals(&self.reference.exogenous, P);
         for (key, list) in [("reference.input", &input), ("reference.exogenous", &exo)] {
             for s in list {
-                covers(s, len, || format!("recorded series `{key}`"))?;
+                covers(s, len, &self.steps_formula(len), || {
+                    format!("recorded series `{key}`")
+                })?;
             }
         }
         // Signals are validated and series are long enough: `value` cannot fail here (a
@@ -233,7 +235,7 @@ impl Scenario {
             d.seed = seed;
         }
         for (i, ch) in d.channels.iter().enumerate() {
-            covers(&ch.signal, len, || {
+            covers(&ch.signal, len, &self.steps_formula(len), || {
                 format!("recorded series of disturbance.channels[{i}]")
             })?;
         }

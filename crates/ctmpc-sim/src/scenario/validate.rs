@@ -4,7 +4,7 @@ use ctmpc_mpc::MpcError;
 
 use super::plant::Dimensions;
 use super::sections::default_beta;
-use super::{dim, signal_error, ControllerKind, PlantKind, Scenario, MAX_STEPS};
+use super::{dim, signal_error, ControllerKind, PlantKind, Scenario, MAX_NAME_LEN, MAX_STEPS};
 use crate::SimError;
 
 impl Scenario {
@@ -41,6 +41,15 @@ impl Scenario {
                 format!(
                     "= {:?} must be non-empty and use only letters, digits, `_` and `-` (it names output files)",
                     self.name
+                ),
+            ));
+        }
+        if self.name.len() > MAX_NAME_LEN {
+            return Err(SimError::invalid(
+                "name",
+                format!(
+                    "is {} characters long; give at most {MAX_NAME_LEN} (it names output files such as `{{name}}_feedback_ff.interrupted_states.png`, which must fit the file system's 255-byte limit with their temporary prefix)",
+                    self.name.len()
                 ),
             ));
         }
