@@ -106,7 +106,7 @@ enum Command {
         /// Monte Carlo over this many noise realisations (mean and std).
         #[arg(long, default_value_t = 1, value_parser = at_least_one)]
         seeds: usize,
-        /// The controllers to compare (default: all five).
+        /// The controllers to compare (default: all six: open_loop, feedback_ff, ccmpc, ccmpc_band where the scenario gives a band, ccmpc_hold, empc).
         #[arg(long, value_enum, value_delimiter = ',')]
         controllers: Vec<Kind>,
         /// Also write the table as Markdown to this file (e.g. docs/results.md).
