@@ -296,10 +296,60 @@ fn sub_iv(a: Interval, b: Interval) -> Interval {
     )
 }
 
+/// `a * b`: for finite ends by the signs of `a` and `b` (two directed products, four
+/// when both contain 0 in their interior), else the hull of the four directed corner
+/// products. Both give the same ends: each end is the directed rounding of the exact
+/// extreme corner product, and the directed roundings are monotone (up to the exact
+/// cases of [`Interval::mul_down`] / [`Interval::mul_up`], where the sign cases are never
+/// wider).
 fn mul_iv(a: Interval, b: Interval) -> Interval {
     if a.is_nai() || b.is_nai() {
         return NAI;
     }
+    if a.lo.is_finite() && a.hi.is_finite() && b.lo.is_finite() && b.hi.is_finite() {
+        return mul_finite(a, b);
+    }
+    mul_corners(a, b)
+}
+
+/// [`mul_iv`] for finite ends: the case table by sign (`lo >= 0`: non-negative,
+/// `hi <= 0`: non-positive, else 0 inside).
+#[inline]
+fn mul_finite(a: Interval, b: Interval) -> Interval {
+    let down = Interval::mul_down;
+    let up = Interval::mul_up;
+    let (lo, hi) = if a.lo >= 0.0 {
+        if b.lo >= 0.0 {
+            (down(a.lo, b.lo), up(a.hi, b.hi))
+        } else if b.hi <= 0.0 {
+            (down(a.hi, b.lo), up(a.lo, b.hi))
+        } else {
+            (down(a.hi, b.lo), up(a.hi, b.hi))
+        }
+    } else if a.hi <= 0.0 {
+        if b.lo >= 0.0 {
+            (down(a.lo, b.hi), up(a.hi, b.lo))
+        } else if b.hi <= 0.0 {
+            (down(a.hi, b.hi), up(a.lo, b.lo))
+        } else {
+            (down(a.lo, b.hi), up(a.lo, b.lo))
+        }
+    } else if b.lo >= 0.0 {
+        (down(a.lo, b.hi), up(a.hi, b.hi))
+    } else if b.hi <= 0.0 {
+        (down(a.hi, b.lo), up(a.lo, b.lo))
+    } else {
+        (
+            down(a.lo, b.hi).min(down(a.hi, b.lo)),
+            up(a.lo, b.lo).max(up(a.hi, b.hi)),
+        )
+    };
+    Interval { lo, hi }
+}
+
+/// [`mul_iv`] for any ends: the hull of the four directed corner products (`0 * inf = 0`,
+/// the set rule of [`Interval::mul_down`]).
+fn mul_corners(a: Interval, b: Interval) -> Interval {
     let lo = Interval::mul_down(a.lo, b.lo)
         .min(Interval::mul_down(a.lo, b.hi))
         .min(Interval::mul_down(a.hi, b.lo))
@@ -1272,5 +1322,49 @@ impl DualNum for Interval {
         let x = *self;
         let num = (3.0 - x.powi(2)) * x.sin() - 3.0 * x * x.cos();
         (num / x.powi(3)).intersect_or(UNIT)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Ends that exercise the exact cases of the directed products (0, +-1), signs, and
+    /// ordinary magnitudes.
+    fn end() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(0.0),
+            Just(-0.0),
+            Just(1.0),
+            Just(-1.0),
+            Just(0.5),
+            -4.0f64..4.0,
+            -1e6f64..1e6,
+            -1e-6f64..1e-6,
+        ]
+    }
+
+    fn interval() -> impl Strategy<Value = Interval> {
+        (end(), end(), any::<bool>()).prop_map(|(a, b, point)| {
+            if point {
+                Interval::point(a)
+            } else {
+                Interval::new(a.min(b), a.max(b))
+            }
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+
+        /// The sign-case product has the same ends as the hull of the four corner products.
+        #[test]
+        fn sign_cases_equal_the_corner_hull(a in interval(), b in interval()) {
+            let fast = mul_iv(a, b);
+            let corners = mul_corners(a, b);
+            prop_assert_eq!(fast.lo.to_bits(), corners.lo.to_bits(), "{} * {}", a, b);
+            prop_assert_eq!(fast.hi.to_bits(), corners.hi.to_bits(), "{} * {}", a, b);
+        }
     }
 }
