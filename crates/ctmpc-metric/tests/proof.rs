@@ -314,3 +314,66 @@ fn equation_plants_that_differ_in_a_parameter_differ_in_the_fingerprint() {
     // files) do not change.
     assert!(LotkaVolterra::default().identity().is_none());
 }
+
+/// What a proof found, without its wall times (which differ from run to run).
+fn untimed(out: &ProofOutcome) -> String {
+    match out {
+        ProofOutcome::Proven(r) => {
+            let mut r = r.clone();
+            r.time_s = 0.0;
+            r.parts.iter_mut().for_each(|p| p.time_s = 0.0);
+            format!("{r:?}")
+        }
+        ProofOutcome::NotProven(f) => {
+            let mut f = f.clone();
+            f.time_s = 0.0;
+            format!("{f:?}")
+        }
+    }
+}
+
+/// The cells a proof evaluates, its bounds and its verdict do not depend on the number of
+/// threads: the proven LV metric (every part, eq. LMI_dd included) and the refuted fixture
+/// give the same outcome, bit for bit, with one thread and with two.
+#[test]
+fn the_outcome_is_the_same_with_one_and_two_threads() {
+    let plant = LotkaVolterra::default();
+    let proven =
+        Metric::<2, 1>::from_json_unproven(include_str!("data/lv_metric_proven.json")).unwrap();
+    for metric in [proven, fixture()] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| prove(&plant, &metric, &ProofSettings::default()).unwrap())
+        };
+        let (one, two) = (run(1), run(2));
+        assert_eq!(untimed(&one), untimed(&two));
+    }
+}
+
+/// By default nothing but counts ends a proof (its outcome does not depend on the machine's
+/// load); the wall-clock limit is opt-in and, when it stops a proof, the failure says so.
+#[test]
+fn a_wall_clock_limit_is_opt_in_and_named_when_it_stops_the_proof() {
+    assert_eq!(ProofSettings::default().time_limit_s, 0.0);
+    let plant = LotkaVolterra::default();
+    let proven =
+        Metric::<2, 1>::from_json_unproven(include_str!("data/lv_metric_proven.json")).unwrap();
+    let hurried = ProofSettings {
+        time_limit_s: 1e-9,
+        ..ProofSettings::default()
+    };
+    let ProofOutcome::NotProven(f) = prove(&plant, &proven, &hurried).unwrap() else {
+        panic!("a proof given a nanosecond cannot finish");
+    };
+    assert_eq!(f.stopped_by.as_deref(), Some("time_limit_s"), "{f}");
+    assert!(f.to_string().contains("stopped by time_limit_s"), "{f}");
+    assert!(!f.counterexample);
+    // Without the limit the same metric is proven.
+    assert!(matches!(
+        prove(&plant, &proven, &ProofSettings::default()).unwrap(),
+        ProofOutcome::Proven(_)
+    ));
+}

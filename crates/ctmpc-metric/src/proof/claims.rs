@@ -115,6 +115,7 @@ fn decide<const N: usize, const M: usize>(
         deadline: Some(deadline),
         initial_per_dim: 8,
         max_counterexamples: 1,
+        max_initial_cells: None,
     };
     let run: PartRun = run_part(
         &NoPlant::<N, M>,

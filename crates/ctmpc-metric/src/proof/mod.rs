@@ -48,9 +48,16 @@ pub struct ProofSettings {
     pub initial_cells_per_dim: usize,
     /// Maximum number of bisections of a cell below the initial partition.
     pub max_depth: u32,
-    /// Maximum number of cells evaluated per inequality.
+    /// Maximum number of cells evaluated per inequality. With
+    /// [`ProofSettings::max_depth`] and [`ProofSettings::max_counterexamples`] it bounds the
+    /// work of every proof, so that a metric that cannot be proven is reported in bounded
+    /// time (stopped by `max_cells`) and the verdict is the same on every machine.
     pub max_cells: usize,
-    /// Wall-clock limit for the whole proof in seconds (`0` = none).
+    /// Opt-in wall-clock limit for the whole proof in seconds (`0`, the default: none).
+    /// The counts above ([`ProofSettings::max_cells`], [`ProofSettings::max_depth`]) are
+    /// what ends a proof by default, so that its outcome does not depend on the machine
+    /// or its load; a proof stopped by this limit is reported as such
+    /// ([`ProofFailure::stopped_by`] = `"time_limit_s"`).
     pub time_limit_s: f64,
     /// A cell of the LMI is accepted once its bound reaches this fraction of the smallest
     /// eigenvalue seen at a cell centre so far (cells at the maximum depth are accepted with
@@ -69,8 +76,8 @@ impl Default for ProofSettings {
         Self {
             initial_cells_per_dim: 8,
             max_depth: 40,
-            max_cells: 2_000_000,
-            time_limit_s: 60.0,
+            max_cells: 1_000_000,
+            time_limit_s: 0.0,
             target_fraction: 0.25,
             bound_slack: 1e-2,
             max_counterexamples: 64,
@@ -356,6 +363,17 @@ pub fn plant_fingerprint<Pl: Plant<N, M, P>, const N: usize, const M: usize, con
 
 /// The cell budget of one attempt at eq. LMI_dd (see [`prove`]).
 const L2_CELLS_PER_ATTEMPT: usize = 20_000;
+
+/// The cell budget of all attempts at eq. LMI_dd together when the metric does not need
+/// it (a condition-number metric whose sampled `alpha` the proof tries to certify as a
+/// bonus): a count, not a time, so that whether `alpha` is proven does not depend on the
+/// machine's load (Lotka-Volterra's sixth attempt proves after about 12000 cells in all).
+/// Such an attempt is not started when its initial partition alone has more than an eighth
+/// of this budget (with 8 cells per axis: when eq. LMI_dd varies in more than 3
+/// coordinates, as for the quadruple tank, whose `alpha` takes about 35000 cells, twice its
+/// contraction proof); the L2-gain objective (which needs `alpha`) always gets
+/// [`L2_CELLS_PER_ATTEMPT`] per attempt.
+const OPTIONAL_L2_CELLS: usize = 20_000;
 
 fn coord_names(n: usize, m: usize, p: usize) -> Vec<String> {
     (1..=n)
@@ -665,6 +683,7 @@ fn prove_parts<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usiz
         deadline,
         initial_per_dim: settings.initial_cells_per_dim,
         max_counterexamples: settings.max_counterexamples,
+        max_initial_cells: None,
     };
     let mut parts = Vec::new();
     let contraction = run_part(
@@ -723,6 +742,7 @@ fn prove_parts<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usiz
             .as_ref()
             .is_some_and(|r| matches!(r.objective, crate::Objective::L2Gain { .. }));
         let mut last = None;
+        let mut optional_left = OPTIONAL_L2_CELLS;
         // eq. LMI_dd is non-strict and the SDP's optimum lies on its boundary (for a
         // deadbeat gain even independently of gamma): shrink the scale t slightly (which
         // makes the identity blocks strictly feasible) and inflate gamma until it proves.
@@ -740,9 +760,20 @@ fn prove_parts<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usiz
             // congruence scaling): any positive bound accepts a cell.
             // Each attempt has a budget of cells: a nearly singular attempt gives way to the
             // next, looser one instead of refining for millions of cells.
+            // A metric that does not need eq. LMI_dd (it is optional) shares one small
+            // budget over the attempts.
+            let (budget, max_initial_cells) = if l2_required {
+                (L2_CELLS_PER_ATTEMPT, None)
+            } else {
+                (
+                    optional_left.min(L2_CELLS_PER_ATTEMPT),
+                    Some(OPTIONAL_L2_CELLS / 8),
+                )
+            };
             let l2_limits = Limits {
                 target_fraction: 0.0,
-                max_cells: limits.max_cells.min(L2_CELLS_PER_ATTEMPT),
+                max_cells: limits.max_cells.min(budget).max(1),
+                max_initial_cells,
                 ..limits
             };
             let l2 = run_part(
@@ -762,13 +793,20 @@ fn prove_parts<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usiz
                 last = None;
                 break;
             }
+            optional_left = optional_left.saturating_sub(l2.out.cells);
+            let skipped = l2.out.cells == 0;
+            let out_of_time = l2.out.stopped_by == Some("time_limit_s");
             last = Some(l2.failure());
-            if deadline.is_some_and(|d| Instant::now() > d) {
+            if out_of_time || skipped || (!l2_required && optional_left == 0) {
                 break;
             }
         }
-        if let (Some(f), true) = (last, l2_required) {
-            return Ok(ProofOutcome::NotProven(f));
+        match (last, l2_required) {
+            (Some(f), true) => return Ok(ProofOutcome::NotProven(f)),
+            (Some(f), false) => log::info!(
+                "the optional L2 gain alpha = {a:e} is not proven (the metric keeps no alpha): {f}"
+            ),
+            (None, _) => {}
         }
     }
 

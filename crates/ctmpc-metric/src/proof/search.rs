@@ -16,12 +16,23 @@
 //! derivatives by an interval evaluation over `C`; each vertex bound is
 //! [`super::psd::lambda_min_lower`]. The uncertainty is second order in `h`, so a cell near
 //! the tightest point need only be as small as `sqrt(margin / ||d2G||)`.
+//!
+//! # Work per cell
+//! A batch of cells is evaluated in two parallel passes: first the centre enclosures and
+//! the centre's floating-point eigenvalue of every cell, then (knowing each cell's exact
+//! acceptance threshold, which depends on the smallest centre eigenvalue so far) the
+//! Hessian enclosure and the vertex bounds. The vertices are taken lowest first-order
+//! estimate first and stop at the first one that rejects the cell: a cell that is split
+//! usually costs one eigenvalue bound instead of `2^d`, and an accepted cell still gets the
+//! minimum over all of its vertices, so the cells, bounds and verdicts are those of the
+//! exhaustive test. Neither pass depends on the number of threads.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use ctmpc_model::{Interval, Plant};
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 use super::enclose::LmiFunction;
@@ -117,33 +128,127 @@ fn scaled(value: Interval, k: usize, size: usize, s: Option<&[f64]>) -> Interval
     }
 }
 
-/// The second-order bound of one cell (see the module documentation). `inv_width` holds
-/// `1 / width` of the whole box per coordinate (`0` for a degenerate one): cells whose
-/// enclosures are not finite split their widest coordinate relative to the box.
-pub(crate) fn bound_cell(
+/// The first half of a cell's bound: the enclosures of the matrix and its gradient at
+/// the centre `c` (scaled by the oracle's congruence), the half-widths `h` and the
+/// floating-point `lambda_min` at the centre. Its buffers are reused from cell to cell.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CentreEval {
+    c: Vec<f64>,
+    h: Vec<f64>,
+    value: Vec<Interval>,
+    grad: Vec<Interval>,
+    /// Floating-point `lambda_min` at the centre.
+    estimate: f64,
+}
+
+/// Buffers of the second half of a cell's bound (one per worker thread).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Scratch {
+    hess: Vec<Interval>,
+    r: Vec<f64>,
+    score: Vec<f64>,
+    vertex: Vec<Interval>,
+    order: Vec<(f64, usize)>,
+}
+
+/// The `2^d` vertices of a cell (bit `i` of the index set: `+h_i`, else `-h_i`) with their
+/// first-order estimate of `lambda_min`, lowest first (a heuristic order: see
+/// [`bound_from_centre`]). Without a usable eigenvector at the centre, the natural order.
+fn vertex_order(
+    value: &[Interval],
+    grad: &[Interval],
+    h: &[f64],
+    size: usize,
+    d: usize,
+    order: &mut Vec<(f64, usize)>,
+) {
+    let kk = size * size;
+    order.clear();
+    let mid = DMatrix::from_fn(size, size, |i, j| {
+        let k = if i <= j { i * size + j } else { j * size + i };
+        value.get(k).map_or(f64::NAN, |v| v.mid())
+    });
+    let mut slope = [0.0f64; MAX_DIMS];
+    if mid.iter().all(|v| v.is_finite()) {
+        let eig = mid.symmetric_eigen();
+        let imin = eig.eigenvalues.imin();
+        let v = eig.eigenvectors.column(imin);
+        for (i, g) in slope.iter_mut().enumerate().take(d) {
+            let mut q = 0.0;
+            for a in 0..size {
+                for b in 0..size {
+                    q += v[a] * grad.get(i * kk + a * size + b).map_or(0.0, |e| e.mid()) * v[b];
+                }
+            }
+            *g = if q.is_finite() { q * h[i] } else { 0.0 };
+        }
+    }
+    for corner in 0..(1usize << d) {
+        let est: f64 = (0..d)
+            .map(|i| {
+                if corner >> i & 1 == 1 {
+                    slope[i]
+                } else {
+                    -slope[i]
+                }
+            })
+            .sum();
+        order.push((est, corner));
+    }
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+}
+
+/// The first half of the second-order bound of one cell (see the module documentation):
+/// fills `out`.
+pub(crate) fn centre_eval(oracle: &dyn CellOracle, lo: &[f64], hi: &[f64], out: &mut CentreEval) {
+    let d = oracle.dims();
+    let size = oracle.size();
+    let kk = size * size;
+    let scale = oracle.scaling();
+    out.c.clear();
+    out.c.extend(lo.iter().zip(hi).map(|(a, b)| 0.5 * (a + b)));
+    out.h.clear();
+    for i in 0..d {
+        let (c, l, u) = (out.c[i], lo[i], hi[i]);
+        out.h
+            .push(Interval::add_up(u, -c).max(Interval::add_up(c, -l)));
+    }
+    oracle.centre(&out.c, &mut out.value, &mut out.grad);
+    if scale.is_some() {
+        for (k, v) in out.value.iter_mut().enumerate() {
+            *v = scaled(*v, k, size, scale);
+        }
+        for (q, g) in out.grad.iter_mut().enumerate() {
+            *g = scaled(*g, q % kk, size, scale);
+        }
+    }
+    // Only the floating-point eigenvalue at the centre is needed (to refute or to order
+    // the cells); the rigorous bounds are taken at the vertices.
+    out.estimate = lambda_min_estimate(&out.value, size);
+}
+
+/// The second half of the second-order bound of one cell (see the module documentation),
+/// from the centre's enclosures `ce`. `inv_width` holds `1 / width` of the whole box per
+/// coordinate (`0` for a degenerate one): cells whose enclosures are not finite split
+/// their widest coordinate relative to the box. The vertices stop
+/// as soon as the bound falls to `0` or below `stop_at`: the search rejects such a cell
+/// whatever the remaining vertices give (its bound is then an upper bound of the full
+/// one, and only its sign and its relation to `stop_at` are meaningful).
+pub(crate) fn bound_from_centre(
     oracle: &dyn CellOracle,
     lo: &[f64],
     hi: &[f64],
     inv_width: &[f64],
+    ce: &CentreEval,
+    stop_at: f64,
+    s: &mut Scratch,
 ) -> CellBound {
     let d = oracle.dims();
     let size = oracle.size();
     let kk = size * size;
     let scale = oracle.scaling();
-    let c: Vec<f64> = lo.iter().zip(hi).map(|(a, b)| 0.5 * (a + b)).collect();
-    let h: Vec<f64> = (0..d)
-        .map(|i| Interval::add_up(hi[i], -c[i]).max(Interval::add_up(c[i], -lo[i])))
-        .collect();
-    let mut value = Vec::new();
-    let mut grad = Vec::new();
-    oracle.centre(&c, &mut value, &mut grad);
-    let value: Vec<Interval> = (0..kk).map(|k| scaled(value[k], k, size, scale)).collect();
-    let grad: Vec<Interval> = (0..d * kk)
-        .map(|q| scaled(grad[q], q % kk, size, scale))
-        .collect();
-    // Only the floating-point eigenvalue at the centre is needed (to refute or to order
-    // the cells); the rigorous bounds are taken at the vertices.
-    let centre_estimate = lambda_min_estimate(&value, size);
+    let (h, value, grad) = (&ce.h, &ce.value, &ce.grad);
+    let centre_estimate = ce.estimate;
     let undecided = |split: usize| CellBound {
         bound: f64::NEG_INFINITY,
         centre_estimate,
@@ -157,11 +262,13 @@ pub(crate) fn bound_cell(
     if centre_estimate.is_nan() || centre_estimate < 0.0 {
         return undecided(widest);
     }
-    let mut hess = Vec::new();
-    oracle.hessian(lo, hi, &mut hess);
+    oracle.hessian(lo, hi, &mut s.hess);
     // Remainder bound per entry and the split score per coordinate.
-    let mut r = vec![0.0; kk];
-    let mut score = vec![0.0; d];
+    s.r.clear();
+    s.r.resize(kk, 0.0);
+    s.score.clear();
+    s.score.resize(d, 0.0);
+    let (r, score) = (&mut s.r, &mut s.score);
     for i in 0..d {
         let gi = (0..kk).fold(0.0f64, |m, k| m.max(grad[i * kk + k].mag()));
         score[i] = gi * h[i];
@@ -171,14 +278,14 @@ pub(crate) fn bound_cell(
             let hij = Interval::mul_up(h[i], h[j]);
             let mut worst: f64 = 0.0;
             for k in 0..kk {
-                let e = scaled(hess[(i * d + j) * kk + k], k, size, scale).mag();
+                let e = scaled(s.hess[(i * d + j) * kk + k], k, size, scale).mag();
                 worst = worst.max(e);
                 r[k] = Interval::add_up(r[k], Interval::mul_up(e, hij));
             }
             score[i] += worst * hij;
         }
     }
-    for v in &mut r {
+    for v in r.iter_mut() {
         *v = Interval::mul_up(*v, 0.5);
     }
     let split = if score.iter().all(|v| v.is_finite()) {
@@ -192,19 +299,30 @@ pub(crate) fn bound_cell(
     if r.iter().any(|v| !v.is_finite()) {
         return undecided(split);
     }
+    // The vertices in the order of their first-order estimate
+    // lambda_min(c) + sum_i s_i h_i v^T dG_i v (v: the centre's eigenvector), lowest
+    // first, so that a cell that is split stops at its first vertex in most cases. The
+    // order does not change the bound of a cell that is accepted (a minimum over all of
+    // its vertices).
+    vertex_order(value, grad, h, size, d, &mut s.order);
     let mut bound = f64::INFINITY;
-    let mut vertex = vec![Interval::ZERO; kk];
-    for corner in 0..(1usize << d) {
-        for k in 0..kk {
-            let mut e = value[k] + Interval::symmetric(r[k]);
-            for i in 0..d {
-                let step = if corner >> i & 1 == 1 { h[i] } else { -h[i] };
-                e += grad[i * kk + k] * step;
+    s.vertex.clear();
+    s.vertex.resize(kk, Interval::ZERO);
+    for &(_, corner) in &s.order {
+        // The eigenvalue bound reads the upper triangle only.
+        for a in 0..size {
+            for b in a..size {
+                let k = a * size + b;
+                let mut e = value[k] + Interval::symmetric(r[k]);
+                for i in 0..d {
+                    let step = if corner >> i & 1 == 1 { h[i] } else { -h[i] };
+                    e += grad[i * kk + k] * step;
+                }
+                s.vertex[k] = e;
             }
-            vertex[k] = e;
         }
-        bound = bound.min(lambda_min_lower(&vertex, size).bound);
-        if bound == f64::NEG_INFINITY {
+        bound = bound.min(lambda_min_lower(&s.vertex, size).bound);
+        if !(bound > 0.0 && bound >= stop_at) {
             break;
         }
     }
@@ -234,6 +352,9 @@ pub(crate) struct Limits {
     pub(crate) initial_per_dim: usize,
     /// Stop after this many cells whose centre violates the inequality.
     pub(crate) max_counterexamples: usize,
+    /// Give up at once (no cell evaluated, stopped by `max_cells`) when the initial
+    /// partition has more cells than this (`None`: never).
+    pub(crate) max_initial_cells: Option<usize>,
 }
 
 /// A cell of the search: its box and depth.
@@ -347,6 +468,20 @@ pub(crate) fn search(
     let mut heap = BinaryHeap::new();
     let per = limits.initial_per_dim.max(1);
     let total = per.saturating_pow(d as u32);
+    if limits.max_initial_cells.is_some_and(|m| total > m) {
+        return Outcome {
+            proven: false,
+            min_bound: f64::INFINITY,
+            worst: None,
+            cells: 0,
+            depth: 0,
+            proven_share: 0.0,
+            counterexamples: Vec::new(),
+            undecided: Vec::new(),
+            undecided_count: total,
+            stopped_by: Some("max_cells"),
+        };
+    }
     for flat in 0..total {
         let mut rest = flat;
         let mut clo = vec![0.0; d];
@@ -387,6 +522,10 @@ pub(crate) fn search(
     // A fixed batch (not one per thread count), so that the cells examined, the witnesses
     // collected and hence the synthesis' cuts do not depend on the number of threads.
     let batch = 64;
+    let mut cells: Vec<Cell> = Vec::with_capacity(batch);
+    let mut centres = vec![CentreEval::default(); batch];
+    let mut stops = vec![0.0; batch];
+    let mut bounds: Vec<CellBound> = Vec::with_capacity(batch);
     while !heap.is_empty() {
         if out.cells >= limits.max_cells {
             out.stopped_by = Some("max_cells");
@@ -396,19 +535,44 @@ pub(crate) fn search(
             out.stopped_by = Some("time_limit_s");
             break;
         }
-        let mut cells = Vec::with_capacity(batch);
         while cells.len() < batch {
             match heap.pop() {
                 Some(c) => cells.push(c),
                 None => break,
             }
         }
-        let bounds: Vec<CellBound> = cells
+        let n = cells.len();
+        centres[..n]
+            .par_iter_mut()
+            .zip(&cells)
+            .for_each(|(ce, c)| centre_eval(oracle, &c.lo, &c.hi, ce));
+        // The acceptance threshold of each cell exactly as the pass below computes it (the
+        // smallest centre estimate so far, this batch's earlier cells and the cell itself
+        // included), so that the vertices of a cell that will be split can stop early.
+        let mut low = lowest_estimate;
+        for (i, cell) in cells.iter().enumerate() {
+            let e = centres[i].estimate;
+            if e.is_finite() {
+                low = low.min(e);
+            }
+            let point = cell.lo.iter().zip(&cell.hi).all(|(a, b)| a >= b);
+            stops[i] = if cell.depth >= limits.max_depth || point {
+                0.0
+            } else {
+                (limits.target_fraction * low).max(0.0)
+            };
+        }
+        bounds.clear();
+        cells
             .par_iter()
-            .map(|c| bound_cell(oracle, &c.lo, &c.hi, &inv_width))
-            .collect();
-        out.cells += cells.len();
-        for (cell, b) in cells.into_iter().zip(bounds) {
+            .zip(&centres[..n])
+            .zip(&stops[..n])
+            .map_init(Scratch::default, |s, ((c, ce), &stop)| {
+                bound_from_centre(oracle, &c.lo, &c.hi, &inv_width, ce, stop, s)
+            })
+            .collect_into_vec(&mut bounds);
+        out.cells += n;
+        for (cell, &b) in cells.drain(..).zip(&bounds) {
             out.depth = out.depth.max(cell.depth);
             if b.centre_estimate.is_finite() {
                 lowest_estimate = lowest_estimate.min(b.centre_estimate);
