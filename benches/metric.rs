@@ -14,8 +14,10 @@
 //!
 //! - `metric/quadruple_tank/synthesis`, `metric/quadruple_tank/proof`: the preset
 //!   `SynthesisSettings::quadruple_tank()` for the P- plant (4 states, 2 inputs), the
-//!   proof included in the first, alone in the second (about a minute each per iteration:
-//!   ten samples take over ten minutes; filter them out with `-- lv` when not needed).
+//!   proof included in the first, alone in the second (seconds per iteration since the
+//!   proof's vertex tests stop early and its interval products go by sign; the
+//!   `quadruple_tank_proof` example of ctmpc-metric prints the same figures per part;
+//!   filter them out with `-- lv` when not needed).
 //!
 //! `cargo bench --bench metric -- --warm-up-time 1 --measurement-time 10`
 
