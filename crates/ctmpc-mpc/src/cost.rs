@@ -129,6 +129,15 @@ pub trait StageCost<const N: usize, const M: usize>: Send + Sync {
         0
     }
 
+    /// Constants `(c_x, c_u)` with `l(x, u, theta) <= c_x |x - x*|^2 + c_u |u - u*|^2` at
+    /// every stage and every parameter value (`x*` the stage's reference, `u*` its
+    /// feedforward), as the automatic terminal cost needs them
+    /// ([`crate::TerminalCost::Auto`]); `None` (the default) when the cost has no such
+    /// bound (an input energy `|u|^2`, a price term).
+    fn tail_weights(&self) -> Option<(f64, f64)> {
+        None
+    }
+
     /// The stage cost `l(x, u, theta_i)` at stage `stage`.
     fn eval<T: Real>(&self, x: &SVector<T, N>, u: &SVector<T, M>, stage: &Stage<'_, N, M>) -> T;
 
@@ -339,6 +348,17 @@ impl<const N: usize, const M: usize> EconomicCost<N, M> {
 impl<const N: usize, const M: usize> StageCost<N, M> for EconomicCost<N, M> {
     fn parameters(&self) -> usize {
         usize::from(self.priced())
+    }
+
+    /// `(max q_j, max r_j)` for a pure tracking cost (no input energy, no price term);
+    /// `None` otherwise.
+    fn tail_weights(&self) -> Option<(f64, f64)> {
+        if self.priced() || self.input_energy != 0.0 {
+            return None;
+        }
+        let q = self.state_weights.iter().fold(0.0f64, |m, v| m.max(*v));
+        let r = self.input_weights.iter().fold(0.0f64, |m, v| m.max(*v));
+        Some((q, r))
     }
 
     /// Terms with a zero weight are left out, not multiplied by 0: a zero weight adds

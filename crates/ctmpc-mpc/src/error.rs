@@ -62,6 +62,22 @@ pub enum MpcError {
         /// Upper bound of the domain in that component.
         hi: f64,
     },
+    /// Why a step fell back when no lower layer failed: the SQP ended without a solution
+    /// (kept as [`crate::Controller::fallback_cause`], the record's `note`; not returned
+    /// by `step`).
+    #[error("horizon problem not solved ({status}) after {iterations} SQP iteration(s): {detail}; KKT residual {kkt:.3e}")]
+    NotSolved {
+        /// The step's status (`qp_failed`, `line_search_failed`, `max_iterations`,
+        /// `time_budget`).
+        status: &'static str,
+        /// SQP iterations made.
+        iterations: usize,
+        /// The QP status when a QP failed, and the most violated row at the last iterate
+        /// (contraction stage, state bound, input bound) with its violation.
+        detail: String,
+        /// The KKT residual at the last iterate.
+        kkt: f64,
+    },
     /// An error from the geodesic layer (geodesic solve or contracting feedback).
     #[error(transparent)]
     Geodesic(#[from] GeodesicError),

@@ -164,7 +164,7 @@ mod settings;
 mod step;
 
 pub use baselines::{FeedbackController, FeedbackOptions, OpenLoop};
-pub use ccmpc::CcMpc;
+pub use ccmpc::{unmatched_channels, CcMpc};
 pub use cost::{EconomicCost, InputEnergy, ParameterForecast, Stage, StageCost, StageDerivatives};
 pub use error::MpcError;
 pub use feedforward::feedforward;
@@ -173,7 +173,7 @@ pub use keep::KeepControl;
 pub use oracle::{EnergyValue, PathOracle, StraightLine};
 pub use qp::{QpFormulation, QpSettings};
 pub use report::{Applied, Fault, Faults, Status, StepReport};
-pub use settings::{ForecastUse, MpcSettings, SqpSettings, MAX_HORIZON, MIN_BETA};
+pub use settings::{ForecastUse, MpcSettings, SqpSettings, TerminalCost, MAX_HORIZON, MIN_BETA};
 pub use step::{Controller, StepInput};
 
 /// The usual CCMPC (built by [`CcMpc::with_geodesics`]): a polynomial [`ctmpc_metric::Metric`], the paper's stage cost

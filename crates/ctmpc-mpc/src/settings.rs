@@ -17,6 +17,33 @@ pub enum ForecastUse {
     HoldMeasurement,
 }
 
+/// The terminal cost on the metric energy at the end of the horizon,
+/// `V_f(x_N) = w_f E(x*_{k+N}, x_N)` (docs/theory.md, "A terminal cost from the
+/// contraction rate"), added to the horizon cost of eq. EMPCini.
+///
+/// Under the contracting feedback the energy shrinks by `(1 - beta)` per step (Theorem
+/// pre ctr con), so for a stage cost bounded by `c_x |x - x*|^2 + c_u |u - u*|^2`
+/// ([`crate::StageCost::tail_weights`]) the cost-to-go of the feedback from `x_N` is at most
+/// `(c_x + c_u kbar^2) / (m_lo beta) E_N` (a geometric series; `m_lo` the metric's lower
+/// bound, `kbar` a bound of the differential gain): [`TerminalCost::Auto`] takes that
+/// weight, and `V_f` then satisfies the decrease condition
+/// `V_f(x_+) - V_f(x) <= -l(x, kappa(x))` of a terminal cost.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalCost {
+    /// No terminal energy term (the paper's controller; default).
+    #[default]
+    None,
+    /// `w_f = (c_x + c_u kbar^2) / (m_lo beta)` from the stage cost's
+    /// [`crate::StageCost::tail_weights`], the metric's bounds and rate, and `kbar` the
+    /// largest Frobenius norm of the gain `K(x)` over the vertices and the centre of the
+    /// state box (exact for a gain affine in `x`, whose norm is convex; an estimate
+    /// otherwise). Needs a stage cost with tail weights (a tracking cost).
+    Auto,
+    /// A given weight `w_f >= 0` on `E(x*_{k+N}, x_N)`.
+    Weight(f64),
+}
+
 /// Settings of [`crate::CcMpc`]: plain data with defaults, checked by
 /// [`MpcSettings::validate`] when the controller is built. Every constant of the horizon
 /// solver lives here (the SQP's in [`SqpSettings`], the QP's in [`QpSettings`], the
@@ -78,6 +105,9 @@ pub struct MpcSettings {
     /// `d_k <= max((1 - beta)^{k/2} d_0, rho)` (docs/theory.md, "The economic band").
     /// Default 0: eq. cc_predH exactly.
     pub band: f64,
+    /// The terminal cost on the metric energy at `x_N` (default none: the paper's
+    /// controller). Needs the contraction constraint (its geodesics give the energy).
+    pub terminal: TerminalCost,
     /// The SQP's line search, penalty, stall detection and Hessian shifts.
     pub sqp: SqpSettings,
     /// The interior-point QP solver of the SQP subproblems.
@@ -103,6 +133,7 @@ impl Default for MpcSettings {
             e0_floor: 1e-8,
             verify: true,
             band: 0.0,
+            terminal: TerminalCost::None,
             sqp: SqpSettings::default(),
             qp: QpSettings::default(),
             geodesic: GeodesicSettings::default(),
@@ -242,7 +273,8 @@ impl MpcSettings {
     /// # Errors
     /// [`MpcError::InvalidSettings`] naming the first bad field: horizon 0 or above
     /// 10000, `beta` outside `[1e-6, 1]`, a KKT tolerance outside `(0, 1e-2]`, a
-    /// non-positive or non-finite budget or floor, a negative or non-finite band, zero iteration cap; the checks of [`SqpSettings::validate`],
+    /// non-positive or non-finite budget or floor, a negative or non-finite band, zero iteration cap, a negative or non-finite
+    /// terminal weight or a terminal cost without the contraction constraint; the checks of [`SqpSettings::validate`],
     /// [`QpSettings::validate`] and of the geodesic settings.
     pub fn validate(&self) -> Result<(), MpcError> {
         if self.horizon == 0 {
@@ -288,6 +320,23 @@ impl MpcSettings {
                 self.band,
                 "must be finite and nonnegative (a Riemannian radius; 0 is the paper's constraint)",
             );
+        }
+        match self.terminal {
+            TerminalCost::Weight(w) if !(w >= 0.0 && w.is_finite()) => {
+                return bad(
+                    "terminal",
+                    w,
+                    "a terminal energy weight must be finite and nonnegative",
+                );
+            }
+            TerminalCost::Weight(_) | TerminalCost::Auto if !self.contraction => {
+                return bad(
+                    "terminal",
+                    f64::NAN,
+                    "the terminal energy cost needs the contraction constraint (its geodesics give the energy at x_N); use terminal = none for the plain economic MPC",
+                );
+            }
+            _ => {}
         }
         self.sqp.validate()?;
         self.qp.validate()?;

@@ -9,8 +9,8 @@ mod common;
 use common::{dist, forecast, linear_metric, linear_reference, step, Linear};
 use ctmpc_model::Plant;
 use ctmpc_mpc::{
-    Applied, CcMpc, Controller, FeedbackController, FeedbackOptions, GeodesicOracle, InputEnergy,
-    MpcError, MpcSettings, Status, StepInput, StraightLine,
+    Applied, CcMpc, Controller, EconomicCost, FeedbackController, FeedbackOptions, GeodesicOracle,
+    InputEnergy, MpcError, MpcSettings, Status, StepInput, StraightLine, TerminalCost,
 };
 use nalgebra::{vector, SVector};
 use proptest::prelude::*;
@@ -658,10 +658,13 @@ fn fallback_keeps_its_cause() {
     assert!(Controller::<2, 1, 1>::fallback_cause(&mpc).is_none());
 }
 
-/// The straight-line energy, 1 ms per call; from the second call on (every trial point
-/// of the line search) an energy so large that the trial is rejected.
+/// The straight-line energy; from the second call of each oracle on (every trial point
+/// of the line search) an energy so large that the trial is rejected, after a sleep of
+/// 20 ms, and counted in `trials` (shared by the duplicates). The first calls (the
+/// energies of the initial guess) do not sleep.
 struct SlowRejecting {
     calls: usize,
+    trials: std::sync::Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
@@ -672,7 +675,6 @@ impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
         x: &SVector<f64, 2>,
         warm: bool,
     ) -> Result<ctmpc_mpc::EnergyValue<2>, MpcError> {
-        std::thread::sleep(std::time::Duration::from_millis(1));
         self.calls += 1;
         let mut v = <StraightLine as ctmpc_mpc::PathOracle<2, 1>>::energy(
             &mut StraightLine,
@@ -682,6 +684,9 @@ impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
             warm,
         )?;
         if self.calls > 1 {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            self.trials
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             v.energy = 1e6 * (1.0 + v.energy);
         }
         Ok(v)
@@ -699,23 +704,36 @@ impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
     }
 
     fn duplicate(&self) -> Result<Self, MpcError> {
-        Ok(Self { calls: 0 })
+        Ok(Self {
+            calls: 0,
+            trials: self.trials.clone(),
+        })
     }
 }
 
 /// The time budget is enforced inside an SQP iteration: a line search whose trial points
-/// are all rejected (21 trials of 3 ms each, about 63 ms) stops at the first trial past
-/// the 10 ms budget (`TimeBudget`, not `LineSearchFailed` after the whole search) and
-/// falls back to the contracting feedback.
+/// are all rejected stops at the first trial point past the budget (`TimeBudget`, not
+/// `LineSearchFailed` after the whole search) and falls back to the contracting feedback.
+///
+/// No wall-clock assertion that load could break: each trial point sleeps 20 ms per
+/// stage (60 ms, more than the 50 ms budget, however slow the machine), so the search
+/// stops after the full step and its second-order correction, 2 trial points (6 rejected
+/// energies), where the whole search evaluates 22 (66 energies, `max_backtracks` 20).
+/// A load that made the machine slower could only end the search sooner.
 #[test]
 fn budget_is_enforced_inside_the_line_search() {
     let (metric, _) = linear_metric(BETA);
     let reference = linear_reference(10);
     let s = MpcSettings {
-        time_budget: Some(0.010),
+        time_budget: Some(0.050),
         ..settings(3)
     };
-    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, SlowRejecting { calls: 0 }, s).unwrap();
+    let trials = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let oracle = SlowRejecting {
+        calls: 0,
+        trials: trials.clone(),
+    };
+    let mut mpc = CcMpc::new(Linear, metric, InputEnergy, oracle, s).unwrap();
     let x = vector![1.0, 2.0];
     let (_, rep) = step(
         &mut mpc,
@@ -729,7 +747,74 @@ fn budget_is_enforced_inside_the_line_search() {
     assert_eq!(rep.status, Status::TimeBudget, "{rep:?}");
     assert_eq!(rep.applied, Applied::Fallback);
     assert_eq!(rep.iterations, 1);
-    // Budget + one trial (3 ms) + the fallback's verification, with room for a slow machine;
-    // the whole line search would take more than 60 ms.
-    assert!(rep.solve_time < 0.040, "{rep:?}");
+    let rejected = trials.load(std::sync::atomic::Ordering::Relaxed);
+    // The verifier's one cold check of the fallback's stage 0 is its first call: not a
+    // trial. Full step + correction: 2 trial points of 3 stages.
+    assert_eq!(rejected, 6, "{rep:?}");
+}
+
+/// The automatic terminal cost (docs/theory.md, "A terminal cost from the contraction
+/// rate"): for a constant metric and gain `w_f = (c_x + c_u |K|^2) / (m_lo beta)`; and,
+/// since the unsaturated feedback rollout is feasible and its horizon cost plus
+/// `V_f(x_N)` is at most `V_f(x_0) = w_f d_0^2` (the decrease condition, telescoped), the
+/// optimal planned cost is at most `w_f d_0^2`: a bound that fails when `w_f` is too
+/// small for the tail or the optimiser returns a worse plan than the feedback's.
+/// Bad terminal settings are refused with the setting's name.
+#[test]
+fn auto_terminal_cost_weight_and_value_bound() {
+    let (metric, m) = linear_metric(BETA);
+    let cost = EconomicCost::<2, 1> {
+        input_energy: 0.0,
+        state_weights: vector![1.0, 0.5],
+        input_weights: vector![0.2],
+        terminal_weights: vector![0.0, 0.0],
+        ..EconomicCost::default()
+    };
+    let s = MpcSettings {
+        terminal: TerminalCost::Auto,
+        ..settings(4)
+    };
+    let mut mpc = CcMpc::new(Linear, metric.clone(), cost, StraightLine, s.clone()).unwrap();
+    let m_lo = m.symmetric_eigenvalues().min();
+    let kbar = common::K.norm();
+    let want = (1.0 + 0.2 * kbar * kbar) / (m_lo * BETA);
+    let w = mpc.terminal_weight();
+    assert!((w - want).abs() <= 1e-9 * want, "{w} vs {want}");
+    let reference = linear_reference(10);
+    for x0 in [vector![2.3, 0.2], vector![1.7, -0.3], vector![2.0, 0.4]] {
+        mpc.reset();
+        let (_, rep) = step(
+            &mut mpc,
+            0,
+            &x0,
+            &vector![0.0],
+            &forecast(&[0.0; 4]),
+            &reference,
+        )
+        .unwrap();
+        assert_eq!(rep.status, Status::Solved, "{rep:?}");
+        let bound = w * rep.d0 * rep.d0;
+        assert!(
+            rep.cost > 0.0 && rep.cost <= bound * (1.0 + 1e-9),
+            "planned cost {} above w_f d_0^2 = {bound}",
+            rep.cost
+        );
+    }
+    // The paper's |u|^2 has no tail weights; a negative weight; no contraction constraint.
+    let refused =
+        |s: MpcSettings| match CcMpc::new(Linear, metric.clone(), InputEnergy, StraightLine, s) {
+            Err(MpcError::InvalidSettings { name, .. }) => assert_eq!(name, "terminal"),
+            Err(e) => panic!("{e}"),
+            Ok(_) => panic!("accepted"),
+        };
+    refused(s.clone());
+    refused(MpcSettings {
+        terminal: TerminalCost::Weight(-1.0),
+        ..s.clone()
+    });
+    refused(MpcSettings {
+        terminal: TerminalCost::Weight(1.0),
+        contraction: false,
+        ..s
+    });
 }

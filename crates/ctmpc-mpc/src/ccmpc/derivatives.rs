@@ -47,7 +47,7 @@ where
     /// shift that makes the Hessian positive definite.
     pub(super) fn derivatives(&mut self) -> Result<f64, MpcError> {
         self.sensitivities();
-        let f = self.cost_derivatives();
+        let f = self.cost_derivatives() + self.terminal_derivatives()?;
         self.constraint_derivatives()?;
         self.convexify();
         Ok(f)
@@ -174,6 +174,46 @@ where
             }
         }
         f
+    }
+
+    /// The terminal energy cost `V_f = w_f E(x*_{k+N}, x_N)` ([`crate::TerminalCost`]):
+    /// its value (returned), its gradient `w_f S_N^T dE/dx` added to `cost_grad`, and its
+    /// Gauss-Newton curvature `2 w_f S_N^T M(x_N) S_N` added to the Hessian (on `x_N`
+    /// directly in the Riccati formulation). Nothing without a terminal weight.
+    fn terminal_derivatives(&mut self) -> Result<f64, MpcError> {
+        let w = self.terminal_weight;
+        if w == 0.0 {
+            return Ok(0.0);
+        }
+        let ws = &mut self.ws;
+        let (h, n) = (ws.horizon, ws.n_vars);
+        let g = ws.energy_grad[h - 1] * w;
+        let off = h * N * n;
+        for r in 0..N {
+            for c in 0..n {
+                ws.cost_grad[c] += ws.sensitivity[off + r * n + c] * g[r];
+            }
+        }
+        let m = self.metric.m(&ws.x[h])? * (2.0 * w);
+        if let Some(qp) = ws.qp.lifted() {
+            qp.q_x[h] += g;
+            qp.q_xx[h] += m;
+        } else {
+            for r in 0..N {
+                for s in 0..N {
+                    let mw = m[(r, s)];
+                    for a in 0..n {
+                        let sa = ws.sensitivity[off + r * n + a] * mw;
+                        if sa != 0.0 {
+                            for b in 0..n {
+                                ws.hessian[a * n + b] += sa * ws.sensitivity[off + s * n + b];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(w * ws.energy[h - 1])
     }
 
     /// The scaled contraction constraints `c_i = E_{i+1}/r_i - 1`, their gradients

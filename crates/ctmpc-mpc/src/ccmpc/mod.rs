@@ -22,7 +22,7 @@ use nalgebra::SVector;
 use crate::error::{check_finite, in_domain};
 use crate::{
     feedforward, Applied, Controller, ForecastUse, GeodesicOracle, MpcError, MpcSettings,
-    PathOracle, StageCost, Status, StepInput, StepReport,
+    PathOracle, StageCost, Status, StepInput, StepReport, TerminalCost,
 };
 use workspace::Workspace;
 
@@ -56,6 +56,8 @@ pub struct CcMpc<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> {
     cost: C,
     settings: MpcSettings,
     beta: f64,
+    /// The weight `w_f` of the terminal energy cost (0: none).
+    terminal_weight: f64,
     name: String,
     x_box: BoxSet<N>,
     u_box: BoxSet<M>,
@@ -156,8 +158,26 @@ where
             (true, ForecastUse::Forecast) => format!("ccmpc_n{h}"),
             (true, ForecastUse::HoldMeasurement) => format!("ccmpc_hold_n{h}"),
         };
+        let terminal_weight = terminal_weight(&settings, &metric, &cost, &x_box, beta)?;
+        if terminal_weight > 0.0 {
+            log::info!(
+                "{}: terminal energy cost w_f = {terminal_weight:.6e}",
+                plant.name()
+            );
+        }
+        for (channel, residual) in unmatched_channels(&plant, &x_box) {
+            log::warn!(
+                "{}: disturbance channel nu{} is not in the range of B_u (relative residual {residual:.2e} at the state box's centre): \
+                 a deviation of nu{} from the reference's cannot be cancelled, and the exponential bounds of Cor. cccontroller \
+                 hold only when the reference is generated with the disturbance that acts (exact forecasts); otherwise only the L2-gain bound applies",
+                plant.name(),
+                channel + 1,
+                channel + 1
+            );
+        }
         let ws = Workspace::new(h, cost.parameters(), settings.qp.formulation);
         Ok(Self {
+            terminal_weight,
             u_box: plant.input_box(),
             plant,
             metric,
@@ -183,6 +203,12 @@ where
     /// The contraction rate `beta` in use.
     pub fn beta(&self) -> f64 {
         self.beta
+    }
+
+    /// The weight `w_f` of the terminal energy cost `w_f E(x*_{k+N}, x_N)` in use (0
+    /// without one; [`crate::TerminalCost`]).
+    pub fn terminal_weight(&self) -> f64 {
+        self.terminal_weight
     }
 
     /// The plant.
@@ -254,6 +280,7 @@ where
     ) -> Result<(SVector<f64, M>, StepReport), MpcError> {
         let t0 = Instant::now();
         self.cause = None;
+        self.ws.qp_failure = None;
         self.prepare(input)?;
         let x_k = input.x;
         let h = self.ws.horizon;
@@ -280,7 +307,7 @@ where
             self.feedback_rollout()?;
             report.status = Status::OnReference;
             report.applied = Applied::ClosedForm;
-            report.cost = horizon_cost(&self.cost, &self.ws, &self.ws.u, &self.ws.x);
+            report.cost = horizon_cost(&self.cost, &self.ws, &self.ws.u, &self.ws.x, 0.0);
             return self.finish(
                 report,
                 t0,
@@ -322,6 +349,9 @@ where
             );
         }
         // Fallback: the contracting feedback with feedforward (Cor. cccontroller).
+        if self.cause.is_none() {
+            self.cause = Some(self.not_solved(report.status, &report));
+        }
         report.applied = Applied::Fallback;
         self.ws.u[0] = self
             .feedback
@@ -503,19 +533,130 @@ fn rollout<Pl: Plant<N, M, P>, const N: usize, const M: usize, const P: usize>(
     }
 }
 
-/// `sum_{i<N} l(x_i, u_i, theta_i) + l_N(x_N, theta_N)` of the inputs `u` and states `x`
-/// (stage data from `ws`).
+/// `sum_{i<N} l(x_i, u_i, theta_i) + l_N(x_N, theta_N) + V_f` of the inputs `u` and states
+/// `x` (stage data from `ws`; `terminal` the terminal energy cost
+/// `V_f = w_f E(x*_{k+N}, x_N)`, [`crate::TerminalCost`]).
 fn horizon_cost<C: StageCost<N, M>, const N: usize, const M: usize, const P: usize>(
     cost: &C,
     ws: &Workspace<N, M, P>,
     u: &[SVector<f64, M>],
     x: &[SVector<f64, N>],
+    terminal: f64,
 ) -> f64 {
     let mut f = 0.0;
     for i in 0..u.len() {
         f += cost.eval(&x[i], &u[i], &ws.stage(i));
     }
-    f + cost.terminal(&x[u.len()], &ws.stage(u.len()))
+    f + cost.terminal(&x[u.len()], &ws.stage(u.len())) + terminal
+}
+
+/// The disturbance channels `j` whose column of `B_nu` is not in the range of `B_u` at
+/// the centre of the state box, with the relative residual
+/// `|B_nu e_j - B_u B_u^+ B_nu e_j| / |B_nu e_j|` (above `1e-6`): an unforecast value of
+/// such a channel cannot be cancelled by the input, and the exponential bounds of
+/// Cor. cccontroller need the disturbance the reference was generated with. Allocates
+/// (build time only).
+pub fn unmatched_channels<Pl, const N: usize, const M: usize, const P: usize>(
+    plant: &Pl,
+    x_box: &BoxSet<N>,
+) -> Vec<(usize, f64)>
+where
+    Pl: Plant<N, M, P>,
+{
+    let x = (x_box.lo() + x_box.hi()) * 0.5;
+    let bu = plant.input_matrix(&x);
+    let bnu = plant.exogenous_matrix(&x);
+    // Least squares by the (regularised) normal equations: B_u^T B_u c = B_u^T b.
+    let gram = bu.transpose() * bu;
+    let reg = 1e-12 * (1.0 + gram.trace());
+    let gram = gram + nalgebra::SMatrix::<f64, M, M>::identity() * reg;
+    let chol = gram.cholesky();
+    let mut out = Vec::new();
+    for j in 0..P {
+        let col: SVector<f64, N> = bnu.column(j).into_owned();
+        let norm = col.norm();
+        if !(norm > 0.0 && norm.is_finite()) {
+            continue;
+        }
+        let Some(chol) = &chol else {
+            out.push((j, 1.0));
+            continue;
+        };
+        let coef = chol.solve(&(bu.transpose() * col));
+        let residual = (col - bu * coef).norm() / norm;
+        if residual > 1e-6 {
+            out.push((j, residual));
+        }
+    }
+    out
+}
+
+/// The weight `w_f` of the terminal energy cost (docs/theory.md, "A terminal cost from
+/// the contraction rate"): 0 for [`TerminalCost::None`], the given weight, or for
+/// [`TerminalCost::Auto`] `w_f = (c_x + c_u kbar^2) / (m_lo beta)`, the bound of the
+/// contracting feedback's cost-to-go `sum_{j >= 0} l(x_j, u_j) <= w_f E(x*_0, x_0)`:
+/// with `E_j <= (1 - beta)^j E_0` (Theorem pre ctr con), `|x - x*|^2 <= E / m_lo` and
+/// `|u - u*| = |int K gamma_s ds| <= kbar sqrt(E / m_lo)`,
+/// `l_j <= (c_x + c_u kbar^2) E_j / m_lo` and `sum_j (1 - beta)^j = 1 / beta`.
+/// `kbar` is the largest Frobenius norm of `K(x)` over the vertices and the centre of
+/// the state box (all `2^N` vertices for `N <= 12`, else the centre and the two
+/// opposite corners): the maximum over the box when `K` is affine in `x` (a constant
+/// `W` with an affine `L`), an estimate otherwise.
+fn terminal_weight<Me, C, const N: usize, const M: usize>(
+    settings: &MpcSettings,
+    metric: &Me,
+    cost: &C,
+    x_box: &BoxSet<N>,
+    beta: f64,
+) -> Result<f64, MpcError>
+where
+    Me: ContractionMetric<N, M>,
+    C: StageCost<N, M>,
+{
+    match settings.terminal {
+        TerminalCost::None => Ok(0.0),
+        TerminalCost::Weight(w) => Ok(w),
+        TerminalCost::Auto => {
+            let Some((c_x, c_u)) = cost.tail_weights() else {
+                return Err(MpcError::InvalidSettings {
+                    name: "terminal",
+                    value: f64::NAN,
+                    reason: "terminal = auto needs a stage cost bounded by c_x |x - x*|^2 + c_u |u - u*|^2 (a tracking cost without input energy or price); give a weight instead",
+                });
+            };
+            let m_lo = metric.bounds().m_lo;
+            let mut kbar = 0.0f64;
+            let (lo, hi) = (x_box.lo(), x_box.hi());
+            let mut visit = |x: SVector<f64, N>| -> Result<(), MpcError> {
+                kbar = kbar.max(metric.gain(&x)?.norm());
+                Ok(())
+            };
+            visit((lo + hi) * 0.5)?;
+            if N <= 12 {
+                for corner in 0..(1usize << N) {
+                    visit(SVector::from_fn(|r, _| {
+                        if corner >> r & 1 == 1 {
+                            hi[r]
+                        } else {
+                            lo[r]
+                        }
+                    }))?;
+                }
+            } else {
+                visit(*lo)?;
+                visit(*hi)?;
+            }
+            let w = (c_x + c_u * kbar * kbar) / (m_lo * beta);
+            if !(w.is_finite() && m_lo > 0.0) {
+                return Err(MpcError::InvalidSettings {
+                    name: "terminal",
+                    value: w,
+                    reason: "the automatic terminal weight is not finite (metric lower bound m_lo = 0?); give a weight instead",
+                });
+            }
+            Ok(w)
+        }
+    }
 }
 
 #[cfg(test)]
@@ -529,7 +670,8 @@ mod tests {
     use nalgebra::vector;
 
     /// The constraint gradients `S_{i+1}^T dE/dx / r_i` (rollout sensitivities chained with
-    /// the geodesic first variation) and the cost gradient against central finite
+    /// the geodesic first variation) and the cost gradient (with a terminal energy cost
+    /// `w_f E_N`) against central finite
     /// differences of independently re-evaluated energies, on the Lotka-Volterra DCCM
     /// (state-dependent metric, nonlinear plant).
     #[test]
@@ -543,6 +685,8 @@ mod tests {
             ..MpcSettings::default()
         };
         let mut mpc = CcMpc::new(lv, metric, InputEnergy, oracle, settings).unwrap();
+        // A terminal energy cost, so that its gradient is checked too.
+        mpc.terminal_weight = 2.5;
         let reference: Vec<_> = (0..6)
             .map(|k| vector![0.99 + 0.01 * k as f64, 0.99])
             .collect();
@@ -580,7 +724,14 @@ mod tests {
                 for i in 0..h {
                     c[i] = mpc.ws.energy_trial[i] / mpc.ws.energy_bound[i] - 1.0;
                 }
-                *f = horizon_cost(&mpc.cost, &mpc.ws, &mpc.ws.u_trial, &mpc.ws.x_trial);
+                let terminal = mpc.terminal_weight * mpc.ws.energy_trial[h - 1];
+                *f = horizon_cost(
+                    &mpc.cost,
+                    &mpc.ws,
+                    &mpc.ws.u_trial,
+                    &mpc.ws.x_trial,
+                    terminal,
+                );
             }
             for i in 0..h {
                 let fd = (cp[i] - cm[i]) / (2.0 * eps);
@@ -591,7 +742,11 @@ mod tests {
                 );
             }
             let fd = (fp - fm) / (2.0 * eps);
-            assert!((fd - mpc.ws.cost_grad[j]).abs() < 1e-7);
+            let g = mpc.ws.cost_grad[j];
+            assert!(
+                (fd - g).abs() < 1e-6 * (1.0 + g.abs()),
+                "df/du_{j}: fd {fd}, analytic {g}"
+            );
         }
     }
 }

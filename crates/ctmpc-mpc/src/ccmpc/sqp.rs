@@ -11,7 +11,7 @@ use super::workspace::{Kkt, Subproblem};
 use super::{horizon_cost, rollout, CcMpc};
 use crate::linalg::{dot, norm_inf};
 use crate::qp::QpStatus;
-use crate::{PathOracle, StageCost, Status, StepReport};
+use crate::{MpcError, PathOracle, StageCost, Status, StepReport};
 
 impl<Pl, Me, C, O, const N: usize, const M: usize, const P: usize> CcMpc<Pl, Me, C, O, N, M, P>
 where
@@ -70,6 +70,7 @@ where
             let (qs, qit) = self.ws.qp.solve(&self.settings.qp);
             report.qp_iterations += qit;
             if qs != QpStatus::Solved {
+                self.ws.qp_failure = Some((qs, qit));
                 status = Status::QpFailed;
                 break;
             }
@@ -109,6 +110,49 @@ where
         }
         report.iterations = iter;
         status
+    }
+
+    /// Why the SQP ended in `status` without a solution (the fallback's cause, allocated
+    /// only then): the failed QP's status, and the most violated row at the last iterate
+    /// (contraction stage `i`, `E_{i+1} / r_i - 1`; state or input bound, by how much).
+    pub(super) fn not_solved(&self, status: Status, report: &StepReport) -> MpcError {
+        let ws = &self.ws;
+        let mut worst = (0.0f64, String::from("no row violated"));
+        let mut consider = |v: f64, what: &dyn Fn() -> String| {
+            if v > worst.0 {
+                worst = (v, what());
+            }
+        };
+        if self.settings.contraction {
+            for i in 0..ws.horizon {
+                let c = ws.energy[i] / ws.energy_bound[i] - 1.0;
+                consider(c, &|| {
+                    format!("contraction row at stage {} (E/r - 1 = {c:.3e})", i + 1)
+                });
+            }
+        }
+        if self.settings.state_constraints {
+            for (i, xi) in ws.x.iter().enumerate().skip(1) {
+                for r in 0..N {
+                    let v = (xi[r] - self.x_box.hi()[r]).max(self.x_box.lo()[r] - xi[r]);
+                    consider(v, &|| {
+                        format!("state bound x{} at stage {i} (outside by {v:.3e})", r + 1)
+                    });
+                }
+            }
+        }
+        let qp = match ws.qp_failure {
+            Some((qs, it)) if status == Status::QpFailed => {
+                format!("QP {qs:?} after {it} interior-point iterations; ")
+            }
+            _ => String::new(),
+        };
+        MpcError::NotSolved {
+            status: status.as_str(),
+            iterations: report.iterations,
+            detail: format!("{qp}most violated: {}", worst.1),
+            kkt: report.kkt_residual,
+        }
     }
 
     /// The QP's multipliers become the SQP's estimates; returns the largest (for the
@@ -388,7 +432,14 @@ where
             self.cause = Some(e);
             return None;
         }
-        let ft = horizon_cost(&self.cost, &self.ws, &self.ws.u_trial, &self.ws.x_trial);
+        let terminal = self.terminal_weight * self.ws.energy_trial[self.ws.horizon - 1];
+        let ft = horizon_cost(
+            &self.cost,
+            &self.ws,
+            &self.ws.u_trial,
+            &self.ws.x_trial,
+            terminal,
+        );
         let phit = ft + rho * self.violation(&self.ws.x_trial, &self.ws.energy_trial);
         phit.is_finite().then_some(phit)
     }

@@ -86,6 +86,9 @@ pub(super) struct Workspace<const N: usize, const M: usize, const P: usize> {
     pub(super) stationarity: Vec<f64>,
     /// Verified residuals of eq. cc_predH of the last step.
     pub(super) verified: Vec<f64>,
+    /// The status and iteration count of the last failed QP solve of the step (for the
+    /// fallback's cause).
+    pub(super) qp_failure: Option<(QpStatus, usize)>,
     /// The QP subproblem's data and scratch.
     pub(super) qp: Subproblem<N, M>,
 }
@@ -209,6 +212,7 @@ impl<const N: usize, const M: usize, const P: usize> Workspace<N, M, P> {
             hessian_factor: vec![0.0; dense],
             stationarity: vec![0.0; n],
             verified: vec![f64::NAN; h],
+            qp_failure: None,
             qp,
         }
     }

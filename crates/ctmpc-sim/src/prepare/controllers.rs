@@ -5,7 +5,7 @@ use ctmpc_metric::Metric;
 use ctmpc_model::Plant;
 use ctmpc_mpc::{
     CcMpc, Controller, FeedbackController, FeedbackOptions, GeodesicOracle, KeepControl,
-    MpcSettings, OpenLoop,
+    MpcSettings, OpenLoop, TerminalCost,
 };
 
 use super::Prepared;
@@ -85,6 +85,11 @@ where
                         self.band()?
                     } else {
                         0.0
+                    },
+                    terminal: if kind == ControllerKind::Empc {
+                        TerminalCost::None
+                    } else {
+                        self.scenario.cost.terminal()?
                     },
                     ..c.mpc_settings(kind)
                 };

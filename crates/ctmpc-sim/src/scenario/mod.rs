@@ -106,7 +106,7 @@ pub use resolve::{ReferenceGen, SignalFn};
 pub use sections::{
     ChannelSection, ControllerKind, ControllerSection, CostKind, CostSection, DisturbanceSection,
     FaultsSection, ForecastSection, InitialSection, MetricSection, OutputSection, PlantSection,
-    RecordMode, ReferenceSection, STREAM_ABOVE,
+    RecordMode, ReferenceSection, TerminalKey, STREAM_ABOVE,
 };
 
 use crate::SimError;

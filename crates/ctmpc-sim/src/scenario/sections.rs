@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
 use ctmpc_model::{Channel, Cstr, ForecastModel, LotkaVolterra, QuadrupleTank, Signal};
-use ctmpc_mpc::{ForecastUse, MpcSettings, QpSettings, SqpSettings};
+use ctmpc_mpc::{ForecastUse, MpcSettings, QpSettings, SqpSettings, TerminalCost};
 use serde::{Deserialize, Serialize};
 
 use super::faults::{ForecastFaults, MeasurementFaults, PlantFaults};
@@ -313,6 +313,8 @@ impl ControllerSection {
             } else {
                 0.0
             },
+            // A `[cost]` key: set by `Prepared::controller` (prepare/controllers.rs).
+            terminal: TerminalCost::None,
             sqp: self.sqp,
             qp: self.qp,
             geodesic: self.geodesic,
@@ -454,6 +456,12 @@ pub struct CostSection {
     /// `qN`, the terminal weights (default `q`).
     #[serde(default)]
     pub terminal_weights: Option<Vec<f64>>,
+    /// The terminal energy cost of the contraction-constrained MPCs,
+    /// `w_f E(x*_{k+N}, x_N)`: `"auto"` (the bound of the feedback's cost-to-go,
+    /// [`ctmpc_mpc::TerminalCost::Auto`]), `"none"` or a weight (default: none, the
+    /// paper's controller). The EMPC baseline runs without it.
+    #[serde(default)]
+    pub terminal: Option<TerminalKey>,
     /// `c`, the priced amount per unit input (economic).
     #[serde(default)]
     pub price_input: Option<Vec<f64>>,
@@ -474,6 +482,35 @@ pub struct CostSection {
     /// noise).
     #[serde(default)]
     pub price_forecast: ForecastModel,
+}
+
+/// `[cost] terminal`: a word (`"auto"`, `"none"`) or a weight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum TerminalKey {
+    /// A terminal energy weight.
+    Weight(f64),
+    /// `"auto"` or `"none"`.
+    Word(String),
+}
+
+impl CostSection {
+    /// The terminal energy cost `[cost] terminal` asks for.
+    ///
+    /// # Errors
+    /// [`SimError::Invalid`] for a word other than `auto` and `none`.
+    pub fn terminal(&self) -> Result<TerminalCost, SimError> {
+        match &self.terminal {
+            None => Ok(TerminalCost::None),
+            Some(TerminalKey::Weight(w)) => Ok(TerminalCost::Weight(*w)),
+            Some(TerminalKey::Word(w)) if w == "auto" => Ok(TerminalCost::Auto),
+            Some(TerminalKey::Word(w)) if w == "none" => Ok(TerminalCost::None),
+            Some(TerminalKey::Word(w)) => Err(SimError::invalid(
+                "cost.terminal",
+                format!("is \"{w}\"; give \"auto\", \"none\" or a nonnegative weight"),
+            )),
+        }
+    }
 }
 
 /// The salt that separates the price noise from the disturbance noise of the same seed.

@@ -136,6 +136,11 @@ where
                     TheoryCheck::DEFAULT_ABS_TOL,
                     band,
                 )
+                .with_unmatched(
+                    ctmpc_mpc::unmatched_channels(&self.plant, &self.plant.state_box())
+                        .first()
+                        .map(|(j, _)| j + 1),
+                )
             }),
             cost: self.cost_tally(),
             inner: sink,

@@ -128,6 +128,7 @@ pub(crate) fn batch_theory<const N: usize, const M: usize, const P: usize>(
         e0,
         d0,
         band,
+        unmatched_channel: None,
     }
 }
 

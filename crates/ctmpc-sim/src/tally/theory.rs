@@ -68,6 +68,11 @@ pub struct TheoryCheck {
     /// `|x_k - x*_k| <= max((1-beta)^{k/2} sqrt(m_hi/m_lo) |x_0 - x*_0|, rho / sqrt(m_lo))`.
     #[serde(default)]
     pub band: f64,
+    /// The first disturbance channel (1-based) not in the range of `B_u`
+    /// ([`ctmpc_mpc::unmatched_channels`]), if any: with a forecast error on it the
+    /// exponential bounds are not guaranteed, and the report says so instead of a ratio.
+    #[serde(default)]
+    pub unmatched_channel: Option<usize>,
 }
 
 impl TheoryCheck {
@@ -137,8 +142,21 @@ impl TheoryCheck {
                 self.beta, self.overshoot
             ));
         }
+        let unguaranteed = self
+            .unmatched_channel
+            .filter(|_| self.forecast_error_sum > 0.0);
         let bound_line = |ratio: f64, violations: usize, start: f64, exact: &str| {
-            if self.checked_steps == 0 && self.skipped_steps > 0 {
+            if let (Some(ch), false) = (unguaranteed, self.checked_steps == 0) {
+                format!(
+                    "not guaranteed (unmatched disturbance nu{ch}: B_nu not in the range of B_u, forecast error sum|nu - nu_hat| = {:.3e}); observed max ratio {}, {violations} step(s) above the bound\n",
+                    self.forecast_error_sum,
+                    if ratio.is_nan() {
+                        "n/a".to_string()
+                    } else {
+                        format!("{ratio:.3e}")
+                    }
+                )
+            } else if self.checked_steps == 0 && self.skipped_steps > 0 {
                 format!(
                     "not checked: every step had a fault that breaks the theory's assumptions ({} skipped)\n",
                     self.skipped_steps
@@ -277,6 +295,7 @@ pub struct TheoryBuilder {
     d0: f64,
     forecast_error: f64,
     tracking: f64,
+    unmatched: Option<usize>,
 }
 
 impl TheoryBuilder {
@@ -309,7 +328,15 @@ impl TheoryBuilder {
             d0: f64::NAN,
             forecast_error: 0.0,
             tracking: 0.0,
+            unmatched: None,
         }
+    }
+
+    /// Mark the disturbance channel `channel` (1-based) as not in the range of `B_u`
+    /// (see [`TheoryCheck::unmatched_channel`]).
+    pub fn with_unmatched(mut self, channel: Option<usize>) -> Self {
+        self.unmatched = channel;
+        self
     }
 
     /// The next value of the run (`m = self.values`), checked when the previous step was
@@ -388,6 +415,7 @@ impl TheoryBuilder {
             e0: self.e0,
             d0: self.d0,
             band: self.band,
+            unmatched_channel: self.unmatched,
         }
     }
 }
