@@ -717,8 +717,9 @@ impl ctmpc_mpc::PathOracle<2, 1> for SlowRejecting {
 ///
 /// No wall-clock assertion that load could break: each trial point sleeps 20 ms per
 /// stage (60 ms, more than the 50 ms budget, however slow the machine), so the search
-/// stops after the full step and its second-order correction, 2 trial points (6 rejected
-/// energies), where the whole search evaluates 22 (66 energies, `max_backtracks` 20).
+/// stops after its first trial point (3 rejected energies; the second-order correction's
+/// QP is not solved at that point, so it adds no trial), where the whole search evaluates
+/// 21 or more (63 energies, `max_backtracks` 20).
 /// A load that made the machine slower could only end the search sooner.
 #[test]
 fn budget_is_enforced_inside_the_line_search() {
@@ -749,8 +750,17 @@ fn budget_is_enforced_inside_the_line_search() {
     assert_eq!(rep.iterations, 1);
     let rejected = trials.load(std::sync::atomic::Ordering::Relaxed);
     // The verifier's one cold check of the fallback's stage 0 is its first call: not a
-    // trial. Full step + correction: 2 trial points of 3 stages.
-    assert_eq!(rejected, 6, "{rep:?}");
+    // trial. One trial point of 3 stages.
+    assert_eq!(rejected, 3, "{rep:?}");
+    // The fallback records why: no lower layer failed, the SQP ran out of time.
+    match mpc.fallback_cause() {
+        Some(MpcError::NotSolved {
+            status: "time_budget",
+            iterations: 1,
+            ..
+        }) => {}
+        other => panic!("{other:?}"),
+    }
 }
 
 /// The automatic terminal cost (docs/theory.md, "A terminal cost from the contraction
