@@ -128,7 +128,10 @@ pub(crate) mod nan_null {
 
 pub use ctmpc_mpc::{Controller, OpenLoop, StepInput};
 pub use error::SimError;
-pub use prepare::{metric_diameter, obtain_metric, Injection, MetricOrigin, Prepared};
+pub use prepare::{
+    metric_diameter, obtain_metric, obtain_metric_with, Injection, MetricOptions, MetricOrigin,
+    ObtainedMetric, Prepared,
+};
 pub use report::{ResultsFile, ScenarioResults};
 pub use run::{
     simulate, simulate_into, Collect, Discard, DistanceMeasure, Euclidean, GeodesicDistance,

@@ -48,6 +48,23 @@ struct Cli {
     /// to start.
     #[arg(long, global = true)]
     wait: bool,
+    /// The contraction rate of the metric, overriding `[metric] beta`: a number in (0, 1],
+    /// or `max` for the largest beta whose metric is proven (and usable on the reference
+    /// region), found by a bracketing search that prints every attempt.
+    #[arg(long, global = true, value_parser = ctmpc_sim::scenario::BetaChoice::parse)]
+    beta: Option<ctmpc_sim::scenario::BetaChoice>,
+    /// The metric cache folder (default: `.cache/metrics` in the output folder, i.e.
+    /// `out/.cache/metrics`). A synthesised metric is stored there under the hash of the
+    /// plant and every synthesis setting; a hit is checked like a metric file.
+    #[arg(long, global = true, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Neither read nor write the metric cache.
+    #[arg(long, global = true, conflicts_with = "cache")]
+    no_cache: bool,
+    /// When a fixed beta does not prove, skip the quick search for the largest beta that
+    /// does (the error then names no proven beta).
+    #[arg(long, global = true)]
+    no_search: bool,
     /// More log messages on standard error (-v: info, -vv: debug; default: warnings).
     #[arg(long, short, global = true, action = clap::ArgAction::Count)]
     verbose: u8,
@@ -82,7 +99,9 @@ impl From<Kind> for ControllerKind {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Synthesise the scenario's contraction metric; write it as JSON and print its report.
+    /// Synthesise the scenario's contraction metric; write it as JSON and print its report
+    /// (`--beta max`: the largest beta that proves). A beta that does not prove writes no
+    /// file and says what to change.
     Synthesize {
         /// The scenario file (TOML).
         scenario: PathBuf,
@@ -144,6 +163,10 @@ fn run(cli: Cli) -> Result<(), ctmpc_sim::SimError> {
         strict: cli.strict,
         command,
         wait: cli.wait,
+        beta: cli.beta,
+        cache: cli.cache,
+        no_cache: cli.no_cache,
+        no_search: cli.no_search,
     };
     match cli.command {
         Command::Synthesize { scenario } => {

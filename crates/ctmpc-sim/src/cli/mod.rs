@@ -3,6 +3,7 @@
 //! per command.
 
 mod compare;
+mod metric;
 mod options;
 mod progress;
 mod scenario_run;

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::run::own::FolderLock;
-use crate::scenario::Scenario;
+use crate::scenario::{BetaChoice, Scenario};
 use crate::SimError;
 
 /// Options shared by the commands.
@@ -27,6 +27,31 @@ pub struct CommonOptions {
     /// Wait for another run that writes into the same output folder (`--wait`) instead of
     /// refusing to start.
     pub wait: bool,
+    /// Override `[metric] beta` (`--beta 0.05`, `--beta max`).
+    pub beta: Option<BetaChoice>,
+    /// The metric cache folder (`--cache DIR`; default `{output.dir}/.cache/metrics`).
+    pub cache: Option<PathBuf>,
+    /// Never read or write the metric cache (`--no-cache`).
+    pub no_cache: bool,
+    /// A fixed `beta` that does not prove is diagnosed without the quick search for one
+    /// that does (`--no-search`: a faster, less helpful error).
+    pub no_search: bool,
+}
+
+impl CommonOptions {
+    /// The metric cache folder for `scenario`: `--cache DIR`, else
+    /// `{output.dir}/.cache/metrics` (`out/.cache/metrics` by default); `None` with
+    /// `--no-cache`.
+    pub fn cache_dir(&self, scenario: &Scenario) -> Option<PathBuf> {
+        if self.no_cache {
+            return None;
+        }
+        Some(
+            self.cache
+                .clone()
+                .unwrap_or_else(|| scenario.output.dir.join(".cache").join("metrics")),
+        )
+    }
 }
 
 /// Take the lock of every distinct output folder of `scenarios` (before any work): a
@@ -71,6 +96,13 @@ pub fn load_scenario(path: &Path, opts: &CommonOptions) -> Result<Scenario, SimE
     }
     if opts.strict {
         s.controller.strict = true;
+    }
+    if let Some(b) = opts.beta {
+        s.metric.beta = b;
+        // The command line's beta replaces the scenario's in its synthesis settings too.
+        if let (Some(syn), Some(v)) = (s.metric.synthesis.as_mut(), b.value()) {
+            syn.beta = v;
+        }
     }
     if let Some(out) = &opts.out {
         s.output.dir = out.clone();

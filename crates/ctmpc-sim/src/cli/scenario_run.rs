@@ -6,13 +6,12 @@ use std::path::{Path, PathBuf};
 
 use ctmpc_model::Plant;
 
+use super::metric::{metric_text, scenario_metric};
 use super::options::CommonOptions;
-use super::progress::{progress_bar, spinner};
+use super::progress::progress_bar;
 use crate::plot::{write_comparison, write_plots, PlotOptions};
-use crate::prepare::{metric_diameter, obtain_metric, Prepared};
-use crate::report::{
-    metric_report, run_report, MetricInfo, PlantInfo, ResultsFile, ScenarioResults,
-};
+use crate::prepare::{metric_diameter, Prepared};
+use crate::report::{run_report, MetricInfo, PlantInfo, ResultsFile, ScenarioResults};
 use crate::run::files::{check_writable, outcome_prefix, write_run, write_text};
 use crate::run::Run;
 use crate::scenario::{ControllerKind, PlantRunner, Scenario};
@@ -100,15 +99,12 @@ impl PlantRunner for ScenarioRun<'_> {
         // The metric is needed by the metric-based controllers, and by every run for the
         // Riemannian distance in the record; a metric-free controller runs on without it.
         let metric = if self.kinds.iter().any(|k| k.needs_metric()) || self.metric_optional {
-            let bar = spinner("synthesising the metric", self.opts.quiet);
-            let got = obtain_metric(scenario, &plant);
-            bar.finish_and_clear();
-            match got {
-                Ok((m, origin)) => {
-                    let text = metric_report(&m, &origin);
-                    metric_info = Some(MetricInfo::of(&m, &origin, &text));
+            match scenario_metric(scenario, &plant, self.opts) {
+                Ok(got) => {
+                    let text = metric_text(&got);
+                    metric_info = Some(MetricInfo::of(&got.metric, &got.origin, &text));
                     report.push_str(&text);
-                    Some(m)
+                    Some(got.metric)
                 }
                 Err(e) if self.metric_optional && !self.kinds.iter().any(|k| k.needs_metric()) => {
                     let _ = writeln!(report, "no metric ({e}); distances are Euclidean");

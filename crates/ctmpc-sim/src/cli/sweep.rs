@@ -6,10 +6,10 @@ use rayon::prelude::*;
 
 use ctmpc_model::Plant;
 
+use super::metric::{metric_text, scenario_metric};
 use super::options::CommonOptions;
 use crate::plot::{write_sweep, PlotOptions};
-use crate::prepare::{obtain_metric, Prepared};
-use crate::report::metric_report;
+use crate::prepare::Prepared;
 use crate::run::files::{check_writable, write_text};
 use crate::scenario::{ControllerKind, PlantRunner, Scenario};
 use crate::study::sweep::DistanceTally;
@@ -23,7 +23,7 @@ use crate::SimError;
 ///
 /// # Errors
 /// [`SimError::Invalid`] for an empty band list or a negative or non-finite band; the
-/// errors of [`obtain_metric`] and [`Prepared::run`].
+/// errors of [`obtain_metric_with`](crate::prepare::obtain_metric_with) and [`Prepared::run`].
 pub fn sweep_command(
     scenario: &Scenario,
     bands: &[f64],
@@ -71,8 +71,9 @@ impl PlantRunner for SweepRun<'_> {
         base.controller.band_fraction = None;
         let mut prepared = Prepared::new(base, plant.clone(), None)?;
         check_writable(&scenario.output.dir)?;
-        let (metric, origin) = obtain_metric(scenario, &plant)?;
-        let mut report = metric_report(&metric, &origin);
+        let got = scenario_metric(scenario, &plant, self.opts)?;
+        let mut report = metric_text(&got);
+        let metric = got.metric;
         if let Some(m) = &prepared.plant_mismatch {
             report.push_str(&m.report());
         }

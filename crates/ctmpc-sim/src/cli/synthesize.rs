@@ -5,19 +5,21 @@ use std::path::PathBuf;
 
 use ctmpc_model::Plant;
 
+use super::metric::{metric_text, scenario_metric};
 use super::options::CommonOptions;
-use super::progress::spinner;
-use crate::prepare::obtain_metric;
-use crate::report::metric_report;
 use crate::run::files::{check_writable, write_text};
 use crate::scenario::{PlantRunner, Scenario};
 use crate::SimError;
 
-/// `ctmpc synthesize`: synthesise (or read) the scenario's metric and write it as
-/// `{out}/{name}_metric.json`. Returns the report text and the file.
+/// `ctmpc synthesize`: synthesise (or read, or load from the cache) the scenario's metric,
+/// with the search the scenario or `--beta max` asks for, and write it as
+/// `{out}/{name}_metric.json`. Returns the report text and the file. A synthesis that does
+/// not prove writes no file: its error says what to change
+/// ([`ctmpc_metric::MetricError::Diagnosed`]).
 ///
 /// # Errors
-/// As [`obtain_metric`], plus [`SimError::Io`] for the output.
+/// As [`obtain_metric_with`](crate::prepare::obtain_metric_with), plus [`SimError::Io`]
+/// for the output.
 pub fn synthesize_command(
     scenario: &Scenario,
     opts: &CommonOptions,
@@ -42,16 +44,14 @@ impl PlantRunner for SynthesizeCommand<'_> {
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
         check_writable(&scenario.output.dir)?;
-        let bar = spinner("synthesising the metric", self.opts.quiet);
-        let (metric, origin) = obtain_metric(scenario, &plant)?;
-        bar.finish_and_clear();
+        let got = scenario_metric(scenario, &plant, self.opts)?;
         let path = scenario
             .output
             .dir
             .join(format!("{}_metric.json", scenario.name));
-        let json = metric.to_json()?;
+        let json = got.metric.to_json()?;
         write_text(&path, &json)?;
-        let mut report = metric_report(&metric, &origin);
+        let mut report = metric_text(&got);
         let _ = writeln!(report, "  wrote {}", path.display());
         Ok((report, path))
     }

@@ -1,6 +1,7 @@
 //! From a scenario to what a run needs: the metric, the controllers, the model and the
 //! true plant with its faults.
 
+mod cache;
 mod controllers;
 mod faults;
 mod metric;
@@ -10,8 +11,12 @@ use ctmpc_model::{ForecastModel, Plant, Realisation, Trajectory};
 use ctmpc_mpc::EconomicCost;
 use nalgebra::SVector;
 
+pub use cache::CACHE_FORMAT_VERSION;
 pub use faults::Injection;
-pub use metric::{metric_diameter, obtain_metric, MetricOrigin};
+pub use metric::{
+    metric_diameter, obtain_metric, obtain_metric_with, usable_region, MetricOptions, MetricOrigin,
+    ObtainedMetric,
+};
 
 use crate::scenario::{ControllerKind, PlantMismatch, Scenario};
 use crate::SimError;

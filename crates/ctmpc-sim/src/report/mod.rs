@@ -8,4 +8,4 @@ pub use results::{MetricInfo, PlantInfo, ResultsFile, ScenarioResults};
 pub use tables::{
     checks_table, cost_legend, findings, markdown_table, robustness_table, text_table,
 };
-pub use text::{metric_report, run_report};
+pub use text::{metric_report, run_report, search_report};

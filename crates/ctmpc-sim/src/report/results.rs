@@ -98,10 +98,17 @@ pub struct MetricInfo {
     pub origin: MetricOrigin,
     /// The one-line description the results page lists.
     pub summary: String,
+    /// The search that chose `beta` (`[metric] beta = "max"`, `w_degree = "auto"`, ...):
+    /// the chosen `beta`, the bracket `[proven, refuted]`, the usable `beta` and every
+    /// attempt. Absent for a single synthesis at a fixed `beta` (and in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<ctmpc_metric::SearchReport>,
 }
 
 impl MetricInfo {
     /// The figures of `metric`; `report` is its text report ([`crate::report::metric_report`]).
+    /// The search is recorded when one ran (more than one attempt, or a bracket or usable
+    /// `beta` found), not for a single synthesis at a fixed `beta`.
     pub fn of<const N: usize, const M: usize>(
         metric: &Metric<N, M>,
         origin: &MetricOrigin,
@@ -127,8 +134,20 @@ impl MetricInfo {
                 .map(|(_, l)| l.trim().trim_start_matches("metric: "))
                 .collect::<Vec<_>>()
                 .join("; "),
+            search: metric
+                .report
+                .as_ref()
+                .and_then(|r| r.search.as_ref())
+                .filter(|s| searched(s))
+                .cloned(),
         }
     }
+}
+
+/// Whether a search record tells more than one synthesis at a fixed `beta`: more than one
+/// attempt, or a bracket or a usable `beta` found.
+pub(crate) fn searched(s: &ctmpc_metric::SearchReport) -> bool {
+    s.attempts.len() > 1 || s.refuted_beta.is_some() || s.usable_beta.is_some()
 }
 
 impl ResultsFile {

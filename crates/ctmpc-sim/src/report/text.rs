@@ -64,6 +64,14 @@ pub fn metric_report<const N: usize, const M: usize>(
             );
         }
     }
+    if let Some(search) = metric
+        .report
+        .as_ref()
+        .and_then(|r| r.search.as_ref())
+        .filter(|s| super::results::searched(s))
+    {
+        s.push_str(&search_report(search));
+    }
     match origin {
         MetricOrigin::File { path } => {
             let _ = writeln!(s, "  read from {}", path.display());
@@ -71,6 +79,38 @@ pub fn metric_report<const N: usize, const M: usize>(
         MetricOrigin::Synthesised { seconds } => {
             let _ = writeln!(s, "  synthesised in {seconds:.2} s");
         }
+        MetricOrigin::Cached { key, path, seconds } => {
+            let _ = writeln!(
+                s,
+                "  from cache: key {key} ({}), proof record and W bounds checked again in {seconds:.2} s",
+                path.display()
+            );
+        }
+    }
+    s
+}
+
+/// The lines of a search ([`ctmpc_metric::SearchReport`]): the chosen `beta`, the bracket
+/// `[proven, refuted]`, the usable `beta` and every attempt.
+pub fn search_report(search: &ctmpc_metric::SearchReport) -> String {
+    let mut s = String::new();
+    let refuted = search
+        .refuted_beta
+        .map_or("none tried above it".to_string(), |r| format!("{r:.4e}"));
+    let usable = match search.usable_beta {
+        Some(u) => format!(", largest usable (inputs in U on the reference region) {u:.4e}"),
+        None => String::new(),
+    };
+    let _ = writeln!(
+        s,
+        "  search: chose beta = {:.4e}; bracket [proven {:.4e}, refuted {refuted}] (tolerance {}){usable}; {} attempt(s):",
+        search.chosen_beta,
+        search.proven_beta,
+        search.beta_tolerance,
+        search.attempts.len()
+    );
+    for (i, a) in search.attempts.iter().enumerate() {
+        let _ = writeln!(s, "    {i}: {a}");
     }
     s
 }

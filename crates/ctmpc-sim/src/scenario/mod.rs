@@ -104,9 +104,9 @@ use parse::parse_error;
 pub use plant::{Dimensions, PlantKind, PlantRunner};
 pub use resolve::{ReferenceGen, SignalFn};
 pub use sections::{
-    ChannelSection, ControllerKind, ControllerSection, CostKind, CostSection, DisturbanceSection,
-    FaultsSection, ForecastSection, InitialSection, MetricSection, OutputSection, PlantSection,
-    RecordMode, ReferenceSection, STREAM_ABOVE,
+    Auto, BetaChoice, ChannelSection, ControllerKind, ControllerSection, CostKind, CostSection,
+    DisturbanceSection, FaultsSection, ForecastSection, InitialSection, MetricSection,
+    OutputSection, PlantSection, RecordMode, ReferenceSection, STREAM_ABOVE,
 };
 
 use crate::SimError;

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use ctmpc_geodesic::GeodesicSettings;
-use ctmpc_metric::{Objective, SynthesisSettings};
+use ctmpc_metric::{BetaSearch, BetaTarget, Objective, SynthesisSettings};
 use ctmpc_model::{Channel, Cstr, ForecastModel, LotkaVolterra, QuadrupleTank, Signal};
 use ctmpc_mpc::{ForecastUse, MpcSettings, QpSettings, SqpSettings};
 use serde::{Deserialize, Serialize};
@@ -62,14 +62,141 @@ pub(crate) fn yes() -> bool {
     true
 }
 
+/// `[metric] beta`: a fixed contraction rate, or `"max"`: the largest one whose metric is
+/// proven (and usable on the reference region), found by a bracketing search
+/// ([`ctmpc_metric::synthesize_search`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BetaChoice {
+    /// This `beta` in `(0, 1]`.
+    Value(f64),
+    /// The largest `beta` that proves; the search starts at the synthesis settings' `beta`.
+    Max,
+}
+
+impl BetaChoice {
+    /// The fixed `beta`, or `None` for `"max"`.
+    pub fn value(self) -> Option<f64> {
+        match self {
+            BetaChoice::Value(b) => Some(b),
+            BetaChoice::Max => None,
+        }
+    }
+
+    /// Read `"max"` or a number (the command line's `--beta`).
+    ///
+    /// # Errors
+    /// A message saying what to give.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let t = text.trim();
+        if t.eq_ignore_ascii_case("max") {
+            return Ok(BetaChoice::Max);
+        }
+        t.parse::<f64>().map(BetaChoice::Value).map_err(|_| {
+            format!("`{t}` is neither a number in (0, 1] nor `max` (the largest beta that proves)")
+        })
+    }
+}
+
+impl PartialEq<f64> for BetaChoice {
+    fn eq(&self, other: &f64) -> bool {
+        self.value() == Some(*other)
+    }
+}
+
+impl std::fmt::Display for BetaChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BetaChoice::Value(b) => write!(f, "{b}"),
+            BetaChoice::Max => write!(f, "max"),
+        }
+    }
+}
+
+impl Serialize for BetaChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            BetaChoice::Value(b) => s.serialize_f64(*b),
+            BetaChoice::Max => s.serialize_str("max"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for BetaChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match toml::Value::deserialize(d)? {
+            toml::Value::Float(b) => Ok(BetaChoice::Value(b)),
+            toml::Value::Integer(b) => Ok(BetaChoice::Value(b as f64)),
+            toml::Value::String(s) if s == "max" => Ok(BetaChoice::Max),
+            other => Err(D::Error::custom(format!(
+                "expected a number in (0, 1] or \"max\" (the largest beta that proves), got {other}"
+            ))),
+        }
+    }
+}
+
+/// A setting that is either given or `"auto"` (`[metric] w_degree`, `w_states`): with
+/// `"auto"` the synthesis tries a ladder of values and keeps the best
+/// ([`ctmpc_metric::BetaSearch::w_degree_auto`], [`ctmpc_metric::BetaSearch::w_states_auto`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Auto<T> {
+    /// Try the ladder.
+    Auto,
+    /// This value.
+    Fixed(T),
+}
+
+impl<T: Serialize> Serialize for Auto<T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Auto::Auto => s.serialize_str("auto"),
+            Auto::Fixed(v) => v.serialize(s),
+        }
+    }
+}
+
+impl<'de, T: serde::de::DeserializeOwned> Deserialize<'de> for Auto<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match toml::Value::deserialize(d)? {
+            toml::Value::String(s) if s == "auto" => Ok(Auto::Auto),
+            toml::Value::String(s) => Err(D::Error::custom(format!(
+                "expected \"auto\" or a value, got \"{s}\""
+            ))),
+            v => T::deserialize(v).map(Auto::Fixed).map_err(|e| {
+                D::Error::custom(format!("expected \"auto\" or a value: {}", e.message()))
+            }),
+        }
+    }
+}
+
 /// `[metric]`: where the contraction metric comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MetricSection {
-    /// The contraction rate `beta` in `(0, 1]` (0.1 in the paper). It overrides `beta` of
-    /// the synthesis settings (set it here only).
-    #[serde(default = "default_beta")]
-    pub beta: f64,
+    /// The contraction rate `beta` in `(0, 1]` (0.1 in the paper), or `"max"`: the largest
+    /// `beta` whose metric is proven on the whole box (and whose feedback keeps the inputs
+    /// in `U` on the reference region, see [`crate::prepare::usable_region`]). A number
+    /// overrides `beta` of the synthesis settings (set it here only); with `"max"` the
+    /// search starts at the settings' `beta`.
+    #[serde(default = "default_beta_choice")]
+    pub beta: BetaChoice,
+    /// With `beta = "max"`: the relative precision of the bracket `[proven, refuted]`
+    /// (default 0.05).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_tolerance: Option<f64>,
+    /// With `beta = "max"`: the smallest `beta` tried before the search gives up
+    /// (default 1e-4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_min: Option<f64>,
+    /// The degree of `W`: a number (the same as `synthesis.w_degree`) or `"auto"`: try 2,
+    /// 4 and 6, cheapest first.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_degree: Option<Auto<u32>>,
+    /// The states `W` depends on: a list (the same as `synthesis.w_states`) or `"auto"`:
+    /// try the states the inputs do not drive, then all states (with a gridded input box).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_states: Option<Auto<Vec<usize>>>,
     /// A metric JSON file (written by `ctmpc synthesize`); when given, no synthesis runs.
     /// A relative path is taken relative to the scenario file's folder.
     #[serde(default)]
@@ -93,10 +220,18 @@ pub(crate) fn default_beta() -> f64 {
     0.1
 }
 
+fn default_beta_choice() -> BetaChoice {
+    BetaChoice::Value(default_beta())
+}
+
 impl Default for MetricSection {
     fn default() -> Self {
         Self {
-            beta: default_beta(),
+            beta: default_beta_choice(),
+            beta_tolerance: None,
+            beta_min: None,
+            w_degree: None,
+            w_states: None,
             file: None,
             allow_unproven: false,
             l2_gain: false,
@@ -107,7 +242,9 @@ impl Default for MetricSection {
 
 impl MetricSection {
     /// The synthesis settings for a plant kind: `synthesis` or the preset, with `beta`
-    /// and the objective from this section.
+    /// (a number; with `"max"` the settings' own `beta` is where the search starts),
+    /// `w_degree` and `w_states` (when given as values) and the objective from this
+    /// section.
     pub fn settings(&self, kind: PlantKind) -> SynthesisSettings {
         let mut s = match (&self.synthesis, kind) {
             (Some(s), _) => s.clone(),
@@ -115,11 +252,44 @@ impl MetricSection {
             (None, PlantKind::Cstr) => SynthesisSettings::default(),
             (None, PlantKind::QuadrupleTank) => SynthesisSettings::quadruple_tank(),
         };
-        s.beta = self.beta;
+        if let Some(b) = self.beta.value() {
+            s.beta = b;
+        }
+        if let Some(Auto::Fixed(d)) = self.w_degree {
+            s.w_degree = d;
+        }
+        if let Some(Auto::Fixed(v)) = &self.w_states {
+            s.w_states = Some(v.clone());
+        }
         if self.l2_gain && !matches!(s.objective, Objective::L2Gain { .. }) {
             s = s.with_l2_gain();
         }
         s
+    }
+
+    /// The search around the synthesis: `beta = "max"`, `beta_tolerance`, `beta_min`,
+    /// `w_degree = "auto"`, `w_states = "auto"` (a fixed `beta` that does not prove is
+    /// diagnosed, with a quick search for one that does unless `diagnose_search` is off).
+    pub fn search(&self) -> BetaSearch {
+        let d = BetaSearch::default();
+        BetaSearch {
+            beta: match self.beta {
+                BetaChoice::Max => BetaTarget::Max,
+                BetaChoice::Value(_) => BetaTarget::Fixed,
+            },
+            beta_tolerance: self.beta_tolerance.unwrap_or(d.beta_tolerance),
+            beta_min: self.beta_min.unwrap_or(d.beta_min),
+            w_degree_auto: matches!(self.w_degree, Some(Auto::Auto)),
+            w_states_auto: matches!(self.w_states, Some(Auto::Auto)),
+            diagnose_search: d.diagnose_search,
+        }
+    }
+
+    /// Whether the scenario asks for a search (`beta = "max"` or an `"auto"` basis), as
+    /// opposed to one synthesis at a fixed `beta`.
+    pub fn searches(&self) -> bool {
+        let s = self.search();
+        s.beta == BetaTarget::Max || s.w_degree_auto || s.w_states_auto
     }
 }
 

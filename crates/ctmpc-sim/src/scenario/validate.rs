@@ -3,7 +3,7 @@
 use ctmpc_mpc::MpcError;
 
 use super::plant::Dimensions;
-use super::sections::default_beta;
+use super::sections::{default_beta, Auto};
 use super::{dim, signal_error, ControllerKind, PlantKind, Scenario, MAX_STEPS};
 use crate::SimError;
 
@@ -98,26 +98,72 @@ impl Scenario {
                     .map_err(|e| signal_error(&format!("{table}[{i}]"), e))?;
             }
         }
-        if !(self.metric.beta >= ctmpc_mpc::MIN_BETA && self.metric.beta <= 1.0) {
-            return Err(SimError::invalid(
-                "metric.beta",
-                format!(
-                    "= {} must lie in [1e-6, 1] (the paper uses 0.1; a smaller rate contracts by e only after 2e6 steps)",
-                    self.metric.beta
-                ),
-            ));
-        }
-        if let Some(syn) = &self.metric.synthesis {
-            if syn.beta != self.metric.beta && syn.beta != default_beta() {
+        if let Some(beta) = self.metric.beta.value() {
+            if !(beta >= ctmpc_mpc::MIN_BETA && beta <= 1.0) {
                 return Err(SimError::invalid(
-                    "metric.synthesis.beta",
+                    "metric.beta",
                     format!(
-                        "= {} conflicts with metric.beta = {}; set beta once, in [metric]",
-                        syn.beta, self.metric.beta
+                        "= {beta} must lie in [1e-6, 1] (the paper uses 0.1; a smaller rate contracts by e only after 2e6 steps), or be \"max\" (the largest beta that proves)"
                     ),
                 ));
             }
         }
+        if let Some(syn) = &self.metric.synthesis {
+            if let Some(beta) = self.metric.beta.value() {
+                if syn.beta != beta && syn.beta != default_beta() {
+                    return Err(SimError::invalid(
+                        "metric.synthesis.beta",
+                        format!(
+                            "= {} conflicts with metric.beta = {beta}; set beta once, in [metric]",
+                            syn.beta
+                        ),
+                    ));
+                }
+            }
+            let preset = ctmpc_metric::SynthesisSettings::default();
+            if let Some(Auto::Fixed(d)) = self.metric.w_degree {
+                if syn.w_degree != d && syn.w_degree != preset.w_degree {
+                    return Err(SimError::invalid(
+                        "metric.synthesis.w_degree",
+                        format!(
+                            "= {} conflicts with metric.w_degree = {d}; set w_degree once",
+                            syn.w_degree
+                        ),
+                    ));
+                }
+            }
+            if let Some(Auto::Fixed(v)) = &self.metric.w_states {
+                if syn.w_states.as_ref().is_some_and(|w| w != v) {
+                    return Err(SimError::invalid(
+                        "metric.synthesis.w_states",
+                        format!(
+                            "= {:?} conflicts with metric.w_states = {v:?}; set w_states once",
+                            syn.w_states
+                        ),
+                    ));
+                }
+            }
+        }
+        if let Some(t) = self.metric.beta_tolerance {
+            if !(t > 0.0 && t <= 1.0) {
+                return Err(SimError::invalid(
+                    "metric.beta_tolerance",
+                    format!("= {t} must lie in (0, 1] (a relative precision: 0.05 stops the search once refuted <= 1.05 proven)"),
+                ));
+            }
+        }
+        if let Some(b) = self.metric.beta_min {
+            if !(b >= ctmpc_mpc::MIN_BETA && b < 1.0) {
+                return Err(SimError::invalid(
+                    "metric.beta_min",
+                    format!("= {b} must lie in [1e-6, 1) (the smallest beta the search tries; default 1e-4)"),
+                ));
+            }
+        }
+        self.metric
+            .search()
+            .validate()
+            .map_err(|e| SimError::invalid("metric", e.to_string()))?;
         self.metric
             .settings(self.plant.kind)
             .validate()
