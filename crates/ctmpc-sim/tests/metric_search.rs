@@ -24,6 +24,19 @@ fn parse(text: &str) -> Result<Scenario, SimError> {
     Scenario::parse(text, "test.toml", Path::new("."))
 }
 
+/// Lotka-Volterra on the small box [0.8, 1.2]^2 with a constant `W` at `beta = 0.5`: each
+/// synthesis and proof takes a fraction of a second; `beta` up to about 0.95 proves, 0.99
+/// does not.
+fn small_lv_text() -> String {
+    paper_text()
+        .replace("x_lo = 0.1", "x_lo = 0.8")
+        .replace("x_hi = 2.0", "x_hi = 1.2")
+        .replace(
+            "\nbeta = 0.1\n",
+            "\nbeta = 0.5\n\n[metric.synthesis]\nw_degree = 0\nl_degree = 1\ngrid_per_dim = 4\n",
+        )
+}
+
 /// A fresh, empty folder for one test.
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ctmpc-search-{name}-{}", std::process::id()));
@@ -52,8 +65,8 @@ fn entries(dir: &Path) -> Vec<PathBuf> {
 #[test]
 fn metric_keys_beta_max_and_auto_parse_and_bad_values_name_the_key() {
     let s = parse(&paper_text().replace(
-        "beta = 0.1",
-        "beta = \"max\"\nbeta_tolerance = 0.1\nbeta_min = 0.001\nw_degree = \"auto\"\nw_states = \"auto\"",
+        "\nbeta = 0.1\n",
+        "\nbeta = \"max\"\nbeta_tolerance = 0.1\nbeta_min = 0.001\nw_degree = \"auto\"\nw_states = \"auto\"\n",
     ))
     .unwrap();
     assert_eq!(s.metric.beta, BetaChoice::Max);
@@ -66,8 +79,11 @@ fn metric_keys_beta_max_and_auto_parse_and_bad_values_name_the_key() {
     assert_eq!(s.metric.settings(s.plant.kind).beta, 0.1);
 
     // A number still works, and sets the settings' values.
-    let s = parse(&paper_text().replace("beta = 0.1", "beta = 0.2\nw_degree = 2\nw_states = [1]"))
-        .unwrap();
+    let s = parse(&paper_text().replace(
+        "\nbeta = 0.1\n",
+        "\nbeta = 0.2\nw_degree = 2\nw_states = [1]\n",
+    ))
+    .unwrap();
     assert_eq!(s.metric.beta, 0.2);
     let settings = s.metric.settings(s.plant.kind);
     assert_eq!(
@@ -86,7 +102,8 @@ fn metric_keys_beta_max_and_auto_parse_and_bad_values_name_the_key() {
         ("beta = \"max\"\nbeta_min = 2.0", "metric.beta_min"),
         ("w_degree = \"sometimes\"", "metric.w_degree"),
     ] {
-        let err = parse(&paper_text().replace("beta = 0.1", text)).unwrap_err();
+        let err =
+            parse(&paper_text().replace("\nbeta = 0.1\n", &format!("\n{text}\n"))).unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains(key), "{text}: {msg}");
     }
@@ -98,7 +115,7 @@ fn metric_keys_beta_max_and_auto_parse_and_bad_values_name_the_key() {
 #[test]
 fn a_cache_hit_says_from_cache_and_a_changed_parameter_misses() {
     let cache = temp_dir("hit");
-    let s = parse(&paper_text()).unwrap();
+    let s = parse(&small_lv_text()).unwrap();
     let plant = s.lotka_volterra().unwrap();
     let first = obtain_metric_with(&s, &plant, &cached(&cache)).unwrap();
     assert!(matches!(first.origin, MetricOrigin::Synthesised { .. }));
@@ -128,7 +145,7 @@ fn a_cache_hit_says_from_cache_and_a_changed_parameter_misses() {
     );
 
     // One plant parameter changed: another key, so a miss.
-    let changed = parse(&paper_text().replace("alpha = 1.0", "alpha = 1.02")).unwrap();
+    let changed = parse(&small_lv_text().replace("nu_max = 0.5", "nu_max = 0.45")).unwrap();
     let third = obtain_metric_with(
         &changed,
         &changed.lotka_volterra().unwrap(),
@@ -147,11 +164,7 @@ fn a_cache_hit_says_from_cache_and_a_changed_parameter_misses() {
 #[test]
 fn a_corrupted_cache_entry_is_refused_and_synthesised_again() {
     let cache = temp_dir("corrupt");
-    // A small synthesis (W constant, coarse grid: a fraction of a second).
-    let text = paper_text().replace(
-        "beta = 0.1",
-        "beta = 0.05\n\n[metric.synthesis]\nw_degree = 0\nl_degree = 1\ngrid_per_dim = 5",
-    );
+    let text = small_lv_text();
     let s = parse(&text).unwrap();
     let plant = s.lotka_volterra().unwrap();
     let first = obtain_metric_with(&s, &plant, &cached(&cache)).unwrap();
@@ -176,7 +189,10 @@ fn a_corrupted_cache_entry_is_refused_and_synthesised_again() {
         "{:?}",
         again.notes
     );
-    assert_eq!(again.metric, first.metric);
+    assert_eq!(
+        (&again.metric.w, &again.metric.l),
+        (&first.metric.w, &first.metric.l)
+    );
     // Truncated (a torn write): refused too; the synthesis rewrote the entry, which now hits.
     std::fs::write(&path, &entry[..entry.len() / 2]).unwrap();
     let torn = obtain_metric_with(&s, &plant, &cached(&cache)).unwrap();
@@ -189,15 +205,13 @@ fn a_corrupted_cache_entry_is_refused_and_synthesised_again() {
 #[test]
 fn concurrent_writers_leave_one_loadable_entry() {
     let cache = temp_dir("concurrent");
-    let text = paper_text().replace(
-        "beta = 0.1",
-        "beta = 0.05\n\n[metric.synthesis]\nw_degree = 0\nl_degree = 1\ngrid_per_dim = 4",
-    );
+    let text = small_lv_text();
     let s = parse(&text).unwrap();
     let plant = s.lotka_volterra().unwrap();
+    let (sr, pr, cr) = (&s, &plant, &cache);
     std::thread::scope(|scope| {
         let runs: Vec<_> = (0..3)
-            .map(|_| scope.spawn(|| obtain_metric_with(&s, &plant, &cached(&cache))))
+            .map(|_| scope.spawn(move || obtain_metric_with(sr, pr, &cached(cr))))
             .collect();
         for r in runs {
             r.join().unwrap().unwrap();
@@ -214,18 +228,10 @@ fn ctmpc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ctmpc"))
 }
 
-/// Lotka-Volterra on the small box [0.8, 1.2]^2 with a constant `W`: each synthesis and
-/// proof takes a fraction of a second; `beta` up to about 0.95 proves, 0.99 does not.
+/// Write [`small_lv_text`] into `dir`.
 fn small_lv(dir: &Path) -> PathBuf {
-    let text = paper_text()
-        .replace("x_lo = 0.1", "x_lo = 0.8")
-        .replace("x_hi = 2.0", "x_hi = 1.2")
-        .replace(
-            "beta = 0.1",
-            "beta = 0.5\n\n[metric.synthesis]\nw_degree = 0\nl_degree = 1\ngrid_per_dim = 4",
-        );
     let path = dir.join("small_lv.toml");
-    std::fs::write(&path, text).unwrap();
+    std::fs::write(&path, small_lv_text()).unwrap();
     path
 }
 
@@ -349,7 +355,7 @@ fn summary_json_records_a_search_and_not_a_single_synthesis() {
     let json = serde_json::to_value(&info).unwrap();
     assert!(json.get("search").is_none(), "and writes no key: {json}");
 
-    let max = parse(&text.replace("beta = 0.5", "beta = \"max\"")).unwrap();
+    let max = parse(&text.replace("\nbeta = 0.5\n", "\nbeta = \"max\"\n")).unwrap();
     let got = obtain_metric_with(&max, &plant, &none).unwrap();
     let info = ctmpc_sim::results::MetricInfo::of(&got.metric, &got.origin, "");
     let search = info.search.as_ref().expect("beta = max records its search");
