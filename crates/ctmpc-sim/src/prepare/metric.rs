@@ -270,7 +270,9 @@ where
 {
     const MOST: usize = 64;
     let u_box = plant.input_box();
-    if (0..M).any(|i| !(u_box.hi()[i] > u_box.lo()[i])) {
+    if (0..M)
+        .any(|i| u_box.hi()[i].partial_cmp(&u_box.lo()[i]) != Some(std::cmp::Ordering::Greater))
+    {
         return None;
     }
     let reference = scenario.reference(plant, scenario.data_steps()).ok()?;

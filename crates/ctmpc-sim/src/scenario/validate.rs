@@ -99,7 +99,7 @@ impl Scenario {
             }
         }
         if let Some(beta) = self.metric.beta.value() {
-            if !(beta >= ctmpc_mpc::MIN_BETA && beta <= 1.0) {
+            if !(ctmpc_mpc::MIN_BETA..=1.0).contains(&beta) {
                 return Err(SimError::invalid(
                     "metric.beta",
                     format!(
@@ -153,7 +153,7 @@ impl Scenario {
             }
         }
         if let Some(b) = self.metric.beta_min {
-            if !(b >= ctmpc_mpc::MIN_BETA && b < 1.0) {
+            if !(ctmpc_mpc::MIN_BETA..1.0).contains(&b) {
                 return Err(SimError::invalid(
                     "metric.beta_min",
                     format!("= {b} must lie in [1e-6, 1) (the smallest beta the search tries; default 1e-4)"),
