@@ -64,7 +64,7 @@ pub enum MetricOrigin {
         /// Wall time of the synthesis in seconds.
         seconds: f64,
     },
-    /// Loaded from the metric cache ([`super::cache`]) through the same checks as a
+    /// Loaded from the metric cache (`{output.dir}/.cache/metrics`) through the same checks as a
     /// metric file (proof record, `W` bounds, plant fingerprint and boxes).
     Cached {
         /// The entry's key (the hash of the plant and every synthesis setting).
