@@ -527,12 +527,12 @@ impl PlantRunner for PrepareOnly {
     fn run<Pl, const N: usize, const M: usize, const P: usize>(
         self,
         scenario: &Scenario,
-        plant: Pl,
+        plants: ctmpc_sim::scenario::PlantPair<Pl>,
     ) -> Result<(), SimError>
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
-        Prepared::new(scenario.clone(), plant, None).map(|_| ())
+        Prepared::with_plants(scenario.clone(), plants, None).map(|_| ())
     }
 }
 

@@ -15,7 +15,7 @@ use crate::report::{
 };
 use crate::run::files::{check_writable, outcome_prefix, write_run, write_text};
 use crate::run::Run;
-use crate::scenario::{ControllerKind, PlantRunner, Scenario};
+use crate::scenario::{ControllerKind, PlantPair, PlantRunner, Scenario};
 use crate::study::compare;
 use crate::tally::RunResult;
 use crate::SimError;
@@ -79,17 +79,18 @@ impl PlantRunner for ScenarioRun<'_> {
     fn run<Pl, const N: usize, const M: usize, const P: usize>(
         self,
         scenario: &Scenario,
-        plant: Pl,
+        plants: PlantPair<Pl>,
     ) -> Result<ScenarioOutput, SimError>
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
         let mut report = String::new();
         let mut metric_info = None;
+        let plant = plants.model.clone();
         let plant_info = PlantInfo::of(&plant);
         // Everything cheap is checked before the metric is synthesised (seconds to a
         // minute): the initial state and the reference over the whole run.
-        let mut prepared = Prepared::new(scenario.clone(), plant.clone(), None)?;
+        let mut prepared = Prepared::with_plants(scenario.clone(), plants, None)?;
         check_writable(&scenario.output.dir)?;
         if let Some(m) = &prepared.plant_mismatch {
             report.push_str(&m.report());

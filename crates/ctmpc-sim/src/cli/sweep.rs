@@ -11,7 +11,7 @@ use crate::plot::{write_sweep, PlotOptions};
 use crate::prepare::{obtain_metric, Prepared};
 use crate::report::metric_report;
 use crate::run::files::{check_writable, write_text};
-use crate::scenario::{ControllerKind, PlantRunner, Scenario};
+use crate::scenario::{ControllerKind, PlantPair, PlantRunner, Scenario};
 use crate::study::sweep::DistanceTally;
 use crate::study::{seeds, Stat, Sweep, SweepPoint};
 use crate::tally::Tallied;
@@ -62,14 +62,15 @@ impl PlantRunner for SweepRun<'_> {
     fn run<Pl, const N: usize, const M: usize, const P: usize>(
         self,
         scenario: &Scenario,
-        plant: Pl,
+        plants: PlantPair<Pl>,
     ) -> Result<(String, Sweep), SimError>
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
         let mut base = scenario.clone();
         base.controller.band_fraction = None;
-        let mut prepared = Prepared::new(base, plant.clone(), None)?;
+        let plant = plants.model.clone();
+        let mut prepared = Prepared::with_plants(base, plants, None)?;
         check_writable(&scenario.output.dir)?;
         let (metric, origin) = obtain_metric(scenario, &plant)?;
         let mut report = metric_report(&metric, &origin);

@@ -10,7 +10,7 @@ use super::progress::spinner;
 use crate::prepare::obtain_metric;
 use crate::report::metric_report;
 use crate::run::files::{check_writable, write_text};
-use crate::scenario::{PlantRunner, Scenario};
+use crate::scenario::{PlantPair, PlantRunner, Scenario};
 use crate::SimError;
 
 /// `ctmpc synthesize`: synthesise (or read) the scenario's metric and write it as
@@ -36,14 +36,14 @@ impl PlantRunner for SynthesizeCommand<'_> {
     fn run<Pl, const N: usize, const M: usize, const P: usize>(
         self,
         scenario: &Scenario,
-        plant: Pl,
+        plants: PlantPair<Pl>,
     ) -> Result<(String, PathBuf), SimError>
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
         check_writable(&scenario.output.dir)?;
         let bar = spinner("synthesising the metric", self.opts.quiet);
-        let (metric, origin) = obtain_metric(scenario, &plant)?;
+        let (metric, origin) = obtain_metric(scenario, &plants.model)?;
         bar.finish_and_clear();
         let path = scenario
             .output

@@ -13,7 +13,7 @@ use nalgebra::SVector;
 pub use faults::Injection;
 pub use metric::{metric_diameter, obtain_metric, MetricOrigin};
 
-use crate::scenario::{ControllerKind, PlantMismatch, Scenario};
+use crate::scenario::{ControllerKind, PlantMismatch, PlantPair, Scenario, TruePlant};
 use crate::SimError;
 
 /// A scenario made ready to run: plant, initial state, reference and metric, for a plant
@@ -42,22 +42,43 @@ impl<Pl, const N: usize, const M: usize, const P: usize> Prepared<Pl, N, M, P>
 where
     Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
 {
-    /// Prepare a scenario for its plant (the controllers' model): the initial state (in
-    /// the plant's state box), the reference over `T + N` steps (in the plant's boxes),
-    /// the simulated plant (`plant` with the overlay of `[faults.plant]`,
-    /// [`crate::scenario::true_plant`]), and take the given metric. Cheap: commands call it
-    /// before they synthesise a metric.
+    /// Prepare a scenario for its plant (the controllers' model): the simulated plant
+    /// (`plant` with the overlay of `[faults.plant]`, [`Scenario::plants`]), then as
+    /// [`Prepared::with_plants`].
     ///
     /// # Errors
-    /// The errors of [`Scenario::initial_state`]; [`SimError::Invalid`] for an initial
-    /// state outside the box (`initial.state`) or a reference that leaves it (`reference`,
-    /// naming the step); the other errors of [`Scenario::reference`] and those of
-    /// [`crate::scenario::true_plant`].
+    /// Those of [`crate::scenario::true_plant`] and of [`Prepared::with_plants`].
     pub fn new(
         scenario: Scenario,
         plant: Pl,
         metric: Option<Metric<N, M>>,
+    ) -> Result<Self, SimError>
+    where
+        Pl: TruePlant<N, M, P>,
+    {
+        let plants = scenario.plants(plant)?;
+        Self::with_plants(scenario, plants, metric)
+    }
+
+    /// Prepare a scenario for its plants (as [`Scenario::dispatch`] gives them): the
+    /// initial state (in the model's state box), the reference over `T + N` steps (in the
+    /// model's boxes), and take the given metric. Cheap: commands call it before they
+    /// synthesise a metric.
+    ///
+    /// # Errors
+    /// The errors of [`Scenario::initial_state`]; [`SimError::Invalid`] for an initial
+    /// state outside the box (`initial.state`) or a reference that leaves it (`reference`,
+    /// naming the step); the other errors of [`Scenario::reference`].
+    pub fn with_plants(
+        scenario: Scenario,
+        plants: PlantPair<Pl>,
+        metric: Option<Metric<N, M>>,
     ) -> Result<Self, SimError> {
+        let PlantPair {
+            model: plant,
+            truth: true_plant,
+            mismatch: plant_mismatch,
+        } = plants;
         let x0: SVector<f64, N> = scenario.initial_state()?;
         plant.state_box().check("initial state", &x0).map_err(|e| {
             SimError::invalid(
@@ -88,7 +109,6 @@ where
                 .map_err(|e| in_boxes(SimError::from(e)))?;
         }
         let cost = scenario.cost::<N, M>()?;
-        let (true_plant, plant_mismatch) = crate::scenario::true_plant(&scenario, &plant)?;
         let prepared = Self {
             scenario,
             plant,

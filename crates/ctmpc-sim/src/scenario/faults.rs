@@ -25,13 +25,14 @@
 //! The faults injected into the closed loop ([`MeasurementFaults`], [`ForecastFaults`])
 //! are sections read here too; [`crate::prepare`] resolves them into an injection.
 
-use std::any::Any;
-
-use ctmpc_model::{Cstr, LotkaVolterra, ModelError, Plant, QuadrupleTank};
+use ctmpc_model::{
+    Cstr, EquationModel, EquationPlant, LotkaVolterra, ModelError, Plant, QuadrupleTank,
+};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use super::{PlantKind, PlantRunner, Scenario};
+use super::plant::TruePlant;
+use super::{PlantKind, Scenario};
 use crate::SimError;
 
 /// `[faults.plant]`: the true plant's parameters that differ from the model's, in a
@@ -52,6 +53,10 @@ pub struct PlantFaults {
     /// [`QuadrupleTank`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quadruple_tank: Option<toml::Table>,
+    /// The true equation plant's `parameters` that differ (names of
+    /// `[plant.equations] parameters`; the equations and boxes stay the model's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub equations: Option<toml::Table>,
 }
 
 impl PlantFaults {
@@ -61,6 +66,7 @@ impl PlantFaults {
             PlantKind::LotkaVolterra => self.lotka_volterra.as_ref(),
             PlantKind::Cstr => self.cstr.as_ref(),
             PlantKind::QuadrupleTank => self.quadruple_tank.as_ref(),
+            PlantKind::Equations => self.equations.as_ref(),
         }
     }
 }
@@ -116,29 +122,23 @@ impl PlantMismatch {
 }
 
 /// The simulated plant of `scenario` for the controllers' `model`: `model` itself without
-/// `[faults.plant]`, else `model` with the overlay's parameters, checked, and what
-/// differs (`None` when nothing does). `Pl` must be the plant type of the scenario's kind
-/// (the type [`Scenario::dispatch`] passes).
+/// `[faults.plant]`, else `model` with the overlay's parameters ([`TruePlant::overlay`]),
+/// checked, and what differs (`None` when nothing does).
 ///
 /// # Errors
 /// [`SimError::Invalid`] naming the dotted key: a table for another plant kind, an
 /// unknown parameter or a value of the wrong type, parameters the plant's validation
-/// refuses, a change of the plant's boxes, or a `model` whose type is not the scenario's
-/// plant kind.
+/// refuses, or a change of the plant's boxes.
 pub fn true_plant<Pl, const N: usize, const M: usize, const P: usize>(
     scenario: &Scenario,
     model: &Pl,
 ) -> Result<(Pl, Option<PlantMismatch>), SimError>
 where
-    Pl: Plant<N, M, P> + Clone + 'static,
+    Pl: TruePlant<N, M, P>,
 {
     let faults = &scenario.faults.plant;
     let kind = scenario.plant.kind;
-    for other in [
-        PlantKind::LotkaVolterra,
-        PlantKind::Cstr,
-        PlantKind::QuadrupleTank,
-    ] {
+    for other in PlantKind::ALL {
         if other != kind && faults.table(other).is_some() {
             return Err(SimError::invalid(
                 format!("faults.plant.{}", other.as_str()),
@@ -154,48 +154,108 @@ where
         return Ok((model.clone(), None));
     };
     let key = format!("faults.plant.{}", kind.as_str());
-    // The runners of `Scenario::dispatch` (and `Prepared`) are generic over the plant
-    // type, the overlay is per plant type: `Any` goes from one to the other without a
-    // bound that every `PlantRunner` would have to repeat. A new plant kind is one arm.
-    let any: &dyn Any = model;
-    let not_the_kind = || {
-        SimError::invalid(
-            &key,
-            format!(
-                "overlays the `{}` plant, but the controllers' model is the plant `{}`; give the model of the scenario's plant kind",
-                kind.as_str(),
-                model.name()
-            ),
-        )
-    };
-    let (truth, changes): (Box<dyn Any>, Vec<ParameterChange>) = match kind {
-        PlantKind::LotkaVolterra => {
-            let m = any
-                .downcast_ref::<LotkaVolterra>()
-                .ok_or_else(not_the_kind)?;
-            let (t, c) = overlay(m, table, &key, LotkaVolterra::validate)?;
-            (Box::new(t), c)
-        }
-        PlantKind::Cstr => {
-            let m = any.downcast_ref::<Cstr>().ok_or_else(not_the_kind)?;
-            let (t, c) = overlay(m, table, &key, Cstr::validate)?;
-            (Box::new(t), c)
-        }
-        PlantKind::QuadrupleTank => {
-            let m = any
-                .downcast_ref::<QuadrupleTank>()
-                .ok_or_else(not_the_kind)?;
-            let (t, c) = overlay(m, table, &key, QuadrupleTank::validate)?;
-            (Box::new(t), c)
-        }
-    };
-    // The overlay was applied to a value of type `Pl`: this is that type.
-    let truth: Pl = *truth.downcast::<Pl>().map_err(|_| not_the_kind())?;
+    let (truth, changes) = model.overlay(table, &key)?;
     let mismatch = (!changes.is_empty()).then_some(PlantMismatch {
         table: key,
         changes,
     });
     Ok((truth, mismatch))
+}
+
+/// The built-in plants overlay the keys of their `[plant.<kind>]` table ([`overlay`]).
+macro_rules! overlay_by_keys {
+    ($($ty:ty => $n:literal, $m:literal, $p:literal;)*) => {$(
+        impl TruePlant<$n, $m, $p> for $ty {
+            fn overlay(
+                &self,
+                table: &toml::Table,
+                key: &str,
+            ) -> Result<(Self, Vec<ParameterChange>), SimError> {
+                overlay(self, table, key, <$ty>::validate)
+            }
+        }
+    )*};
+}
+
+overlay_by_keys! {
+    LotkaVolterra => 2, 1, 1;
+    Cstr => 2, 1, 1;
+    QuadrupleTank => 4, 2, 1;
+}
+
+/// An equation plant overlays its `parameters` (`[faults.plant.equations] k1 = 55.0`):
+/// the true plant is the same equations and boxes with those constants replaced, built and
+/// checked again ([`EquationModel::new`]: the domain checks run on the new constants).
+impl<const N: usize, const M: usize, const P: usize> TruePlant<N, M, P> for EquationPlant<N, M, P> {
+    fn overlay(
+        &self,
+        table: &toml::Table,
+        key: &str,
+    ) -> Result<(Self, Vec<ParameterChange>), SimError> {
+        let spec = self.model().spec();
+        let mut truth = spec.clone();
+        for (name, value) in table {
+            let at = format!("{key}.{name}");
+            if !spec.parameters.contains_key(name) {
+                let known = spec
+                    .parameters
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                let hint = if known.is_empty() {
+                    "the plant has no `parameters` to overlay; remove it".to_string()
+                } else {
+                    format!("remove it or use one of: {known}")
+                };
+                return Err(SimError::invalid(
+                    at,
+                    format!("is not a parameter of this plant (of `plant.equations.parameters`); {hint}"),
+                ));
+            }
+            let v = match value {
+                toml::Value::Float(v) => *v,
+                toml::Value::Integer(v) => *v as f64,
+                other => {
+                    return Err(SimError::invalid(
+                        at,
+                        format!("must be a number, not a {}", other.type_str()),
+                    ))
+                }
+            };
+            if !v.is_finite() {
+                return Err(SimError::invalid(
+                    at,
+                    format!("= {v} must be a finite number"),
+                ));
+            }
+            truth.parameters.insert(name.clone(), v);
+        }
+        let model = EquationModel::new(&truth)
+            .map_err(|e| SimError::invalid(key, format!("makes an invalid true plant: {e}")))?;
+        let plant = EquationPlant::<N, M, P>::new(model)
+            .map_err(|e| SimError::invalid(key, format!("makes an invalid true plant: {e}")))?;
+        if let Some(which) = changed_box(self, &plant) {
+            return Err(SimError::invalid(
+                key,
+                format!("changes the plant's boxes ({which}); only model parameters may differ"),
+            ));
+        }
+        let json = |v: f64| serde_json::Value::from(v);
+        let changes = spec
+            .parameters
+            .iter()
+            .filter_map(|(name, m)| {
+                let t = truth.parameters.get(name)?;
+                (t != m).then(|| ParameterChange {
+                    name: name.clone(),
+                    model: json(*m),
+                    truth: json(*t),
+                })
+            })
+            .collect();
+        Ok((plant, changes))
+    }
 }
 
 /// The parameters `base` with the keys of `table` replaced, as a `T`, if that
@@ -325,26 +385,6 @@ where
         })
         .collect();
     Ok((truth, changes))
-}
-
-/// The check of [`Scenario::validate`]: the scenario's true plant can be built from its
-/// model ([`true_plant`]).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct CheckTruePlant;
-
-impl PlantRunner for CheckTruePlant {
-    type Output = ();
-
-    fn run<Pl, const N: usize, const M: usize, const P: usize>(
-        self,
-        scenario: &Scenario,
-        plant: Pl,
-    ) -> Result<(), SimError>
-    where
-        Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
-    {
-        true_plant(scenario, &plant).map(|_| ())
-    }
 }
 
 /// `[faults.measurement]`: the controller is given a noisy state, and now and then none.

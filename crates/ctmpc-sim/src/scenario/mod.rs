@@ -101,7 +101,7 @@ pub use faults::{
     true_plant, ForecastFaults, MeasurementFaults, ParameterChange, PlantFaults, PlantMismatch,
 };
 use parse::parse_error;
-pub use plant::{Dimensions, PlantKind, PlantRunner};
+pub use plant::{Dimensions, PlantKind, PlantPair, PlantRunner, TruePlant, EQUATION_SHAPES};
 pub use resolve::{ReferenceGen, SignalFn};
 pub use sections::{
     ChannelSection, ControllerKind, ControllerSection, CostKind, CostSection, DisturbanceSection,
@@ -220,7 +220,7 @@ impl Scenario {
         Ok(p)
     }
 
-    fn expect_kind(&self, kind: PlantKind) -> Result<(), SimError> {
+    pub(crate) fn expect_kind(&self, kind: PlantKind) -> Result<(), SimError> {
         if self.plant.kind == kind {
             Ok(())
         } else {

@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 
 use ctmpc_geodesic::GeodesicSettings;
 use ctmpc_metric::{Objective, SynthesisSettings};
-use ctmpc_model::{Channel, Cstr, ForecastModel, LotkaVolterra, QuadrupleTank, Signal};
+use ctmpc_model::{
+    Channel, Cstr, EquationSpec, ForecastModel, LotkaVolterra, QuadrupleTank, Signal,
+};
 use ctmpc_mpc::{ForecastUse, MpcSettings, QpSettings, SqpSettings};
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +33,10 @@ pub struct PlantSection {
     /// Parameters when `kind = "quadruple_tank"` (defaults: Johansson's P- setting).
     #[serde(default)]
     pub quadruple_tank: Option<QuadrupleTank>,
+    /// The plant's equations when `kind = "equations"` (required then; issue 22 item 1):
+    /// every vector of the scenario is ordered as its `states`, `inputs` and `exogenous`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub equations: Option<EquationSpec>,
 }
 
 /// `[initial]`: the plant's initial state `x_0`.
@@ -112,7 +118,7 @@ impl MetricSection {
         let mut s = match (&self.synthesis, kind) {
             (Some(s), _) => s.clone(),
             (None, PlantKind::LotkaVolterra) => SynthesisSettings::lotka_volterra(),
-            (None, PlantKind::Cstr) => SynthesisSettings::default(),
+            (None, PlantKind::Cstr | PlantKind::Equations) => SynthesisSettings::default(),
             (None, PlantKind::QuadrupleTank) => SynthesisSettings::quadruple_tank(),
         };
         s.beta = self.beta;

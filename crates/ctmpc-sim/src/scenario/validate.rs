@@ -54,6 +54,7 @@ impl Scenario {
                 PlantKind::QuadrupleTank,
                 self.plant.quadruple_tank.is_some(),
             ),
+            (PlantKind::Equations, self.plant.equations.is_some()),
         ];
         for (kind, present) in given {
             if present && kind != self.plant.kind {
@@ -66,10 +67,9 @@ impl Scenario {
                 ));
             }
         }
-        // The plant's parameters are checked here, and its dimensions come from its type.
+        // The plant's parameters and its true plant (a plant-model mismatch) are checked
+        // here, and its dimensions come from its type.
         let (n, m, p) = self.dispatch(Dimensions)?;
-        // So is the true plant of a plant-model mismatch.
-        self.dispatch(super::faults::CheckTruePlant)?;
         dim("initial.state", n, self.initial.state.len())?;
         dim("reference.start", n, self.reference.start.len())?;
         if !self.reference.input.is_empty() {
