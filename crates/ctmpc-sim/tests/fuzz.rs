@@ -85,6 +85,9 @@ fn fixture(kind: PlantKind) -> PathBuf {
         PlantKind::LotkaVolterra => crates.join("ctmpc-metric/tests/data/lv_metric_proven.json"),
         PlantKind::Cstr => crates.join("ctmpc-metric/tests/data/cstr_metric_proven.json"),
         PlantKind::QuadrupleTank => crates.join("ctmpc-mpc/tests/data/quadruple_tank_metric.json"),
+        // No fixture: an equation plant's metric names its equations (the fuzzed files
+        // are the built-in kinds'); a run would be refused, which the fuzz accepts.
+        PlantKind::Equations => crates.join("ctmpc-metric/tests/data/lv_metric_proven.json"),
     }
 }
 
