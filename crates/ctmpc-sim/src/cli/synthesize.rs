@@ -8,7 +8,7 @@ use ctmpc_model::Plant;
 use super::metric::{metric_text, scenario_metric};
 use super::options::CommonOptions;
 use crate::run::files::{check_writable, write_text};
-use crate::scenario::{PlantRunner, Scenario};
+use crate::scenario::{PlantPair, PlantRunner, Scenario};
 use crate::SimError;
 
 /// `ctmpc synthesize`: synthesise (or read, or load from the cache) the scenario's metric,
@@ -38,13 +38,13 @@ impl PlantRunner for SynthesizeCommand<'_> {
     fn run<Pl, const N: usize, const M: usize, const P: usize>(
         self,
         scenario: &Scenario,
-        plant: Pl,
+        plants: PlantPair<Pl>,
     ) -> Result<(String, PathBuf), SimError>
     where
         Pl: Plant<N, M, P> + Clone + Send + Sync + 'static,
     {
         check_writable(&scenario.output.dir)?;
-        let got = scenario_metric(scenario, &plant, self.opts)?;
+        let got = scenario_metric(scenario, &plants.model, self.opts)?;
         let path = scenario
             .output
             .dir
