@@ -174,6 +174,17 @@ pub enum AttemptOutcome {
         /// checked.
         input_demand: Option<f64>,
     },
+    /// Solved and accepted by the sampled check, with no proof asked for
+    /// (`prove = false`): not a proven metric.
+    Sampled {
+        /// The sampled margin (smallest eigenvalue of eq. tractable_con at the checked
+        /// points), where the report has one.
+        margin: Option<f64>,
+        /// Whether the usability check passed (`None`: not checked).
+        usable: Option<bool>,
+        /// The worst input demand relative to the input box, when checked.
+        input_demand: Option<f64>,
+    },
     /// The SDP is infeasible at the synthesis points.
     Infeasible,
     /// The solved metric fails the sampled check at `point`.
@@ -228,6 +239,13 @@ impl std::fmt::Display for BetaAttempt {
                     _ => {}
                 }
             }
+            AttemptOutcome::Sampled { margin, .. } => match margin {
+                Some(m) => write!(
+                    f,
+                    "solved, NOT PROVEN (no proof asked), sampled margin {m:.3e}"
+                )?,
+                None => write!(f, "solved, NOT PROVEN (no proof asked)")?,
+            },
             AttemptOutcome::Infeasible => write!(f, "SDP infeasible")?,
             AttemptOutcome::NotCertified { margin, point } => {
                 write!(f, "not certified, eigenvalue {margin:.3e} at x = {point:?}")?

@@ -316,7 +316,6 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>> Runner<
         let (metric, outcome, sdp_status) =
             match synthesize_with_progress(self.plant, &settings, self.progress) {
                 Ok(metric) => {
-                    let margin = metric.proof.as_ref().map_or(f64::NAN, |p| p.proven_margin);
                     let demand = match self.usable {
                         Some(region) => Some(input_demand(self.plant, &metric, region)?),
                         None => None,
@@ -326,10 +325,19 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>> Runner<
                         .as_ref()
                         .and_then(|r| r.round_reports.last())
                         .map(|r| r.clarabel_status.clone());
-                    let outcome = AttemptOutcome::Proven {
-                        margin,
-                        usable: demand.map(|d| d <= 1.0),
-                        input_demand: demand,
+                    let outcome = match &metric.proof {
+                        Some(p) => AttemptOutcome::Proven {
+                            margin: p.proven_margin,
+                            usable: demand.map(|d| d <= 1.0),
+                            input_demand: demand,
+                        },
+                        // Synthesised without the proof (`prove = false`): a sampled
+                        // margin, never reported as proven (and never NaN in a file).
+                        None => AttemptOutcome::Sampled {
+                            margin: metric.report.as_ref().map(|r| r.sampled_margin),
+                            usable: demand.map(|d| d <= 1.0),
+                            input_demand: demand,
+                        },
                     };
                     (Some(metric), outcome, status)
                 }
@@ -363,6 +371,16 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>> Runner<
             .and_then(|a| match a.outcome {
                 AttemptOutcome::Proven { usable, .. } => usable,
                 _ => None,
+            })
+            .or_else(|| {
+                self.attempts
+                    .iter()
+                    .rev()
+                    .find(|a| a.beta == beta)
+                    .and_then(|a| match a.outcome {
+                        AttemptOutcome::Sampled { usable, .. } => usable,
+                        _ => None,
+                    })
             })
     }
 
@@ -440,10 +458,15 @@ impl<const N: usize, const M: usize, const P: usize, Pl: Plant<N, M, P>> Runner<
         let usable_last = |r: &Self| {
             matches!(
                 r.attempts.last().map(|a| &a.outcome),
-                Some(AttemptOutcome::Proven {
-                    usable: Some(true),
-                    ..
-                })
+                Some(
+                    AttemptOutcome::Proven {
+                        usable: Some(true),
+                        ..
+                    } | AttemptOutcome::Sampled {
+                        usable: Some(true),
+                        ..
+                    }
+                )
             )
         };
         let mut refuted = Some(proven);
